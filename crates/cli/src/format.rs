@@ -1,0 +1,117 @@
+//! Plain-text tables of solutions for the terminal.
+
+use trical_solver::model::COEFFICIENT_NAMES;
+use trical_solver::report::SolutionReport;
+
+/// Prints the coefficients, angles, residuals, outliers, drift, bench errors and the gravity
+/// check of a solution; `lines` maps 1-based data rows to file lines.
+pub fn print_solution(report: &SolutionReport, lines: &[u64]) {
+    let values = flatten(&report.coefficients);
+    let stds = report.std.as_ref().map(flatten);
+    println!("  coefficient   unit         value            std");
+    for (i, name) in COEFFICIENT_NAMES.iter().enumerate() {
+        let unit = if i < 3 { "V" } else { "V/g" };
+        let std = stds
+            .as_ref()
+            .map(|s| format!("{:.3e}", s[i]))
+            .unwrap_or_else(|| "-".to_string());
+        println!("  {name:<12}  {unit:<4} {:>+18.10}  {std:>12}", values[i]);
+    }
+    if report.std.is_none() {
+        println!(
+            "  (the closed form gives no covariance; use --solver least-squares for uncertainties)"
+        );
+    }
+    println!("\nNon-orthogonality angles (arc-seconds):");
+    let angles: Vec<String> = report
+        .non_orthogonality_arcsec
+        .iter()
+        .map(|(name, v)| format!("{name} {v:+8.2}"))
+        .collect();
+    println!("  {}", angles.join("   "));
+    println!("\nResiduals:");
+    if let Some(rms) = report.residual_rms_v {
+        print!("  rms {rms:.3e} V");
+    }
+    match report.chi_square {
+        Some(chi) => println!(
+            ", chi-square {chi:.1} for {} degrees of freedom",
+            report.degrees_of_freedom
+        ),
+        None => println!(
+            " ({} degrees of freedom; no stds in the file, so no chi-square)",
+            report.degrees_of_freedom
+        ),
+    }
+    if report.outliers.is_empty() {
+        println!("  outliers: none");
+    } else {
+        let rows: Vec<String> = report
+            .outliers
+            .iter()
+            .map(|r| format!("row {r} (line {})", lines.get(r - 1).copied().unwrap_or(0)))
+            .collect();
+        println!("  outliers: {}", rows.join(", "));
+    }
+    if !report.excluded.is_empty() {
+        println!("  excluded from this solution: rows {:?}", report.excluded);
+    }
+    if !report.drift.is_empty() {
+        println!("\nDrift per pass (position 9 minus position 1, microvolts):");
+        for d in &report.drift {
+            println!(
+                "  {} pass {}:  x {:+9.2}  y {:+9.2}  z {:+9.2}",
+                d.mounting,
+                d.pass,
+                d.delta_v[0] * 1e6,
+                d.delta_v[1] * 1e6,
+                d.delta_v[2] * 1e6
+            );
+        }
+    }
+    if let Some(rotations) = &report.mounting_rotation_arcsec {
+        println!("\nBench errors estimated (arc-seconds):");
+        for (m, r) in rotations {
+            let s = report
+                .mounting_rotation_std_arcsec
+                .as_ref()
+                .and_then(|s| s.get(m))
+                .copied()
+                .unwrap_or([0.0; 3]);
+            println!(
+                "  {m} rotation  x {:+8.2} ± {:.2}   y {:+8.2} ± {:.2}   z {:+8.2} ± {:.2}",
+                r[0], s[0], r[1], s[1], r[2], s[2]
+            );
+        }
+        if let Some(t) = report.shaft_tilt_arcsec {
+            println!(
+                "  shaft tilt  {t:+8.2} ± {:.2}",
+                report.shaft_tilt_std_arcsec.unwrap_or(0.0)
+            );
+        }
+        for u in &report.undetermined {
+            println!("  not determined by the data: {u}");
+        }
+    }
+    let check = &report.gravity_check;
+    println!(
+        "\nGravity check at the test's own {} attitudes: worst |g_p - g| = {:.3e} g ({:.3e} m/s^2), admissible {:.1e} g: {}",
+        check.attitudes.len(),
+        check.worst_deviation_g,
+        check.worst_deviation_g * check.g_mps2,
+        check.g_admissible_g,
+        if check.pass { "PASS" } else { "FAIL" }
+    );
+    for note in &report.notes {
+        println!("note: {note}");
+    }
+}
+
+fn flatten(c: &trical_solver::report::CoefficientsReport) -> [f64; 12] {
+    let mut out = [0.0; 12];
+    out[..3].copy_from_slice(&c.u0_v);
+    for i in 0..3 {
+        out[3 + 3 * i..6 + 3 * i].copy_from_slice(&c.k_v_per_g[i]);
+    }
+    out
+}

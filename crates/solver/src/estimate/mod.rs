@@ -1,0 +1,468 @@
+//! Estimators of the 12 coefficients from a test's readings, behind one trait, and the
+//! post-processing they share: residuals, outliers, chi-square and the drift of each pass.
+
+mod closed_form;
+mod least_squares;
+mod mounting_aware;
+
+use std::collections::BTreeMap;
+use std::fmt;
+use std::str::FromStr;
+
+use nalgebra::{SMatrix, Vector3};
+use serde::{Deserialize, Serialize};
+
+pub use closed_form::ClosedForm;
+pub use least_squares::LeastSquares;
+pub use mounting_aware::{MountingAware, DEFAULT_BRACKET_PRIOR_ARCSEC, DEFAULT_TILT_PRIOR_ARCSEC};
+
+use crate::geometry::Mounting;
+use crate::model::{Coefficients, ModelError, COEFFICIENT_COUNT};
+use crate::observability::Unobservable;
+use crate::reading::Reading;
+
+/// A 12x12 covariance in the order of [`crate::model::COEFFICIENT_NAMES`].
+pub type Covariance12 = SMatrix<f64, COEFFICIENT_COUNT, COEFFICIENT_COUNT>;
+
+/// Which estimator.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum SolverKind {
+    /// The seed's closed-form formulas (method.md section 3).
+    ClosedForm,
+    /// Linear least squares on every reading.
+    LeastSquares,
+    /// Least squares with the bench's errors as nuisance parameters.
+    MountingAware,
+}
+
+impl SolverKind {
+    /// All kinds.
+    pub const ALL: [SolverKind; 3] = [
+        SolverKind::ClosedForm,
+        SolverKind::LeastSquares,
+        SolverKind::MountingAware,
+    ];
+
+    /// `closed-form`, `least-squares` or `mounting-aware`.
+    pub fn name(self) -> &'static str {
+        match self {
+            SolverKind::ClosedForm => "closed-form",
+            SolverKind::LeastSquares => "least-squares",
+            SolverKind::MountingAware => "mounting-aware",
+        }
+    }
+
+    /// The estimator with its default settings.
+    pub fn estimator(self) -> Box<dyn Estimator + Send + Sync> {
+        match self {
+            SolverKind::ClosedForm => Box::new(ClosedForm),
+            SolverKind::LeastSquares => Box::new(LeastSquares),
+            SolverKind::MountingAware => Box::new(MountingAware::default()),
+        }
+    }
+}
+
+impl fmt::Display for SolverKind {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl FromStr for SolverKind {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        SolverKind::ALL
+            .into_iter()
+            .find(|k| k.name() == s)
+            .ok_or_else(|| {
+                format!(
+                    "unknown solver {s:?}: expected closed-form, least-squares or mounting-aware"
+                )
+            })
+    }
+}
+
+/// Why readings could not be solved.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum SolveError {
+    /// No readings at all.
+    #[error("there are no readings to solve")]
+    Empty,
+    /// A value is NaN or infinite.
+    #[error("row {} has a non-finite {field} ({value})", row + 1)]
+    NonFinite {
+        /// 0-based row index.
+        row: usize,
+        /// The column.
+        field: &'static str,
+        /// The value.
+        value: f64,
+    },
+    /// The readings cannot determine every coefficient.
+    #[error("{0}")]
+    Unobservable(Unobservable),
+    /// The closed form needs stops that are not there.
+    #[error("the closed form needs every position 1..9 of M1 and of M2; missing: {}", missing.join(", "))]
+    MissingPositions {
+        /// Such as `M1 position 4`.
+        missing: Vec<String>,
+    },
+    /// The closed form's formulas assume position `l` at `(l - 1) * 45` degrees.
+    #[error("row {} is {mounting} position {position} at {phi_set_deg} deg, but the closed form needs position {position} at {expected_deg} deg", row + 1)]
+    AngleMismatch {
+        /// 0-based row index.
+        row: usize,
+        /// Mounting of the row.
+        mounting: Mounting,
+        /// Position of the row.
+        position: u32,
+        /// Its set angle.
+        phi_set_deg: f64,
+        /// The angle the position needs.
+        expected_deg: f64,
+    },
+    /// The numerical system is singular.
+    #[error(transparent)]
+    Singular(#[from] crate::linalg::Singular),
+    /// The solved model cannot be inverted.
+    #[error(transparent)]
+    Model(#[from] ModelError),
+    /// An iterative solve did not converge.
+    #[error(
+        "the {solver} solve did not converge in {iterations} iterations (last step {last_step:e})"
+    )]
+    NotConverged {
+        /// Which solver.
+        solver: SolverKind,
+        /// Iterations made.
+        iterations: usize,
+        /// Size of the last scaled step.
+        last_step: f64,
+    },
+}
+
+/// What an estimator's fit hands to the shared post-processing.
+#[derive(Debug, Clone)]
+pub struct Fit {
+    /// The estimated coefficients.
+    pub coefficients: Coefficients,
+    /// Their covariance, when the estimator gives one.
+    pub covariance: Option<Covariance12>,
+    /// The model's voltages per input row; `None` for rows the estimator left out.
+    pub predicted_v: Vec<Option<Vector3<f64>>>,
+    /// Number of fitted parameters (for the degrees of freedom).
+    pub parameters: usize,
+    /// The bench's errors, for estimators that estimate them.
+    pub bench: Option<BenchEstimate>,
+    /// Remarks for the person reading the result.
+    pub notes: Vec<String>,
+}
+
+/// An estimator of the 12 coefficients.
+pub trait Estimator {
+    /// Which estimator this is.
+    fn kind(&self) -> SolverKind;
+    /// Fits the readings (already checked to be non-empty and finite).
+    fn fit(&self, readings: &[Reading]) -> Result<Fit, SolveError>;
+}
+
+/// The bench's own errors as the mounting-aware estimator sees them.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct BenchEstimate {
+    /// Rotation of the block away from each nominal mounting (rotation vector in block axes),
+    /// arc-seconds.
+    pub mounting_rotation_arcsec: BTreeMap<Mounting, [f64; 3]>,
+    /// Standard deviation of each rotation component, arc-seconds.
+    pub mounting_rotation_std_arcsec: BTreeMap<Mounting, [f64; 3]>,
+    /// Tilt of the shaft out of the horizontal, arc-seconds.
+    pub shaft_tilt_arcsec: f64,
+    /// Its standard deviation, arc-seconds.
+    pub shaft_tilt_std_arcsec: f64,
+    /// Parameter directions the data do not determine (held by the priors alone), each
+    /// described by the parameters it moves most.
+    pub undetermined: Vec<String>,
+}
+
+/// Residual of one row.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct RowResidual {
+    /// 0-based index into the input readings.
+    pub row: usize,
+    /// Measured minus model voltages, volts.
+    pub residual_v: [f64; 3],
+    /// Residuals divided by the channel's robust residual scale.
+    pub normalized: [f64; 3],
+}
+
+/// The full-turn difference of one pass: position 9 minus position 1, per channel.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct PassDrift {
+    /// Mounting.
+    pub mounting: Mounting,
+    /// Pass.
+    pub pass: u32,
+    /// `U(9) - U(1)`, volts.
+    pub delta_v: [f64; 3],
+}
+
+/// Options shared by every estimator.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SolveOptions {
+    /// A row whose normalised residual exceeds this (in sigma) is flagged.
+    pub outlier_threshold_sigma: f64,
+    /// Leave flagged rows out and solve again.
+    pub exclude_outliers: bool,
+}
+
+impl Default for SolveOptions {
+    fn default() -> Self {
+        SolveOptions {
+            outlier_threshold_sigma: 5.0,
+            exclude_outliers: false,
+        }
+    }
+}
+
+/// A solved calibration with its diagnostics.
+#[derive(Debug, Clone)]
+pub struct Solution {
+    /// The estimator used.
+    pub solver: SolverKind,
+    /// The coefficients.
+    pub coefficients: Coefficients,
+    /// Their covariance, when the estimator gives one.
+    pub covariance: Option<Covariance12>,
+    /// Residuals of the rows used.
+    pub residuals: Vec<RowResidual>,
+    /// RMS of every residual of the rows used, volts.
+    pub residual_rms_v: f64,
+    /// Sum of squared residuals over the rows' std of the mean, when every row has stds.
+    pub chi_square: Option<f64>,
+    /// Residual degrees of freedom.
+    pub degrees_of_freedom: usize,
+    /// Rows (0-based) flagged as outliers (see [`solve`]).
+    pub outliers: Vec<usize>,
+    /// Rows (0-based) left out of this solution because they were flagged.
+    pub excluded: Vec<usize>,
+    /// The bench's errors, for the mounting-aware estimator.
+    pub bench: Option<BenchEstimate>,
+    /// Full-turn differences of each pass.
+    pub drift: Vec<PassDrift>,
+    /// Remarks.
+    pub notes: Vec<String>,
+}
+
+impl Solution {
+    /// Standard deviations of the 12 coefficients, when there is a covariance.
+    pub fn std(&self) -> Option<Coefficients> {
+        self.covariance.map(|cov| {
+            let mut values = [0.0; COEFFICIENT_COUNT];
+            for (i, v) in values.iter_mut().enumerate() {
+                *v = cov[(i, i)].max(0.0).sqrt();
+            }
+            Coefficients::from_array(&values)
+        })
+    }
+}
+
+/// Checks the readings and solves them with `estimator`, then computes residuals, outliers and
+/// drift.
+///
+/// Outliers are found one at a time, as a blunder in least squares smears into its neighbours'
+/// residuals: the row with the largest normalised residual above the threshold is set aside and
+/// the rest solved again, until no row exceeds it (at most a tenth of the rows are set aside).
+/// The rows set aside are the flagged ones; with `exclude_outliers` the solution returned is the
+/// one without them, otherwise the solution of every row.
+pub fn solve(
+    estimator: &dyn Estimator,
+    readings: &[Reading],
+    options: &SolveOptions,
+) -> Result<Solution, SolveError> {
+    check_finite(readings)?;
+    let mut full = solve_subset(estimator, readings, &[], options)?;
+    let limit = readings.len() / 10;
+    let mut flagged: Vec<usize> = Vec::new();
+    let mut current = full.clone();
+    while flagged.len() < limit {
+        let Some(worst) = worst_row(&current, options.outlier_threshold_sigma) else {
+            break;
+        };
+        flagged.push(worst);
+        match solve_subset(estimator, readings, &flagged, options) {
+            Ok(next) => current = next,
+            // Setting the row aside made the rest unsolvable (e.g. a position the closed form
+            // needs): keep it flagged, and stop looking.
+            Err(_) => {
+                break;
+            }
+        }
+    }
+    flagged.sort_unstable();
+    if options.exclude_outliers && !flagged.is_empty() {
+        if let Ok(mut cleaned) = solve_subset(estimator, readings, &flagged, options) {
+            cleaned.outliers = flagged.clone();
+            cleaned.excluded = flagged;
+            cleaned.notes.push(format!(
+                "{} flagged row(s) excluded and the readings solved again",
+                cleaned.excluded.len()
+            ));
+            return Ok(cleaned);
+        }
+        full.notes
+            .push("flagged rows could not be excluded: the rest cannot be solved".to_string());
+    }
+    full.outliers = flagged;
+    Ok(full)
+}
+
+/// The row with the largest normalised residual, when it exceeds `threshold`.
+fn worst_row(solution: &Solution, threshold: f64) -> Option<usize> {
+    solution
+        .residuals
+        .iter()
+        .map(|r| {
+            (
+                r.row,
+                r.normalized.iter().fold(0.0f64, |m, n| m.max(n.abs())),
+            )
+        })
+        .filter(|(_, n)| *n > threshold)
+        .max_by(|a, b| a.1.total_cmp(&b.1))
+        .map(|(row, _)| row)
+}
+
+fn solve_subset(
+    estimator: &dyn Estimator,
+    readings: &[Reading],
+    excluded: &[usize],
+    _options: &SolveOptions,
+) -> Result<Solution, SolveError> {
+    let kept: Vec<usize> = (0..readings.len())
+        .filter(|i| !excluded.contains(i))
+        .collect();
+    let subset: Vec<Reading> = kept.iter().map(|&i| readings[i].clone()).collect();
+    if subset.is_empty() {
+        return Err(SolveError::Empty);
+    }
+    let fit = estimator.fit(&subset)?;
+    let mut raw: Vec<RawResidual> = Vec::new();
+    for (k, predicted) in fit.predicted_v.iter().enumerate() {
+        if let Some(p) = predicted {
+            raw.push((kept[k], subset[k].voltages() - p, subset[k].std_of_mean_v()));
+        }
+    }
+    let scale = robust_scale(&raw);
+    let residuals: Vec<RowResidual> = raw
+        .iter()
+        .map(|(row, r, _)| RowResidual {
+            row: *row,
+            residual_v: [r[0], r[1], r[2]],
+            normalized: [r[0] / scale[0], r[1] / scale[1], r[2] / scale[2]],
+        })
+        .collect();
+    let count = (raw.len() * 3).max(1) as f64;
+    let residual_rms_v = (raw.iter().map(|(_, r, _)| r.norm_squared()).sum::<f64>() / count).sqrt();
+    let chi_square = raw
+        .iter()
+        .map(|(_, r, s)| {
+            s.map(|s| {
+                (0..3)
+                    .map(|c| (r[c] / s[c].max(1e-15)).powi(2))
+                    .sum::<f64>()
+            })
+        })
+        .sum::<Option<f64>>();
+    Ok(Solution {
+        solver: estimator.kind(),
+        coefficients: fit.coefficients,
+        covariance: fit.covariance,
+        residuals,
+        residual_rms_v,
+        chi_square,
+        degrees_of_freedom: (raw.len() * 3).saturating_sub(fit.parameters),
+        outliers: Vec::new(),
+        excluded: Vec::new(),
+        bench: fit.bench,
+        drift: pass_drift(readings),
+        notes: fit.notes,
+    })
+}
+
+/// A row's index, its residual (volts) and its std of the mean, when it has stds.
+type RawResidual = (usize, Vector3<f64>, Option<[f64; 3]>);
+
+/// Smallest residual scale, volts: below any voltmeter's resolution, it keeps rounding noise
+/// of perfect data from counting as outliers.
+const RESIDUAL_SCALE_FLOOR_V: f64 = 1e-9;
+
+/// Per channel, 1.4826 times the median absolute residual: a scale that outliers do not inflate.
+fn robust_scale(raw: &[RawResidual]) -> [f64; 3] {
+    let mut out = [RESIDUAL_SCALE_FLOOR_V; 3];
+    for (c, slot) in out.iter_mut().enumerate() {
+        let mut abs: Vec<f64> = raw.iter().map(|(_, r, _)| r[c].abs()).collect();
+        if abs.is_empty() {
+            continue;
+        }
+        abs.sort_by(|a, b| a.total_cmp(b));
+        let median = abs[abs.len() / 2];
+        *slot = (1.4826 * median).max(RESIDUAL_SCALE_FLOOR_V);
+    }
+    out
+}
+
+/// The full-turn difference (position 9 minus position 1) of every pass that has both.
+pub fn pass_drift(readings: &[Reading]) -> Vec<PassDrift> {
+    let mut firsts: BTreeMap<(Mounting, u32), [f64; 3]> = BTreeMap::new();
+    let mut lasts: BTreeMap<(Mounting, u32), [f64; 3]> = BTreeMap::new();
+    for r in readings {
+        match r.position {
+            1 => {
+                firsts.insert((r.mounting, r.pass), r.u_v);
+            }
+            9 => {
+                lasts.insert((r.mounting, r.pass), r.u_v);
+            }
+            _ => {}
+        }
+    }
+    firsts
+        .iter()
+        .filter_map(|(key, first)| {
+            lasts.get(key).map(|last| PassDrift {
+                mounting: key.0,
+                pass: key.1,
+                delta_v: [last[0] - first[0], last[1] - first[1], last[2] - first[2]],
+            })
+        })
+        .collect()
+}
+
+fn check_finite(readings: &[Reading]) -> Result<(), SolveError> {
+    if readings.is_empty() {
+        return Err(SolveError::Empty);
+    }
+    for (row, r) in readings.iter().enumerate() {
+        let mut fields: Vec<(&'static str, f64)> = vec![
+            ("phi_set_deg", r.phi_set_deg),
+            ("ux_v", r.u_v[0]),
+            ("uy_v", r.u_v[1]),
+            ("uz_v", r.u_v[2]),
+        ];
+        if let Some(p) = r.phi_read_deg {
+            fields.push(("phi_read_deg", p));
+        }
+        if let Some(s) = r.std_v {
+            fields.extend([("ux_std_v", s[0]), ("uy_std_v", s[1]), ("uz_std_v", s[2])]);
+        }
+        if let Some((field, value)) = fields.into_iter().find(|(_, v)| !v.is_finite()) {
+            return Err(SolveError::NonFinite { row, field, value });
+        }
+    }
+    Ok(())
+}
+
+/// Converts a dynamic 12x12 block of a larger covariance into a [`Covariance12`].
+pub(crate) fn covariance12(cov: &nalgebra::DMatrix<f64>) -> Covariance12 {
+    Covariance12::from_fn(|i, j| cov[(i, j)])
+}

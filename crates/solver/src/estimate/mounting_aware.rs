@@ -1,0 +1,393 @@
+//! Least squares over the 12 coefficients plus the bench's own errors as nuisance parameters:
+//! a small rotation per mounting (3 angles, block axes) and the tilt of the shaft (one angle
+//! for the levelling the readings were taken on), each under a zero-mean Gaussian prior of the
+//! bench's accuracy. Gauss-Newton with an analytic Jacobian, solved by QR at each step.
+//!
+//! The model of a row in mounting `m` at angle `phi` (the encoder's where present):
+//! `U = U0 + K R(r_m)^T M_m g_P(phi, t)`, `g_P` the specific force in platform axes with shaft tilt
+//! `t` (see [`crate::geometry`]). A rotation common to every mounting cannot be told from a
+//! rotation of `K`: that direction is held by the priors alone and is reported as undetermined.
+
+use std::collections::BTreeMap;
+
+use nalgebra::{DMatrix, DVector, Matrix3, Rotation3, Vector3};
+
+use super::least_squares::LeastSquares;
+use super::{covariance12, BenchEstimate, Estimator, Fit, SolveError, SolverKind};
+use crate::geometry::{platform_specific_force, Mounting};
+use crate::linalg::least_squares;
+use crate::model::{Coefficients, COEFFICIENT_NAMES};
+use crate::reading::Reading;
+use crate::units::{arcsec_to_rad, rad_to_arcsec};
+
+/// Default prior of the bracket's accuracy, per rotation axis, arc-seconds (one sigma).
+pub const DEFAULT_BRACKET_PRIOR_ARCSEC: f64 = 90.0;
+/// Default prior of the shaft's levelling, arc-seconds (one sigma).
+pub const DEFAULT_TILT_PRIOR_ARCSEC: f64 = 30.0;
+
+/// Voltage noise assumed for the first pass when rows carry no stds, volts.
+const INITIAL_NOISE_GUESS_V: f64 = 1e-6;
+/// Smallest noise estimate used from residuals, volts.
+const NOISE_FLOOR_V: f64 = 1e-12;
+const MAX_ITERATIONS: usize = 30;
+
+/// The mounting-aware estimator and its priors.
+#[derive(Debug, Clone, Copy)]
+pub struct MountingAware {
+    /// One-sigma prior of each rotation component of each mounting, arc-seconds.
+    pub bracket_prior_arcsec: f64,
+    /// One-sigma prior of the shaft's tilt, arc-seconds.
+    pub tilt_prior_arcsec: f64,
+    /// Estimate the shaft's tilt (otherwise it is taken as zero).
+    pub estimate_tilt: bool,
+}
+
+impl Default for MountingAware {
+    fn default() -> Self {
+        MountingAware {
+            bracket_prior_arcsec: DEFAULT_BRACKET_PRIOR_ARCSEC,
+            tilt_prior_arcsec: DEFAULT_TILT_PRIOR_ARCSEC,
+            estimate_tilt: true,
+        }
+    }
+}
+
+/// The left Jacobian of SO(3) at rotation vector `r`.
+fn left_jacobian(r: &Vector3<f64>) -> Matrix3<f64> {
+    let theta = r.norm();
+    let skew = r.cross_matrix();
+    let (a, b) = if theta < 1e-3 {
+        let t2 = theta * theta;
+        (0.5 - t2 / 24.0, 1.0 / 6.0 - t2 / 120.0)
+    } else {
+        (
+            (1.0 - theta.cos()) / (theta * theta),
+            (theta - theta.sin()) / (theta * theta * theta),
+        )
+    };
+    Matrix3::identity() + skew * a + skew * skew * b
+}
+
+/// Parameter layout of one problem.
+struct Layout {
+    mountings: Vec<Mounting>,
+    tilt: Option<usize>,
+    count: usize,
+}
+
+impl Layout {
+    fn new(readings: &[Reading], estimate_tilt: bool) -> Self {
+        let mut mountings: Vec<Mounting> = readings.iter().map(|r| r.mounting).collect();
+        mountings.sort();
+        mountings.dedup();
+        let base = 12 + 3 * mountings.len();
+        Layout {
+            tilt: estimate_tilt.then_some(base),
+            count: base + usize::from(estimate_tilt),
+            mountings,
+        }
+    }
+
+    fn rotation_offset(&self, mounting: Mounting) -> usize {
+        12 + 3 * self
+            .mountings
+            .iter()
+            .position(|m| *m == mounting)
+            .expect("known mounting")
+    }
+
+    fn name(&self, index: usize) -> String {
+        if index < 12 {
+            return COEFFICIENT_NAMES[index].to_string();
+        }
+        if Some(index) == self.tilt {
+            return "shaft tilt".to_string();
+        }
+        let k = index - 12;
+        format!("{}.r{}", self.mountings[k / 3], ["x", "y", "z"][k % 3])
+    }
+}
+
+/// The state of one Gauss-Newton iterate.
+struct State<'a> {
+    layout: &'a Layout,
+    params: DVector<f64>,
+}
+
+impl State<'_> {
+    fn coefficients(&self) -> Coefficients {
+        let mut values = [0.0; 12];
+        values.copy_from_slice(&self.params.as_slice()[..12]);
+        Coefficients::from_array(&values)
+    }
+
+    fn rotation_vector(&self, mounting: Mounting) -> Vector3<f64> {
+        let o = self.layout.rotation_offset(mounting);
+        Vector3::new(self.params[o], self.params[o + 1], self.params[o + 2])
+    }
+
+    fn tilt_rad(&self) -> f64 {
+        self.layout.tilt.map(|i| self.params[i]).unwrap_or(0.0)
+    }
+
+    /// The model's specific force in block axes for a row.
+    fn force(&self, reading: &Reading) -> Vector3<f64> {
+        let platform =
+            platform_specific_force(reading.phi_used_deg().to_radians(), self.tilt_rad());
+        Rotation3::from_scaled_axis(-self.rotation_vector(reading.mounting))
+            * (reading.mounting.platform_to_block() * platform)
+    }
+
+    fn predicted(&self, reading: &Reading) -> Vector3<f64> {
+        self.coefficients().voltages(&self.force(reading))
+    }
+}
+
+impl MountingAware {
+    /// Builds the weighted, prior-augmented linearised system at `state`: `(J, r)` with one row
+    /// per (reading, channel) and one per prior.
+    fn linearise(
+        &self,
+        state: &State,
+        readings: &[Reading],
+        sigma: &dyn Fn(usize, usize) -> f64,
+    ) -> (DMatrix<f64>, DVector<f64>) {
+        let layout = state.layout;
+        let priors = layout.count - 12;
+        let rows = 3 * readings.len() + priors;
+        let mut jac = DMatrix::zeros(rows, layout.count);
+        let mut res = DVector::zeros(rows);
+        let coefficients = state.coefficients();
+        let k = coefficients.k_v_per_g;
+        let tilt = state.tilt_rad();
+        for (r, reading) in readings.iter().enumerate() {
+            let phi = reading.phi_used_deg().to_radians();
+            let rot_vec = state.rotation_vector(reading.mounting);
+            // The force is R(-r) v; d(R(-r) v)/dr = [R(-r) v]x J_l(-r).
+            let rotation = Rotation3::from_scaled_axis(-rot_vec);
+            let mount = reading.mounting.platform_to_block();
+            let force = rotation * (mount * platform_specific_force(phi, tilt));
+            let d_rotation = k * force.cross_matrix() * left_jacobian(&(-rot_vec));
+            let (sp, cp) = phi.sin_cos();
+            let (st, ct) = tilt.sin_cos();
+            let d_tilt = k * (rotation * (mount * Vector3::new(-st * sp, -ct, -st * cp)));
+            let predicted = coefficients.voltages(&force);
+            let rot_offset = layout.rotation_offset(reading.mounting);
+            for c in 0..3 {
+                let row = 3 * r + c;
+                let w = 1.0 / sigma(r, c);
+                res[row] = (reading.u_v[c] - predicted[c]) * w;
+                jac[(row, c)] = w;
+                for j in 0..3 {
+                    jac[(row, 3 + 3 * c + j)] = force[j] * w;
+                    jac[(row, rot_offset + j)] = d_rotation[(c, j)] * w;
+                }
+                if let Some(t) = layout.tilt {
+                    jac[(row, t)] = d_tilt[c] * w;
+                }
+            }
+        }
+        let bracket_sigma = arcsec_to_rad(self.bracket_prior_arcsec);
+        let tilt_sigma = arcsec_to_rad(self.tilt_prior_arcsec);
+        for p in 0..priors {
+            let index = 12 + p;
+            let s = if Some(index) == layout.tilt {
+                tilt_sigma
+            } else {
+                bracket_sigma
+            };
+            let row = 3 * readings.len() + p;
+            jac[(row, index)] = 1.0 / s;
+            res[row] = -state.params[index] / s;
+        }
+        (jac, res)
+    }
+
+    /// Gauss-Newton from `start` with the given per-row noise; returns the final state's
+    /// parameters and their posterior covariance.
+    fn iterate(
+        &self,
+        layout: &Layout,
+        start: &Coefficients,
+        readings: &[Reading],
+        sigma: &dyn Fn(usize, usize) -> f64,
+    ) -> Result<(DVector<f64>, DMatrix<f64>), SolveError> {
+        let mut params = DVector::zeros(layout.count);
+        params.as_mut_slice()[..12].copy_from_slice(&start.to_array());
+        let mut last_step = f64::INFINITY;
+        for _ in 0..MAX_ITERATIONS {
+            let state = State {
+                layout,
+                params: params.clone(),
+            };
+            let (jac, res) = self.linearise(&state, readings, sigma);
+            let (step, cov) = least_squares(&jac, &res)?;
+            params += &step;
+            last_step = step
+                .iter()
+                .zip(params.iter())
+                .map(|(d, p)| d.abs() / (1.0 + p.abs()))
+                .fold(0.0, f64::max);
+            if last_step < 1e-12 {
+                return Ok((params, cov));
+            }
+        }
+        Err(SolveError::NotConverged {
+            solver: SolverKind::MountingAware,
+            iterations: MAX_ITERATIONS,
+            last_step,
+        })
+    }
+
+    /// Parameter directions the data alone leave undetermined (held by the priors alone).
+    fn undetermined(&self, layout: &Layout, jac: &DMatrix<f64>, data_rows: usize) -> Vec<String> {
+        let mut data = jac.rows(0, data_rows).into_owned();
+        for c in 0..data.ncols() {
+            let norm = data.column(c).norm();
+            if norm > 0.0 {
+                data.column_mut(c).scale_mut(1.0 / norm);
+            }
+        }
+        let svd = data.svd(false, true);
+        let v_t = svd.v_t.expect("requested V^T");
+        let largest = svd.singular_values.max();
+        let mut out = Vec::new();
+        for (k, &s) in svd.singular_values.iter().enumerate() {
+            if s > 1e-7 * largest {
+                continue;
+            }
+            let row = v_t.row(k);
+            let mut parts: Vec<(usize, f64)> =
+                row.iter().enumerate().map(|(i, v)| (i, v.abs())).collect();
+            parts.sort_by(|a, b| b.1.total_cmp(&a.1));
+            let named: Vec<String> = parts
+                .iter()
+                .take_while(|(_, v)| *v > 0.15)
+                .take(6)
+                .map(|(i, _)| layout.name(*i))
+                .collect();
+            out.push(format!(
+                "a combination of {} (held by the priors)",
+                named.join(", ")
+            ));
+        }
+        out
+    }
+}
+
+impl Estimator for MountingAware {
+    fn kind(&self) -> SolverKind {
+        SolverKind::MountingAware
+    }
+
+    fn fit(&self, readings: &[Reading]) -> Result<Fit, SolveError> {
+        let start = LeastSquares.fit(readings)?.coefficients;
+        let layout = Layout::new(readings, self.estimate_tilt);
+        let all_have_std = readings.iter().all(|r| r.std_v.is_some());
+        let (params, cov, noise_note) = if all_have_std {
+            let sigma =
+                |r: usize, c: usize| readings[r].std_of_mean_v().expect("checked")[c].max(1e-15);
+            let (p, cov) = self.iterate(&layout, &start, readings, &sigma)?;
+            (p, cov, None)
+        } else {
+            // No stds: a first pass with a guessed noise, then the noise from its residuals.
+            let guess = |_: usize, _: usize| INITIAL_NOISE_GUESS_V;
+            let (first, _) = self.iterate(&layout, &start, readings, &guess)?;
+            let state = State {
+                layout: &layout,
+                params: first,
+            };
+            let rss: f64 = readings
+                .iter()
+                .map(|r| (r.voltages() - state.predicted(r)).norm_squared())
+                .sum();
+            let dof = (3 * readings.len()).saturating_sub(layout.count).max(1);
+            let noise = (rss / dof as f64).sqrt().max(NOISE_FLOOR_V);
+            let estimated = move |_: usize, _: usize| noise;
+            let (p, cov) = self.iterate(&layout, &state.coefficients(), readings, &estimated)?;
+            (
+                p,
+                cov,
+                Some(format!(
+                    "rows carry no stds: noise estimated from the residuals as {noise:.3e} V"
+                )),
+            )
+        };
+        let state = State {
+            layout: &layout,
+            params: params.clone(),
+        };
+        let sigma_for_diagnosis = |_: usize, _: usize| 1.0;
+        let (jac, _) = self.linearise(&state, readings, &sigma_for_diagnosis);
+        let undetermined = self.undetermined(&layout, &jac, 3 * readings.len());
+        let mut rotation = BTreeMap::new();
+        let mut rotation_std = BTreeMap::new();
+        for &m in &layout.mountings {
+            let o = layout.rotation_offset(m);
+            rotation.insert(m, [0, 1, 2].map(|j| rad_to_arcsec(params[o + j])));
+            rotation_std.insert(
+                m,
+                [0, 1, 2].map(|j| rad_to_arcsec(cov[(o + j, o + j)].max(0.0).sqrt())),
+            );
+        }
+        let (tilt, tilt_std) = match layout.tilt {
+            Some(t) => (
+                rad_to_arcsec(params[t]),
+                rad_to_arcsec(cov[(t, t)].max(0.0).sqrt()),
+            ),
+            None => (0.0, 0.0),
+        };
+        let coefficients = state.coefficients();
+        let predicted_v = readings.iter().map(|r| Some(state.predicted(r))).collect();
+        let mut notes: Vec<String> = noise_note.into_iter().collect();
+        if layout.tilt.is_none() {
+            notes.push("shaft tilt not estimated (taken as zero)".to_string());
+        }
+        Ok(Fit {
+            coefficients,
+            covariance: Some(covariance12(&cov)),
+            predicted_v,
+            parameters: layout.count,
+            bench: Some(BenchEstimate {
+                mounting_rotation_arcsec: rotation,
+                mounting_rotation_std_arcsec: rotation_std,
+                shaft_tilt_arcsec: tilt,
+                shaft_tilt_std_arcsec: tilt_std,
+                undetermined,
+            }),
+            notes,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn left_jacobian_matches_finite_differences() {
+        let r = Vector3::new(3e-4, -2e-4, 5e-4);
+        let v = Vector3::new(0.3, 0.5, -0.8);
+        let analytic = -((Rotation3::from_scaled_axis(r) * v).cross_matrix() * left_jacobian(&r));
+        for j in 0..3 {
+            let mut dr = Vector3::zeros();
+            dr[j] = 1e-7;
+            let numeric = (Rotation3::from_scaled_axis(r + dr) * v
+                - Rotation3::from_scaled_axis(r - dr) * v)
+                / 2e-7;
+            for i in 0..3 {
+                assert!((numeric[i] - analytic[(i, j)]).abs() < 1e-9, "{i}{j}");
+            }
+        }
+        // Also far from zero, where the closed form is used.
+        let big = Vector3::new(0.3, 0.2, -0.4);
+        let analytic =
+            -((Rotation3::from_scaled_axis(big) * v).cross_matrix() * left_jacobian(&big));
+        let mut dr = Vector3::zeros();
+        dr[1] = 1e-7;
+        let numeric = (Rotation3::from_scaled_axis(big + dr) * v
+            - Rotation3::from_scaled_axis(big - dr) * v)
+            / 2e-7;
+        assert!((numeric - analytic.column(1)).norm() < 1e-8);
+    }
+}

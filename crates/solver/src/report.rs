@@ -1,0 +1,144 @@
+//! A serialisable summary of a [`Solution`]: the shape of `trical solve --json` and of a run's
+//! `result.json`. Units are in the field names.
+
+use std::collections::BTreeMap;
+
+use serde::Serialize;
+
+use crate::estimate::{PassDrift, Solution};
+use crate::gravity::{gravity_check, GravityCheck, DEFAULT_G_ADMISSIBLE_G};
+use crate::model::{Coefficients, ModelError};
+use crate::reading::Reading;
+
+/// The 12 coefficients as plain arrays.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct CoefficientsReport {
+    /// `[U0x, U0y, U0z]`, volts.
+    pub u0_v: [f64; 3],
+    /// `K` row by row, V/g.
+    pub k_v_per_g: [[f64; 3]; 3],
+}
+
+impl From<&Coefficients> for CoefficientsReport {
+    fn from(c: &Coefficients) -> Self {
+        CoefficientsReport {
+            u0_v: c.u0_array(),
+            k_v_per_g: c.k_rows(),
+        }
+    }
+}
+
+/// One flagged row.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ResidualReport {
+    /// 1-based data row.
+    pub row: usize,
+    /// Measured minus model, volts.
+    pub residual_v: [f64; 3],
+    /// Residual over the channel's robust scale.
+    pub normalized: [f64; 3],
+}
+
+/// Everything a person or a script needs from a solution.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SolutionReport {
+    /// `closed-form`, `least-squares` or `mounting-aware`.
+    pub solver: String,
+    /// Local g used, m/s^2.
+    pub g_mps2: f64,
+    /// The coefficients.
+    pub coefficients: CoefficientsReport,
+    /// Their standard deviations, when the estimator gives a covariance.
+    pub std: Option<CoefficientsReport>,
+    /// The 12x12 covariance (order `U0x..U0z, Kxx, Kxy, .., Kzz`), when there is one.
+    pub covariance: Option<Vec<Vec<f64>>>,
+    /// Non-orthogonality angles `theta_ji`, arc-seconds.
+    pub non_orthogonality_arcsec: BTreeMap<String, f64>,
+    /// RMS of the residuals, volts.
+    pub residual_rms_v: Option<f64>,
+    /// Chi-square against the rows' stds, when every row has them.
+    pub chi_square: Option<f64>,
+    /// Residual degrees of freedom.
+    pub degrees_of_freedom: usize,
+    /// Flagged rows (1-based data rows).
+    pub outliers: Vec<usize>,
+    /// Rows left out of this solution (1-based).
+    pub excluded: Vec<usize>,
+    /// Residuals per row used.
+    pub residuals: Vec<ResidualReport>,
+    /// Rotation of each mounting, arc-seconds (mounting-aware only).
+    pub mounting_rotation_arcsec: Option<BTreeMap<String, [f64; 3]>>,
+    /// Their standard deviations, arc-seconds.
+    pub mounting_rotation_std_arcsec: Option<BTreeMap<String, [f64; 3]>>,
+    /// Shaft tilt, arc-seconds (mounting-aware only).
+    pub shaft_tilt_arcsec: Option<f64>,
+    /// Its standard deviation.
+    pub shaft_tilt_std_arcsec: Option<f64>,
+    /// Directions held by the priors alone.
+    pub undetermined: Vec<String>,
+    /// Full-turn difference of each pass.
+    pub drift: Vec<PassDrift>,
+    /// `|a|` at every attitude of the test itself against the admissible band.
+    pub gravity_check: GravityCheck,
+    /// Remarks.
+    pub notes: Vec<String>,
+}
+
+impl SolutionReport {
+    /// Summarises `solution` of `readings` at local gravity `g_mps2`; the gravity check uses the
+    /// test's own attitudes and the seed's admissible error.
+    pub fn new(solution: &Solution, readings: &[Reading], g_mps2: f64) -> Result<Self, ModelError> {
+        let voltages: Vec<_> = readings.iter().map(Reading::voltages).collect();
+        let check = gravity_check(
+            &solution.coefficients,
+            &voltages,
+            g_mps2,
+            DEFAULT_G_ADMISSIBLE_G,
+        )?;
+        let names = |m: &BTreeMap<crate::Mounting, [f64; 3]>| {
+            m.iter()
+                .map(|(k, v)| (k.to_string(), *v))
+                .collect::<BTreeMap<_, _>>()
+        };
+        let bench = solution.bench.as_ref();
+        Ok(SolutionReport {
+            solver: solution.solver.to_string(),
+            g_mps2,
+            coefficients: (&solution.coefficients).into(),
+            std: solution.std().as_ref().map(CoefficientsReport::from),
+            covariance: solution.covariance.map(|c| {
+                (0..12)
+                    .map(|i| (0..12).map(|j| c[(i, j)]).collect())
+                    .collect()
+            }),
+            non_orthogonality_arcsec: solution
+                .coefficients
+                .non_orthogonality()
+                .named_arcsec()
+                .into_iter()
+                .collect(),
+            residual_rms_v: Some(solution.residual_rms_v),
+            chi_square: solution.chi_square,
+            degrees_of_freedom: solution.degrees_of_freedom,
+            outliers: solution.outliers.iter().map(|r| r + 1).collect(),
+            excluded: solution.excluded.iter().map(|r| r + 1).collect(),
+            residuals: solution
+                .residuals
+                .iter()
+                .map(|r| ResidualReport {
+                    row: r.row + 1,
+                    residual_v: r.residual_v,
+                    normalized: r.normalized,
+                })
+                .collect(),
+            mounting_rotation_arcsec: bench.map(|b| names(&b.mounting_rotation_arcsec)),
+            mounting_rotation_std_arcsec: bench.map(|b| names(&b.mounting_rotation_std_arcsec)),
+            shaft_tilt_arcsec: bench.map(|b| b.shaft_tilt_arcsec),
+            shaft_tilt_std_arcsec: bench.map(|b| b.shaft_tilt_std_arcsec),
+            undetermined: bench.map(|b| b.undetermined.clone()).unwrap_or_default(),
+            drift: solution.drift.clone(),
+            gravity_check: check,
+            notes: solution.notes.clone(),
+        })
+    }
+}

@@ -1,0 +1,247 @@
+//! Synthetic readings of a known block on a stand with known errors: the ground truth for
+//! tests, the error budget's Monte Carlo, and the shipped example files. The simulated bench
+//! (`trical-sim`) uses the same geometry through [`BenchErrors::specific_force`].
+
+use std::collections::BTreeMap;
+
+use rand::Rng;
+use rand_distr::{Distribution, Normal, Uniform};
+
+use crate::geometry::{BenchErrors, Mounting};
+use crate::model::Coefficients;
+use crate::plan::TestPlan;
+use crate::reading::Reading;
+use crate::units::normalize_deg;
+
+/// A typical navigation-grade block: offsets of a few hundred mV, scale factors near 1 V/g and
+/// cross terms of a few hundred ppm (the vectors' magnitudes).
+pub fn typical_block() -> Coefficients {
+    Coefficients::new(
+        [0.071469, 0.196485, 0.411789],
+        [
+            [1.012514, -0.000297, 0.000431],
+            [-0.000022, 1.043287, -0.000971],
+            [0.001056, 0.000942, 1.019111],
+        ],
+    )
+}
+
+/// A simulated test: the true block, the stand's errors, and how the readings are taken.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SimulatedTest {
+    /// The true coefficients.
+    pub truth: Coefficients,
+    /// The stand's systematic errors (alpha1, alpha2, alpha3).
+    pub errors: BenchErrors,
+    /// alpha4: one-sigma random error of setting each angle, arc-seconds.
+    pub angle_setting_sigma_arcsec: f64,
+    /// One-sigma noise of each averaged reading, per channel, volts.
+    pub noise_v: f64,
+    /// Record the encoder's angle in `phi_read_deg` (else leave it empty).
+    pub encoder: bool,
+    /// Encoder resolution, arc-seconds (0 for exact).
+    pub encoder_resolution_arcsec: f64,
+    /// Samples averaged per stop (sets `n_samples`; `std_v = noise_v sqrt(n)` when noisy).
+    pub samples: u32,
+    /// Record the rows' sample stds.
+    pub record_std: bool,
+}
+
+impl SimulatedTest {
+    /// A perfect stand and no noise.
+    pub fn perfect(truth: Coefficients) -> Self {
+        SimulatedTest {
+            truth,
+            errors: BenchErrors::default(),
+            angle_setting_sigma_arcsec: 0.0,
+            noise_v: 0.0,
+            encoder: false,
+            encoder_resolution_arcsec: 0.0,
+            samples: 20,
+            record_std: false,
+        }
+    }
+
+    /// The readings of every stop of `plan`.
+    pub fn readings<R: Rng + ?Sized>(&self, plan: &TestPlan, rng: &mut R) -> Vec<Reading> {
+        let angle_noise =
+            Normal::new(0.0, self.angle_setting_sigma_arcsec.max(0.0)).expect("finite");
+        let volt_noise = Normal::new(0.0, self.noise_v.max(0.0)).expect("finite");
+        plan.stops
+            .iter()
+            .map(|stop| {
+                let shaft_deg = stop.phi_deg + angle_noise.sample(rng) / 3600.0;
+                let force = self.errors.specific_force(stop.mounting, shaft_deg);
+                let clean = self.truth.voltages(&force);
+                let u_v = [0, 1, 2].map(|c| clean[c] + volt_noise.sample(rng));
+                let phi_read_deg = self.encoder.then(|| {
+                    let read = if self.encoder_resolution_arcsec > 0.0 {
+                        let step = self.encoder_resolution_arcsec / 3600.0;
+                        (shaft_deg / step).round() * step
+                    } else {
+                        shaft_deg
+                    };
+                    normalize_deg(read)
+                });
+                let sample_std = self.noise_v * (self.samples.max(1) as f64).sqrt();
+                Reading {
+                    mounting: stop.mounting,
+                    pass: stop.pass,
+                    position: stop.position,
+                    phi_set_deg: stop.phi_deg,
+                    phi_read_deg,
+                    u_v,
+                    std_v: (self.record_std && self.noise_v > 0.0).then_some([sample_std; 3]),
+                    n_samples: self.samples,
+                    temperature_c: Some(20.0),
+                    time_utc: None,
+                }
+            })
+            .collect()
+    }
+}
+
+/// The sizes of the bench's errors, as an error budget takes them.
+///
+/// alpha1, alpha2 and alpha3 are bounds of uniform distributions (alpha3 on each rotation axis
+/// of each mounting); alpha4 is a three-sigma bound of a normal error of each set angle; the
+/// noise is the one-sigma noise of an averaged reading. These are the conventions of method.md
+/// section 6.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BenchErrorMagnitudes {
+    /// Shaft tilt bound, arc-seconds.
+    pub alpha1_arcsec: f64,
+    /// Zero-of-angle bound, arc-seconds.
+    pub alpha2_arcsec: f64,
+    /// Bracket rotation bound per axis, arc-seconds.
+    pub alpha3_arcsec: f64,
+    /// Angle-setting error, three-sigma, arc-seconds.
+    pub alpha4_arcsec: f64,
+    /// Noise of an averaged reading, volts.
+    pub noise_v: f64,
+}
+
+impl BenchErrorMagnitudes {
+    /// The seed's bench (method.md section 4): 5", 5", 90", 10", 2e-6 V.
+    pub fn seed() -> Self {
+        BenchErrorMagnitudes {
+            alpha1_arcsec: 5.0,
+            alpha2_arcsec: 5.0,
+            alpha3_arcsec: 90.0,
+            alpha4_arcsec: 10.0,
+            noise_v: 2e-6,
+        }
+    }
+
+    /// Every magnitude times `factor`.
+    pub fn scaled(&self, factor: f64) -> Self {
+        BenchErrorMagnitudes {
+            alpha1_arcsec: self.alpha1_arcsec * factor,
+            alpha2_arcsec: self.alpha2_arcsec * factor,
+            alpha3_arcsec: self.alpha3_arcsec * factor,
+            alpha4_arcsec: self.alpha4_arcsec * factor,
+            noise_v: self.noise_v * factor,
+        }
+    }
+
+    /// Draws one stand's systematic errors for the given mountings.
+    pub fn sample_errors<R: Rng + ?Sized>(
+        &self,
+        mountings: &[Mounting],
+        rng: &mut R,
+    ) -> BenchErrors {
+        let mut uniform = |bound: f64| -> f64 {
+            if bound > 0.0 {
+                Uniform::new_inclusive(-bound, bound)
+                    .expect("finite bound")
+                    .sample(rng)
+            } else {
+                0.0
+            }
+        };
+        let shaft_tilt_arcsec = uniform(self.alpha1_arcsec);
+        let phi_zero_arcsec = uniform(self.alpha2_arcsec);
+        let mut bracket_arcsec = BTreeMap::new();
+        for &m in mountings {
+            bracket_arcsec.insert(m, [(); 3].map(|_| uniform(self.alpha3_arcsec)));
+        }
+        BenchErrors {
+            shaft_tilt_arcsec,
+            phi_zero_arcsec,
+            bracket_arcsec,
+        }
+    }
+
+    /// A simulated test of `truth` on one random stand of these magnitudes.
+    pub fn sample_test<R: Rng + ?Sized>(
+        &self,
+        truth: Coefficients,
+        mountings: &[Mounting],
+        encoder: bool,
+        rng: &mut R,
+    ) -> SimulatedTest {
+        SimulatedTest {
+            truth,
+            errors: self.sample_errors(mountings, rng),
+            angle_setting_sigma_arcsec: self.alpha4_arcsec / 3.0,
+            noise_v: self.noise_v,
+            encoder,
+            encoder_resolution_arcsec: 0.0,
+            samples: 20,
+            record_std: true,
+        }
+    }
+}
+
+/// The seeded simulated test behind the repository's example readings files: the typical
+/// block on a stand with the seed's bench errors (drawn with `seed`), an encoder, 20 samples
+/// per stop. Returns the test (with its truth) and its readings.
+pub fn example_test(plan: &TestPlan, seed: u64) -> (SimulatedTest, Vec<Reading>) {
+    use rand::SeedableRng;
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let test = BenchErrorMagnitudes::seed().sample_test(
+        typical_block(),
+        &plan.mountings(),
+        true,
+        &mut rng,
+    );
+    let readings = test.readings(plan, &mut rng);
+    (test, readings)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+
+    #[test]
+    fn perfect_readings_follow_the_model() {
+        let test = SimulatedTest::perfect(typical_block());
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+        let readings = test.readings(&TestPlan::standard(), &mut rng);
+        assert_eq!(readings.len(), 54);
+        let r = &readings[2]; // M1 position 3, 90 deg: a = (1, 0, 0)
+        let k = typical_block();
+        assert!((r.u_v[0] - (k.u0_v[0] + k.k_v_per_g[(0, 0)])).abs() < 1e-15);
+        assert!(r.std_v.is_none() && r.phi_read_deg.is_none());
+    }
+
+    #[test]
+    fn encoder_reads_the_disturbed_angle() {
+        let mut test = SimulatedTest::perfect(typical_block());
+        test.angle_setting_sigma_arcsec = 10.0;
+        test.encoder = true;
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(2);
+        let readings = test.readings(&TestPlan::standard(), &mut rng);
+        let moved = readings
+            .iter()
+            .filter(|r| (r.phi_read_deg.unwrap() - r.phi_set_deg).abs() > 1e-5)
+            .count();
+        assert!(moved > 40, "{moved}");
+        let wrapped = |r: &Reading| {
+            let d = (r.phi_read_deg.unwrap() - r.phi_set_deg).rem_euclid(360.0);
+            d.min(360.0 - d)
+        };
+        assert!(readings.iter().all(|r| wrapped(r) < 60.0 / 3600.0));
+    }
+}
