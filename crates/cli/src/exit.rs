@@ -22,7 +22,6 @@ pub enum CliError {
     Solve(String),
     /// An instrument failed.
     #[error("{0}")]
-    #[allow(dead_code)] // used by `trical probe`, which is being written
     Instrument(String),
     /// Anything else.
     #[error("{0}")]

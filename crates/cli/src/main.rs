@@ -6,6 +6,7 @@
 mod budget;
 mod exit;
 mod format;
+mod probe;
 mod site;
 mod solve;
 
@@ -27,6 +28,8 @@ enum Command {
     Solve(solve::Args),
     /// Error budget of a test plan on a bench with given errors (linearised and Monte Carlo).
     Budget(budget::Args),
+    /// Open one instrument, run its set-up, print its identity and a few readings.
+    Probe(probe::Args),
 }
 
 fn main() -> ExitCode {
@@ -34,6 +37,7 @@ fn main() -> ExitCode {
     let outcome = match cli.command {
         Command::Solve(args) => solve::run(args),
         Command::Budget(args) => budget::run(args),
+        Command::Probe(args) => probe::run(args),
     };
     match outcome {
         Ok(()) => ExitCode::SUCCESS,

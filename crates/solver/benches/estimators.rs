@@ -12,11 +12,21 @@ use trical_solver::{ClosedForm, Estimator, LeastSquares, MountingAware, SolverKi
 fn estimators(c: &mut Criterion) {
     for plan in [TestPlan::standard(), TestPlan::extended()] {
         let (_, readings) = example_test(&plan, 1);
-        let estimators: Vec<Box<dyn Estimator>> =
-            vec![Box::new(ClosedForm), Box::new(LeastSquares), Box::new(MountingAware::default())];
+        let estimators: Vec<Box<dyn Estimator>> = vec![
+            Box::new(ClosedForm),
+            Box::new(LeastSquares),
+            Box::new(MountingAware::default()),
+        ];
         for estimator in estimators {
-            let name = format!("{}/{} ({} stops)", estimator.kind(), plan.name, readings.len());
-            c.bench_function(&name, |b| b.iter(|| estimator.fit(std::hint::black_box(&readings)).unwrap()));
+            let name = format!(
+                "{}/{} ({} stops)",
+                estimator.kind(),
+                plan.name,
+                readings.len()
+            );
+            c.bench_function(&name, |b| {
+                b.iter(|| estimator.fit(std::hint::black_box(&readings)).unwrap())
+            });
         }
     }
 }
@@ -34,7 +44,9 @@ fn budget(c: &mut Criterion) {
     );
     let mut group = c.benchmark_group("budget");
     group.sample_size(10);
-    group.bench_function("monte carlo, 200 mounting-aware trials", |b| b.iter(|| monte_carlo(&spec, 200, 1).unwrap()));
+    group.bench_function("monte carlo, 200 mounting-aware trials", |b| {
+        b.iter(|| monte_carlo(&spec, 200, 1).unwrap())
+    });
     group.finish();
 }
 

@@ -280,7 +280,7 @@ pub fn solve(
     options: &SolveOptions,
 ) -> Result<Solution, SolveError> {
     check_finite(readings)?;
-    let mut full = solve_subset(estimator, readings, &[], options)?;
+    let mut full = solve_subset(estimator, readings, &[])?;
     let limit = readings.len() / 10;
     let mut flagged: Vec<usize> = Vec::new();
     let mut current = full.clone();
@@ -289,7 +289,7 @@ pub fn solve(
             break;
         };
         flagged.push(worst);
-        match solve_subset(estimator, readings, &flagged, options) {
+        match solve_subset(estimator, readings, &flagged) {
             Ok(next) => current = next,
             // Setting the row aside made the rest unsolvable (e.g. a position the closed form
             // needs): keep it flagged, and stop looking.
@@ -300,7 +300,7 @@ pub fn solve(
     }
     flagged.sort_unstable();
     if options.exclude_outliers && !flagged.is_empty() {
-        if let Ok(mut cleaned) = solve_subset(estimator, readings, &flagged, options) {
+        if let Ok(mut cleaned) = solve_subset(estimator, readings, &flagged) {
             cleaned.outliers = flagged.clone();
             cleaned.excluded = flagged;
             cleaned.notes.push(format!(
@@ -332,11 +332,11 @@ fn worst_row(solution: &Solution, threshold: f64) -> Option<usize> {
         .map(|(row, _)| row)
 }
 
+/// Solves the readings without the `excluded` rows (0-based indices), with residuals and drift.
 fn solve_subset(
     estimator: &dyn Estimator,
     readings: &[Reading],
     excluded: &[usize],
-    _options: &SolveOptions,
 ) -> Result<Solution, SolveError> {
     let kept: Vec<usize> = (0..readings.len())
         .filter(|i| !excluded.contains(i))

@@ -1,0 +1,102 @@
+//! `trical probe`: open one instrument, run its driver's real set-up, print its identity and
+//! a few readings. The quickest check that a port, its settings and the instrument agree.
+//!
+//! ```text
+//! trical probe KIND --port PATH [--baud N] [--framing 7E2|8N1|...]
+//!              [--flow none|rts-cts|dtr-dsr|xon-xoff] [--count N] [--timeout-ms N] [--json]
+//! ```
+//!
+//! Readings are volts for the voltmeter and the scanner (one value per channel), degrees for
+//! the readouts and for the stage's position. With `--json`, exactly one object:
+//! `{"kind": ..., "port": ..., "identity": string or null, "readings": [numbers]}`.
+//! Any instrument failure (no such port, timeout, wrong identity, instrument error) exits
+//! with code 5 and a message naming the port.
+
+use trical_instruments::{FlowControl, Framing, InstrumentKind};
+
+use crate::exit::CliError;
+
+/// Arguments of `trical probe`.
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// The instrument: dmm-34401a, scanner-34970a, readout-nd28x, readout-nd1100 or
+    /// stage-smc100.
+    pub kind: InstrumentKind,
+    /// The serial port's path, e.g. /dev/ttyUSB0.
+    #[arg(long)]
+    pub port: String,
+    /// Baud rate (default: the kind's, e.g. 9600 for the 34401A).
+    #[arg(long)]
+    pub baud: Option<u32>,
+    /// Character framing such as 8N1 or 7E2 (default: the kind's).
+    #[arg(long)]
+    pub framing: Option<Framing>,
+    /// Flow control: none, rts-cts, dtr-dsr or xon-xoff (default: the kind's).
+    #[arg(long)]
+    pub flow: Option<FlowControl>,
+    /// Number of readings to take.
+    #[arg(long, default_value_t = 1)]
+    pub count: usize,
+    /// Timeout of every reply, in milliseconds (default 1000).
+    #[arg(long)]
+    pub timeout_ms: Option<u64>,
+    /// Print exactly one JSON object instead of text.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Runs `trical probe`.
+pub fn run(args: Args) -> Result<(), CliError> {
+    let mut settings = args.kind.default_settings();
+    if let Some(baud) = args.baud {
+        settings.baud = baud;
+    }
+    if let Some(framing) = args.framing {
+        settings.framing = framing;
+    }
+    if let Some(flow) = args.flow {
+        settings.flow = flow;
+    }
+    if let Some(timeout_ms) = args.timeout_ms {
+        settings.timeout_ms = timeout_ms;
+    }
+    let instrument_error = |e: trical_instruments::Error| CliError::Instrument(e.to_string());
+    let mut instrument = args
+        .kind
+        .open(&args.port, settings.clone())
+        .map_err(instrument_error)?;
+    let identity = instrument.instrument().identity().map(str::to_owned);
+    if !args.json {
+        println!(
+            "{} on {} ({} {} {})",
+            args.kind, args.port, settings.baud, settings.framing, settings.flow
+        );
+        println!(
+            "identity: {}",
+            identity.as_deref().unwrap_or("(none reported)")
+        );
+    }
+    let unit = match args.kind {
+        InstrumentKind::Dmm34401a | InstrumentKind::Scanner34970a => "V",
+        _ => "deg",
+    };
+    let mut readings = Vec::new();
+    for n in 1..=args.count {
+        let values = instrument.read().map_err(instrument_error)?;
+        if !args.json {
+            let shown: Vec<String> = values.iter().map(|v| format!("{v:+.9} {unit}")).collect();
+            println!("reading {n}: {}", shown.join(", "));
+        }
+        readings.extend(values);
+    }
+    if args.json {
+        let object = serde_json::json!({
+            "kind": args.kind.name(),
+            "port": args.port,
+            "identity": identity,
+            "readings": readings,
+        });
+        println!("{object}");
+    }
+    Ok(())
+}

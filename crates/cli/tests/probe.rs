@@ -1,0 +1,237 @@
+//! `trical probe` end to end: the real binary against a scripted instrument on the master end
+//! of a pseudo-terminal pair, and the error cases.
+
+use std::io::{Read, Write};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::thread::JoinHandle;
+use std::time::Duration;
+
+use assert_cmd::Command;
+use predicates::prelude::*;
+use trical_instruments::serialport::{SerialPort, TTYPort};
+
+/// A responder thread on a pty master; the slave stays open while the peer lives.
+struct Peer {
+    path: String,
+    stop: Arc<AtomicBool>,
+    thread: Option<JoinHandle<()>>,
+    _slave: TTYPort,
+}
+
+impl Peer {
+    /// Answers each message (a line without `\r\n`, or a lone STX as "\u{2}") with `respond`.
+    fn start(respond: impl Fn(&str) -> Option<&'static str> + Send + 'static) -> Peer {
+        let (mut master, slave) = TTYPort::pair().unwrap();
+        let path = slave.name().unwrap();
+        master.set_timeout(Duration::from_millis(5)).unwrap();
+        let stop = Arc::new(AtomicBool::new(false));
+        let flag = stop.clone();
+        let thread = std::thread::spawn(move || {
+            let mut pending = Vec::new();
+            let mut chunk = [0u8; 256];
+            while !flag.load(Ordering::Relaxed) {
+                match master.read(&mut chunk) {
+                    Ok(n) => pending.extend_from_slice(&chunk[..n]),
+                    Err(_) => continue,
+                }
+                while let Some(at) = pending.iter().position(|&b| b == b'\n' || b == 0x02) {
+                    let message: Vec<u8> = pending.drain(..=at).collect();
+                    let text = if message == [0x02] {
+                        "\u{2}".to_owned()
+                    } else {
+                        String::from_utf8_lossy(&message).trim_end().to_owned()
+                    };
+                    if let Some(reply) = respond(&text) {
+                        let _ = master.write_all(reply.as_bytes());
+                    }
+                }
+            }
+        });
+        Peer {
+            path,
+            stop,
+            thread: Some(thread),
+            _slave: slave,
+        }
+    }
+}
+
+impl Drop for Peer {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+        if let Some(thread) = self.thread.take() {
+            let _ = thread.join();
+        }
+    }
+}
+
+fn dmm(identity: &'static str) -> impl Fn(&str) -> Option<&'static str> + Send {
+    move |line| match line {
+        "*IDN?" => Some(identity),
+        "SYST:ERR?" => Some("+0,\"No error\"\r\n"),
+        "READ?" => Some("+1.23456789E+00\r\n"),
+        _ => None,
+    }
+}
+
+const HP: &str = "HEWLETT-PACKARD,34401A,0,11-5-2\r\n";
+
+fn trical() -> Command {
+    let mut command = Command::cargo_bin("trical").unwrap();
+    command.timeout(Duration::from_secs(20));
+    command
+}
+
+#[test]
+fn probe_dmm_json() {
+    let peer = Peer::start(dmm(HP));
+    let out = trical()
+        .args([
+            "probe",
+            "dmm-34401a",
+            "--port",
+            &peer.path,
+            "--count",
+            "3",
+            "--json",
+        ])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let json: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(json["kind"], "dmm-34401a");
+    assert_eq!(json["port"], peer.path.as_str());
+    assert_eq!(json["identity"], "HEWLETT-PACKARD,34401A,0,11-5-2");
+    assert_eq!(
+        json["readings"],
+        serde_json::json!([1.23456789, 1.23456789, 1.23456789])
+    );
+    assert_eq!(json.as_object().unwrap().len(), 4);
+}
+
+#[test]
+fn probe_dmm_text_with_explicit_settings() {
+    let peer = Peer::start(dmm(HP));
+    trical()
+        .args([
+            "probe",
+            "dmm-34401a",
+            "--port",
+            &peer.path,
+            "--baud",
+            "19200",
+        ])
+        .args(["--framing", "8N1", "--flow", "none", "--timeout-ms", "500"])
+        .assert()
+        .success()
+        .stdout(predicate::str::contains(
+            "identity: HEWLETT-PACKARD,34401A,0,11-5-2",
+        ))
+        .stdout(predicate::str::contains("19200 8N1 none"))
+        .stdout(predicate::str::contains("reading 1: +1.234567890 V"));
+}
+
+#[test]
+fn probe_nd28x_json_has_no_identity() {
+    let peer = Peer::start(|line| (line == "\u{2}").then_some("-   90.0000 D\r\n"));
+    let out = trical()
+        .args([
+            "probe",
+            "readout-nd28x",
+            "--port",
+            &peer.path,
+            "--count",
+            "2",
+            "--json",
+        ])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let json: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(json["identity"], serde_json::Value::Null);
+    assert_eq!(json["readings"], serde_json::json!([270.0, 270.0]));
+}
+
+#[test]
+fn probe_missing_port_exits_5_naming_it() {
+    trical()
+        .args(["probe", "dmm-34401a", "--port", "/dev/does-not-exist"])
+        .assert()
+        .code(5)
+        .stdout(predicate::str::is_empty())
+        .stderr(predicate::str::contains(
+            "/dev/does-not-exist: cannot open the port",
+        ));
+}
+
+#[test]
+fn probe_wrong_identity_exits_5() {
+    let peer = Peer::start(dmm("Agilent Technologies,34410A,MY1,2.35\r\n"));
+    trical()
+        .args(["probe", "dmm-34401a", "--port", &peer.path, "--json"])
+        .assert()
+        .code(5)
+        .stdout(predicate::str::is_empty())
+        .stderr(predicate::str::contains("wrong identity: expected 34401A"));
+}
+
+#[test]
+fn probe_instrument_error_and_timeout_exit_5() {
+    let peer = Peer::start(|line| match line {
+        "*IDN?" => Some(HP),
+        "SYST:ERR?" => Some("-113,\"Undefined header\"\r\n"),
+        _ => None,
+    });
+    trical()
+        .args(["probe", "dmm-34401a", "--port", &peer.path])
+        .assert()
+        .code(5)
+        .stderr(predicate::str::contains("-113").and(predicate::str::contains("Undefined header")));
+
+    let silent = Peer::start(|_| None);
+    trical()
+        .args([
+            "probe",
+            "readout-nd1100",
+            "--port",
+            &silent.path,
+            "--timeout-ms",
+            "100",
+        ])
+        .assert()
+        .code(5)
+        .stderr(
+            predicate::str::contains("timed out after 100 ms")
+                .and(predicate::str::contains(silent.path.as_str())),
+        );
+}
+
+#[test]
+fn probe_rejects_unknown_kinds_and_framings() {
+    trical()
+        .args(["probe", "dmm-3458a", "--port", "/dev/null"])
+        .assert()
+        .code(2)
+        .stderr(predicate::str::contains("dmm-34401a"));
+    trical()
+        .args([
+            "probe",
+            "dmm-34401a",
+            "--port",
+            "/dev/null",
+            "--framing",
+            "9Z9",
+        ])
+        .assert()
+        .code(2)
+        .stderr(predicate::str::contains("invalid framing"));
+}

@@ -1,0 +1,102 @@
+//! # trical-instruments
+//!
+//! Serial transport and drivers of the bench's instruments: blocking, one owner per port
+//! (thread-per-instrument friendly: every driver is `Send`), built on `serialport` with its
+//! default features off. The daemon programs against the traits; protocol details stay in
+//! the driver modules.
+//!
+//! ## Modules
+//!
+//! | module | job |
+//! |---|---|
+//! | [`error`] | the crate's one [`Error`] (every message names the port) and the parsers' [`ReplyError`] |
+//! | [`settings`] | [`PortSettings`] (serde), [`Framing`] (`8N1`, `7E2`), [`FlowControl`] (`none`, `rts-cts`, `dtr-dsr`, `xon-xoff`), [`LineFraming`] |
+//! | [`transport`] | [`Transport`]: open by path, write framed lines, read lines with a timeout, reopen |
+//! | [`traits`] | [`Instrument`], [`Voltmeter`], [`AngleReadout`], [`RotaryStage`], [`StageState`], [`StageStatus`] |
+//! | [`scpi`] | pure SCPI parsers: `*IDN?`, `SYST:ERR?`, `READ?` (overloads), scan lists |
+//! | `scpi_session` (private) | the SCPI set-up and `READ?` conversation shared by the two SCPI drivers |
+//! | [`dmm34401a`] | [`Dmm34401a`], the HP/Agilent 34401A voltmeter |
+//! | [`scanner34970a`] | [`Scanner34970a`], the Agilent 34970A/34972A with a multiplexer |
+//! | [`nd_reply`] | pure parsers of Heidenhain ND 28x / ND 1100 replies, [`normalize_deg`] |
+//! | [`nd28x`] | [`NdReadout`], the Heidenhain angle readout (both styles) |
+//! | [`smc100_reply`] | pure parsers of Newport SMC100 replies |
+//! | [`smc100`] | [`Smc100`], the SMC100 rotary stage |
+//! | [`kind`] | [`InstrumentKind`] (`dmm-34401a`, ...), default settings per kind, [`AnyInstrument`] |
+//!
+//! ## Traits
+//!
+//! - [`Instrument`]: `port()`, `identity() -> Option<&str>`, `reconnect()` (close, wait,
+//!   reopen, re-run the set-up). Supertrait of the three below.
+//! - [`Voltmeter`]: `read_volts() -> Result<Vec<f64>>`.
+//! - [`AngleReadout`]: `read_deg() -> Result<f64>`, in `[0, 360)`.
+//! - [`RotaryStage`]: `home()`, `move_to_deg(target_deg)`, `position_deg()`, `state()`,
+//!   `stop()`.
+//!
+//! ## Constructing the drivers
+//!
+//! Each driver is opened by port path, [`PortSettings`] (start from the driver's
+//! `default_settings()`) and its options struct (serde, every field defaulted); `open` runs
+//! the instrument's set-up:
+//!
+//! ```no_run
+//! use trical_instruments::*;
+//!
+//! let mut dmm = Dmm34401a::open("/dev/ttyS0", Dmm34401a::default_settings(),
+//!     Dmm34401aOptions { nplc: 10.0, samples: 5, ..Default::default() })?;
+//! let mut scanner = Scanner34970a::open("/dev/ttyS1", Scanner34970a::default_settings(),
+//!     Scanner34970aOptions { channels: vec![101, 102, 103], ..Default::default() })?;
+//! let mut head = NdReadout::open("/dev/ttyS2", NdReadout::default_settings(NdStyle::Nd28x),
+//!     NdReadoutOptions { style: NdStyle::Nd28x, ..Default::default() })?;
+//! let mut stage = Smc100::open("/dev/ttyS3", Smc100::default_settings(),
+//!     Smc100Options { address: 1, poll_interval_ms: 50, ..Default::default() })?;
+//!
+//! let volts: Vec<f64> = dmm.read_volts()?;
+//! let phi_deg = head.read_deg()?;
+//! stage.move_to_deg(90.0)?;
+//! println!("{:?} {volts:?} {phi_deg}", dmm.identity());
+//! # Ok::<(), Error>(())
+//! ```
+//!
+//! Or by kind name with default options: `"dmm-34401a".parse::<InstrumentKind>()?` then
+//! [`InstrumentKind::open`], which returns an [`AnyInstrument`].
+//!
+//! ## Errors
+//!
+//! Every failure is an [`Error`]: `Open`, `Disconnected`, `Timeout`, `Garbled` (with the
+//! reply's bytes escaped), `Instrument` (the instrument's code and text), `Overload`,
+//! `Fault`, `WrongIdentity`, `Config`. Nothing panics on any byte sequence from a port: the
+//! reply parsers are pure functions over `&[u8]`, property-tested against arbitrary bytes.
+//!
+//! `serialport` is re-exported so dependents (tests, the simulated bench) use the same
+//! version, e.g. `trical_instruments::serialport::TTYPort::pair()` for a pseudo-terminal.
+
+pub mod dmm34401a;
+pub mod error;
+pub mod kind;
+pub mod nd28x;
+pub mod nd_reply;
+pub mod scanner34970a;
+pub mod scpi;
+mod scpi_session;
+pub mod settings;
+pub mod smc100;
+pub mod smc100_reply;
+pub mod traits;
+pub mod transport;
+
+pub use serialport;
+
+pub use dmm34401a::{Dmm34401a, Dmm34401aOptions, DMM_34401A_MODELS};
+pub use error::{escape_bytes, Error, InstrumentCode, ReplyError, Result};
+pub use kind::{AnyInstrument, InstrumentKind};
+pub use nd28x::{NdReadout, NdReadoutOptions};
+pub use nd_reply::{normalize_deg, NdStyle};
+pub use scanner34970a::{Scanner34970a, Scanner34970aOptions, SCANNER_34970A_MODELS};
+pub use scpi::{AutoZero, Identity};
+pub use settings::{
+    DataBits, FlowControl, Framing, LineFraming, Parity, PortSettings, SettingsParseError, StopBits,
+};
+pub use smc100::{Smc100, Smc100Options};
+pub use smc100_reply::Smc100Status;
+pub use traits::{AngleReadout, Instrument, RotaryStage, StageState, StageStatus, Voltmeter};
+pub use transport::{Transport, MAX_LINE_BYTES};

@@ -1,0 +1,381 @@
+//! The serial transport: open a port by path with [`PortSettings`], write commands framed by
+//! a [`LineFraming`], read reply lines with a timeout on every read, and reconnect.
+//!
+//! Blocking and single-owner: one thread (an instrument's actor) owns one [`Transport`]. Every
+//! failure is a crate [`Error`] naming the port:
+//!
+//! - no complete line within the timeout: [`Error::Timeout`] when nothing came,
+//!   [`Error::Garbled`] when a partial line came (its bytes are kept in the error);
+//! - a line longer than [`MAX_LINE_BYTES`] without terminator: [`Error::Garbled`];
+//! - any other I/O error (EIO, ENXIO, broken pipe, end of file): [`Error::Disconnected`],
+//!   after which the port is closed and [`Transport::reopen`] is the remedy.
+//!
+//! DTR/DSR flow control is emulated, see [`FlowControl::DtrDsr`].
+
+use std::io::{self, Read, Write};
+use std::time::{Duration, Instant};
+
+use serialport::{ClearBuffer, SerialPort};
+
+use crate::error::{escape_bytes, Error, Result};
+use crate::settings::{DataBits, FlowControl, LineFraming, Parity, PortSettings, StopBits};
+
+/// The longest reply line accepted, in bytes; a longer run of bytes without terminator is a
+/// garbled reply (a babbling or misconfigured peer).
+pub const MAX_LINE_BYTES: usize = 4096;
+
+/// Whether the port's DSR line can be read (for emulated DTR/DSR flow control).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Dsr {
+    /// Not tried yet since the port was opened.
+    Unknown,
+    /// Reading DSR works: writes wait for it.
+    Supported,
+    /// Reading DSR failed (e.g. on a pseudo-terminal): writes never wait.
+    Unsupported,
+}
+
+/// An open (or, after a failed reconnect, closed) serial port with line framing.
+pub struct Transport {
+    path: String,
+    settings: PortSettings,
+    framing: LineFraming,
+    port: Option<Box<dyn SerialPort>>,
+    pending: Vec<u8>,
+    dsr: Dsr,
+}
+
+impl std::fmt::Debug for Transport {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Transport")
+            .field("path", &self.path)
+            .field("settings", &self.settings)
+            .field("framing", &self.framing)
+            .field("open", &self.port.is_some())
+            .finish()
+    }
+}
+
+impl Transport {
+    /// Opens the port at `path` (exclusively) with `settings`; lines are framed by `framing`.
+    ///
+    /// Fails with [`Error::Config`] for an empty read terminator and [`Error::Open`] when the
+    /// port cannot be opened (no such device, already open elsewhere, settings refused).
+    pub fn open(path: &str, settings: PortSettings, framing: LineFraming) -> Result<Self> {
+        if framing.read_terminator.is_empty() {
+            return Err(Error::Config {
+                port: path.to_owned(),
+                reason: "the read terminator is empty".into(),
+            });
+        }
+        let mut transport = Transport {
+            path: path.to_owned(),
+            settings,
+            framing,
+            port: None,
+            pending: Vec::new(),
+            dsr: Dsr::Unknown,
+        };
+        transport.open_port()?;
+        Ok(transport)
+    }
+
+    /// The port's path.
+    pub fn path(&self) -> &str {
+        &self.path
+    }
+
+    /// The settings the port was opened with.
+    pub fn settings(&self) -> &PortSettings {
+        &self.settings
+    }
+
+    /// The line framing.
+    pub fn framing(&self) -> &LineFraming {
+        &self.framing
+    }
+
+    /// True while the port is open (false after [`Transport::close`], a disconnection or a
+    /// failed reopen).
+    pub fn is_open(&self) -> bool {
+        self.port.is_some()
+    }
+
+    /// Closes the port (idempotent). Reads and writes fail with [`Error::Disconnected`] until
+    /// [`Transport::reopen`] succeeds.
+    pub fn close(&mut self) {
+        if self.port.take().is_some() {
+            tracing::debug!(port = %self.path, "closed");
+        }
+        self.pending.clear();
+        self.dsr = Dsr::Unknown;
+    }
+
+    /// Closes the port, waits [`PortSettings::reconnect_delay_ms`], and opens it again with
+    /// the same settings. The instrument's set-up is the driver's business (see
+    /// [`crate::Instrument::reconnect`]).
+    pub fn reopen(&mut self) -> Result<()> {
+        self.close();
+        std::thread::sleep(Duration::from_millis(self.settings.reconnect_delay_ms));
+        self.open_port()
+    }
+
+    /// Drops every byte received but not yet read (stale or late replies).
+    pub fn discard_input(&mut self) -> Result<()> {
+        self.discard_input_before("discarding input")
+    }
+
+    /// [`Transport::discard_input`], with errors naming `command`.
+    fn discard_input_before(&mut self, command: &str) -> Result<()> {
+        self.pending.clear();
+        let path = &self.path;
+        let port = self.port.as_mut().ok_or_else(|| closed(path, command))?;
+        match port.clear(ClearBuffer::Input) {
+            Ok(()) => Ok(()),
+            Err(e) => Err(self.lost(command, &io::Error::from(e))),
+        }
+    }
+
+    /// Writes `command` followed by the write terminator.
+    pub fn write_line(&mut self, command: &str) -> Result<()> {
+        let mut bytes = Vec::with_capacity(command.len() + self.framing.write_terminator.len());
+        bytes.extend_from_slice(command.as_bytes());
+        bytes.extend_from_slice(self.framing.write_terminator.as_bytes());
+        self.write_bytes(&bytes, command)
+    }
+
+    /// Writes raw `bytes` (no terminator added); `label` names them in errors and logs.
+    pub fn write_bytes(&mut self, bytes: &[u8], label: &str) -> Result<()> {
+        self.wait_for_dsr(label)?;
+        let timeout = self.settings.timeout();
+        let path = &self.path;
+        let port = self.port.as_mut().ok_or_else(|| closed(path, label))?;
+        tracing::trace!(port = %path, sent = %escape_bytes(bytes), "write");
+        let outcome = port
+            .set_timeout(timeout)
+            .map_err(io::Error::from)
+            .and_then(|()| port.write_all(bytes));
+        match outcome {
+            Ok(()) => Ok(()),
+            Err(e) if e.kind() == io::ErrorKind::TimedOut => Err(Error::Timeout {
+                port: path.clone(),
+                command: format!("{label} (write blocked)"),
+                timeout_ms: self.settings.timeout_ms,
+            }),
+            Err(e) => Err(self.lost(label, &e)),
+        }
+    }
+
+    /// Reads one reply line within the port's timeout, without the terminator (and without a
+    /// trailing `\r`). `command` names what is being answered, for errors.
+    pub fn read_line(&mut self, command: &str) -> Result<Vec<u8>> {
+        self.read_line_within(command, self.settings.timeout())
+    }
+
+    /// Like [`Transport::read_line`] with another timeout (for slow measurements).
+    pub fn read_line_within(&mut self, command: &str, timeout: Duration) -> Result<Vec<u8>> {
+        let deadline = Instant::now() + timeout;
+        let mut searched = 0;
+        let mut chunk = [0u8; 256];
+        loop {
+            if let Some(line) = self.take_line(&mut searched) {
+                tracing::trace!(port = %self.path, received = %escape_bytes(&line), "line");
+                return Ok(line);
+            }
+            if self.pending.len() > MAX_LINE_BYTES {
+                let bytes = std::mem::take(&mut self.pending);
+                return Err(Error::Garbled {
+                    port: self.path.clone(),
+                    command: command.to_owned(),
+                    reply: escape_bytes(&bytes[..MAX_LINE_BYTES.min(bytes.len())]),
+                    reason: format!("more than {MAX_LINE_BYTES} bytes without a line terminator"),
+                });
+            }
+            let now = Instant::now();
+            if now >= deadline {
+                return Err(self.timed_out(command, timeout));
+            }
+            let path = &self.path;
+            let port = self.port.as_mut().ok_or_else(|| closed(path, command))?;
+            let read = port
+                .set_timeout(deadline - now)
+                .map_err(io::Error::from)
+                .and_then(|()| port.read(&mut chunk));
+            match read {
+                Ok(0) => {
+                    let eof = io::Error::new(io::ErrorKind::UnexpectedEof, "end of file");
+                    return Err(self.lost(command, &eof));
+                }
+                Ok(n) => self.pending.extend_from_slice(&chunk[..n]),
+                Err(e) if e.kind() == io::ErrorKind::TimedOut => {
+                    return Err(self.timed_out(command, timeout))
+                }
+                Err(e)
+                    if matches!(
+                        e.kind(),
+                        io::ErrorKind::Interrupted | io::ErrorKind::WouldBlock
+                    ) => {}
+                Err(e) => return Err(self.lost(command, &e)),
+            }
+        }
+    }
+
+    /// Discards stale input, writes `command` with the terminator and reads its reply line
+    /// within the port's timeout.
+    pub fn query(&mut self, command: &str) -> Result<Vec<u8>> {
+        self.query_within(command, self.settings.timeout())
+    }
+
+    /// Like [`Transport::query`] with another timeout for the reply.
+    pub fn query_within(&mut self, command: &str, timeout: Duration) -> Result<Vec<u8>> {
+        self.discard_input_before(command)?;
+        self.write_line(command)?;
+        self.read_line_within(command, timeout)
+    }
+
+    fn open_port(&mut self) -> Result<()> {
+        let settings = &self.settings;
+        let builder = serialport::new(&self.path, settings.baud)
+            .data_bits(match settings.framing.data_bits {
+                DataBits::Five => serialport::DataBits::Five,
+                DataBits::Six => serialport::DataBits::Six,
+                DataBits::Seven => serialport::DataBits::Seven,
+                DataBits::Eight => serialport::DataBits::Eight,
+            })
+            .parity(match settings.framing.parity {
+                Parity::None => serialport::Parity::None,
+                Parity::Even => serialport::Parity::Even,
+                Parity::Odd => serialport::Parity::Odd,
+            })
+            .stop_bits(match settings.framing.stop_bits {
+                StopBits::One => serialport::StopBits::One,
+                StopBits::Two => serialport::StopBits::Two,
+            })
+            .flow_control(match settings.flow {
+                FlowControl::None | FlowControl::DtrDsr => serialport::FlowControl::None,
+                FlowControl::RtsCts => serialport::FlowControl::Hardware,
+                FlowControl::XonXoff => serialport::FlowControl::Software,
+            })
+            .timeout(settings.timeout());
+        let mut port = builder.open().map_err(|e| Error::Open {
+            port: self.path.clone(),
+            reason: match e.kind {
+                serialport::ErrorKind::NoDevice => {
+                    format!("{} (busy: opened by another process?)", e.description)
+                }
+                _ => e.description,
+            },
+        })?;
+        self.dsr = Dsr::Unknown;
+        if settings.flow == FlowControl::DtrDsr {
+            if let Err(e) = port.write_data_terminal_ready(true) {
+                tracing::debug!(port = %self.path, error = %e, "cannot assert DTR: DTR/DSR not supported here");
+                self.dsr = Dsr::Unsupported;
+            }
+        }
+        // Bytes that arrived before we opened belong to nobody.
+        let _ = port.clear(ClearBuffer::Input);
+        self.pending.clear();
+        self.port = Some(port);
+        tracing::debug!(port = %self.path, baud = settings.baud, framing = %settings.framing, flow = %settings.flow, "opened");
+        Ok(())
+    }
+
+    /// With emulated DTR/DSR flow control, waits (bounded) until DSR is asserted.
+    fn wait_for_dsr(&mut self, label: &str) -> Result<()> {
+        if self.settings.flow != FlowControl::DtrDsr || self.dsr == Dsr::Unsupported {
+            return Ok(());
+        }
+        let path = &self.path;
+        let port = self.port.as_mut().ok_or_else(|| closed(path, label))?;
+        let deadline = Instant::now() + Duration::from_millis(self.settings.dsr_wait_ms);
+        loop {
+            match port.read_data_set_ready() {
+                Ok(true) => {
+                    self.dsr = Dsr::Supported;
+                    return Ok(());
+                }
+                Ok(false) => {
+                    self.dsr = Dsr::Supported;
+                    if Instant::now() >= deadline {
+                        return Err(Error::Timeout {
+                            port: path.clone(),
+                            command: format!("DSR before {label}"),
+                            timeout_ms: self.settings.dsr_wait_ms,
+                        });
+                    }
+                    std::thread::sleep(Duration::from_millis(1));
+                }
+                Err(e) => {
+                    tracing::debug!(port = %path, error = %e, "cannot read DSR: DTR/DSR not supported here");
+                    self.dsr = Dsr::Unsupported;
+                    return Ok(());
+                }
+            }
+        }
+    }
+
+    /// Splits the first complete line off the pending bytes; `searched` remembers how far
+    /// earlier calls looked.
+    fn take_line(&mut self, searched: &mut usize) -> Option<Vec<u8>> {
+        let terminator = self.framing.read_terminator.as_bytes();
+        let start = searched.saturating_sub(terminator.len() - 1);
+        let found = self.pending[start..]
+            .windows(terminator.len())
+            .position(|window| window == terminator)
+            .map(|at| at + start);
+        match found {
+            Some(at) => {
+                let mut line: Vec<u8> = self.pending.drain(..at + terminator.len()).collect();
+                line.truncate(at);
+                if line.last() == Some(&b'\r') {
+                    line.pop();
+                }
+                *searched = 0;
+                Some(line)
+            }
+            None => {
+                *searched = self.pending.len();
+                None
+            }
+        }
+    }
+
+    fn timed_out(&mut self, command: &str, timeout: Duration) -> Error {
+        let timeout_ms = timeout.as_millis().try_into().unwrap_or(u64::MAX);
+        if self.pending.is_empty() {
+            Error::Timeout {
+                port: self.path.clone(),
+                command: command.to_owned(),
+                timeout_ms,
+            }
+        } else {
+            let bytes = std::mem::take(&mut self.pending);
+            Error::Garbled {
+                port: self.path.clone(),
+                command: command.to_owned(),
+                reply: escape_bytes(&bytes),
+                reason: format!("no line terminator within {timeout_ms} ms"),
+            }
+        }
+    }
+
+    /// The port failed: close it and report the disconnection.
+    fn lost(&mut self, command: &str, error: &io::Error) -> Error {
+        tracing::warn!(port = %self.path, command, error = %error, "port lost");
+        self.close();
+        Error::Disconnected {
+            port: self.path.clone(),
+            command: command.to_owned(),
+            reason: error.to_string(),
+        }
+    }
+}
+
+fn closed(path: &str, command: &str) -> Error {
+    Error::Disconnected {
+        port: path.to_owned(),
+        command: command.to_owned(),
+        reason: "the port is closed".into(),
+    }
+}

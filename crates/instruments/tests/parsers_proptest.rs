@@ -1,0 +1,179 @@
+//! Property tests of every reply parser: arbitrary bytes never panic, and every valid reply
+//! (generated) parses to the value it encodes.
+
+use proptest::prelude::*;
+use trical_instruments::nd_reply::{parse_nd1100_reply, parse_nd28x_reply, parse_nd_reply};
+use trical_instruments::scpi::{
+    format_scan_list, parse_error_entry, parse_identity, parse_readings_v,
+};
+use trical_instruments::smc100_reply::{
+    format_deg, parse_error_reply, parse_position_reply, parse_state_reply,
+};
+use trical_instruments::{normalize_deg, NdStyle, ReplyError, StageState};
+
+/// SCPI NR3 as the 34401A sends it: `+1.23456789E+00`.
+fn nr3(value: f64) -> String {
+    let text = format!("{:.8E}", value.abs());
+    let (mantissa, exponent) = text.split_once('E').unwrap();
+    let exponent: i32 = exponent.parse().unwrap();
+    let sign = if value.is_sign_negative() { '-' } else { '+' };
+    format!("{sign}{mantissa}E{exponent:+03}")
+}
+
+fn angle_distance_deg(a: f64, b: f64) -> f64 {
+    let d = (a - b).abs();
+    d.min(360.0 - d)
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 512, ..ProptestConfig::default() })]
+
+    #[test]
+    fn no_parser_panics_on_arbitrary_bytes(bytes in proptest::collection::vec(any::<u8>(), 0..64), n in 0usize..5, address in 0u8..40) {
+        let _ = parse_identity(&bytes);
+        let _ = parse_error_entry(&bytes);
+        let _ = parse_readings_v(&bytes, n);
+        let _ = parse_nd28x_reply(&bytes);
+        let _ = parse_nd1100_reply(&bytes);
+        let _ = parse_position_reply(&bytes, address);
+        let _ = parse_state_reply(&bytes, address);
+        let _ = parse_error_reply(&bytes, address);
+    }
+
+    #[test]
+    fn no_parser_panics_on_protocol_like_text(text in "[+\\- 0-9.,E@?\"A-Za-z:\r\n]{0,40}") {
+        let bytes = text.as_bytes();
+        let _ = parse_identity(bytes);
+        let _ = parse_error_entry(bytes);
+        let _ = parse_readings_v(bytes, 1);
+        let _ = parse_nd28x_reply(bytes);
+        let _ = parse_nd1100_reply(bytes);
+        let _ = parse_position_reply(bytes, 1);
+        let _ = parse_state_reply(bytes, 1);
+        let _ = parse_error_reply(bytes, 1);
+    }
+
+    #[test]
+    fn nd_replies_with_arbitrary_prefix_never_panic(prefix in proptest::collection::vec(any::<u8>(), 0..20)) {
+        let mut bytes = prefix;
+        bytes.extend_from_slice(b" D\r\n");
+        let _ = parse_nd_reply(&bytes, NdStyle::Nd28x);
+        let _ = parse_nd_reply(&bytes, NdStyle::Nd1100);
+    }
+
+    #[test]
+    fn identities_parse(fields in proptest::collection::vec("[A-Za-z0-9\\-]{1,12}", 4)) {
+        let reply = fields.join(",");
+        let identity = parse_identity(reply.as_bytes()).unwrap();
+        prop_assert_eq!(&identity.manufacturer, &fields[0]);
+        prop_assert_eq!(&identity.model, &fields[1]);
+        prop_assert_eq!(&identity.serial, &fields[2]);
+        prop_assert_eq!(&identity.firmware, &fields[3]);
+        prop_assert_eq!(identity.raw, reply);
+    }
+
+    #[test]
+    fn error_entries_parse(code in -999i32..=999, text in "[A-Za-z][A-Za-z ;]{0,30}[A-Za-z]", crlf in any::<bool>()) {
+        let reply = format!("{code:+},\"{text}\"{}", if crlf { "\r\n" } else { "" });
+        let parsed = parse_error_entry(reply.as_bytes()).unwrap();
+        if code == 0 {
+            prop_assert_eq!(parsed, None);
+        } else {
+            prop_assert_eq!(parsed, Some((code, text)));
+        }
+    }
+
+    #[test]
+    fn readings_parse(values in proptest::collection::vec(-1.2e3f64..1.2e3, 1..12)) {
+        let reply: Vec<String> = values.iter().map(|&v| nr3(v)).collect();
+        let parsed = parse_readings_v(reply.join(",").as_bytes(), values.len()).unwrap();
+        prop_assert_eq!(parsed.len(), values.len());
+        for (got, want) in parsed.iter().zip(&values) {
+            prop_assert!((got - want).abs() <= want.abs() * 1e-8 + 1e-300, "{} vs {}", got, want);
+        }
+    }
+
+    #[test]
+    fn overloads_are_found(values in proptest::collection::vec(-1.2e3f64..1.2e3, 1..12), at in any::<prop::sample::Index>(), negative in any::<bool>()) {
+        let index = at.index(values.len());
+        let mut reply: Vec<String> = values.iter().map(|&v| nr3(v)).collect();
+        reply[index] = if negative { "-9.90000000E+37".into() } else { "+9.90000000E+37".into() };
+        prop_assert_eq!(
+            parse_readings_v(reply.join(",").as_bytes(), values.len()),
+            Err(ReplyError::Overload { index })
+        );
+    }
+
+    #[test]
+    fn scan_lists_name_every_channel(channels in proptest::collection::btree_set(101u16..=140, 1..10)) {
+        let channels: Vec<u16> = channels.into_iter().collect();
+        let list = format_scan_list(&channels).unwrap();
+        let inner = list.strip_prefix("(@").unwrap().strip_suffix(')').unwrap();
+        let named: Vec<u16> = match inner.split_once(':') {
+            Some((first, last)) => (first.parse().unwrap()..=last.parse().unwrap()).collect(),
+            None => inner.split(',').map(|c| c.parse().unwrap()).collect(),
+        };
+        prop_assert_eq!(named, channels);
+    }
+
+    #[test]
+    fn nd28x_replies_parse(negative in any::<bool>(), ten_thousandths in 0u64..1_000_000_000, unit in "[A-Z]", crlf in any::<bool>()) {
+        let magnitude = ten_thousandths as f64 / 1e4;
+        let field = format!("{magnitude:>10.4}");
+        prop_assume!(field.len() == 10);
+        let reply = format!("{}{field} {unit}{}", if negative { '-' } else { '+' }, if crlf { "\r\n" } else { "" });
+        let got = parse_nd28x_reply(reply.as_bytes()).unwrap();
+        let want = normalize_deg(if negative { -magnitude } else { magnitude });
+        prop_assert!((0.0..360.0).contains(&got));
+        prop_assert!(angle_distance_deg(got, want) < 1e-7, "{:?}: {} vs {}", reply, got, want);
+    }
+
+    #[test]
+    fn nd1100_replies_parse(negative in any::<bool>(), d in 0u32..1000, m in 0u32..60, s in 0u32..60) {
+        let field = format!("{:>10}", format!("{d}.{m:02}.{s:02}"));
+        let reply = format!("{}{field} D\r\n", if negative { '-' } else { '+' });
+        let magnitude = f64::from(d) + f64::from(m) / 60.0 + f64::from(s) / 3600.0;
+        let want = normalize_deg(if negative { -magnitude } else { magnitude });
+        let got = parse_nd1100_reply(reply.as_bytes()).unwrap();
+        prop_assert!((0.0..360.0).contains(&got));
+        prop_assert!(angle_distance_deg(got, want) < 1e-9, "{:?}: {} vs {}", reply, got, want);
+    }
+
+    #[test]
+    fn nd_faults_are_faults(field in "[ 0-9.\\-]{1,10}", style in prop_oneof![Just(NdStyle::Nd28x), Just(NdStyle::Nd1100)]) {
+        let reply = format!("+{field} ?\r\n");
+        prop_assert!(matches!(parse_nd_reply(reply.as_bytes(), style), Err(ReplyError::Fault(_))));
+    }
+
+    #[test]
+    fn normalised_angles_are_in_range(angle in -1e6f64..1e6) {
+        let wrapped = normalize_deg(angle);
+        prop_assert!((0.0..360.0).contains(&wrapped));
+        prop_assert!(angle_distance_deg(wrapped, angle.rem_euclid(360.0)) < 1e-6);
+    }
+
+    #[test]
+    fn positions_parse(address in 1u8..=31, position in -1e4f64..1e4) {
+        let reply = format!("{address}TP{}", format_deg(position));
+        let got = parse_position_reply(reply.as_bytes(), address).unwrap();
+        prop_assert!((got - position).abs() <= 5e-7, "{} vs {}", got, position);
+    }
+
+    #[test]
+    fn states_parse(address in 1u8..=31, flags in any::<u16>(), code in prop::sample::select(vec![0x0Au8, 0x0F, 0x11, 0x14, 0x1E, 0x1F, 0x28, 0x32, 0x33, 0x34, 0x35, 0x3C, 0x3D, 0x3E, 0x46, 0x47])) {
+        let reply = format!("{address}TS{flags:04X}{code:02X}");
+        let status = parse_state_reply(reply.as_bytes(), address).unwrap();
+        prop_assert_eq!(status.error_flags, flags);
+        prop_assert_eq!(status.state_code, code);
+        prop_assert_ne!(status.state(), StageState::Unknown);
+        prop_assert_eq!(status.faults().is_empty(), flags == 0);
+    }
+
+    #[test]
+    fn error_letters_parse(address in 1u8..=31, letter in "[A-X@]") {
+        let reply = format!("{address}TE{letter}");
+        let parsed = parse_error_reply(reply.as_bytes(), address).unwrap();
+        let letter = letter.chars().next().unwrap();
+        prop_assert_eq!(parsed.map(|(l, _)| l), if letter == '@' { None } else { Some(letter) });
+    }
+}
