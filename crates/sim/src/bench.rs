@@ -1,0 +1,418 @@
+//! The running simulated bench: starts the emulators a [`SimConfig`] asks for, each on its own
+//! pseudo-terminal and thread, and is the control interface of tests and of `trical demo`
+//! (mounting, head, temperature, faults, truth). Dropping it stops and joins every thread.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex};
+
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use trical_solver::simulate::BenchErrorMagnitudes;
+use trical_solver::{BenchErrors, Mounting};
+
+use crate::clock::SimClock;
+use crate::config::{ReadoutKind, SimConfig, Voltmeters};
+use crate::dmm34401a::Dmm34401a;
+use crate::error::SimError;
+use crate::faults::{Fault, FaultState};
+use crate::physics::{Attitude, TrueBlock};
+use crate::ports_file::{ports_to_toml, write_ports_file};
+use crate::pty::{Emulator, PortHandle};
+use crate::readout::{Display, Readout};
+use crate::role::Role;
+use crate::scanner34970a::Scanner34970a;
+use crate::smc100::Smc100;
+use crate::stage::StageModel;
+use crate::stand::{manual_head, Head, Stand};
+use crate::world::{Shared, Truth, World};
+
+/// The simulated bench's entry point.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct SimBench;
+
+impl SimBench {
+    /// Validates `config`, builds the block and stand, and starts the emulators.
+    pub fn start(config: SimConfig) -> Result<RunningBench, SimError> {
+        RunningBench::start(config)
+    }
+}
+
+/// A bench whose emulators are serving their pseudo-terminals.
+pub struct RunningBench {
+    shared: Arc<Shared>,
+    ports: BTreeMap<Role, PortHandle>,
+    config: SimConfig,
+    ports_file: Mutex<Option<PathBuf>>,
+}
+
+impl std::fmt::Debug for RunningBench {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("RunningBench")
+            .field("ports", &self.ports())
+            .field("time_scale", &self.config.time_scale)
+            .finish_non_exhaustive()
+    }
+}
+
+/// The world a (validated) configuration describes, with its clock started.
+pub(crate) fn build_shared(config: &SimConfig) -> Arc<Shared> {
+    let mut rng = ChaCha8Rng::seed_from_u64(config.seed);
+    let errors = bench_errors(config, &mut rng);
+    let shaft_deg = config.bench.initial_shaft_deg;
+    let head = match config.instruments.stage {
+        Some(stage) => Head::Stage(Box::new(StageModel::new(stage, shaft_deg))),
+        None => manual_head(shaft_deg),
+    };
+    let world = World {
+        block: TrueBlock::from_config(&config.block),
+        errors,
+        angle_setting_sigma_arcsec: config.bench.angle_setting_sigma_arcsec,
+        requested: Attitude::Mounted(config.bench.initial_mounting),
+        stand: Stand::new(
+            head,
+            config.bench.angle_setting_sigma_arcsec,
+            config.bench.encoder_resolution_arcsec,
+            config.operator.delay_s,
+        ),
+        faults: FaultState::default(),
+        rng,
+        local_g_mps2: config.local_g_mps2,
+    };
+    Arc::new(Shared::new(world, SimClock::new(config.time_scale)))
+}
+
+fn bench_errors(config: &SimConfig, rng: &mut ChaCha8Rng) -> BenchErrors {
+    if let Some(errors) = &config.bench.errors {
+        return errors.clone();
+    }
+    match config.bench.magnitudes {
+        Some(m) => BenchErrorMagnitudes {
+            alpha1_arcsec: m.alpha1_arcsec,
+            alpha2_arcsec: m.alpha2_arcsec,
+            alpha3_arcsec: m.alpha3_arcsec,
+            alpha4_arcsec: 0.0,
+            noise_v: 0.0,
+        }
+        .sample_errors(&Mounting::ALL, rng),
+        None => BenchErrors::default(),
+    }
+}
+
+impl RunningBench {
+    fn start(config: SimConfig) -> Result<Self, SimError> {
+        config.validate()?;
+        let shared = build_shared(&config);
+        let mut bench = RunningBench {
+            shared: Arc::clone(&shared),
+            ports: BTreeMap::new(),
+            ports_file: Mutex::new(config.ports_file.clone()),
+            config,
+        };
+        // On an error, dropping `bench` stops and joins the ports already started.
+        for (role, emulator) in bench.emulators() {
+            let handle = PortHandle::spawn(role, emulator, Arc::clone(&shared))?;
+            bench.ports.insert(role, handle);
+        }
+        for role in bench.ports.keys().copied().collect::<Vec<_>>() {
+            bench.update_link(role)?;
+        }
+        bench.rewrite_ports_file()?;
+        tracing::info!(ports = ?bench.ports(), "simulated bench started");
+        Ok(bench)
+    }
+
+    fn emulators(&self) -> Vec<(Role, Box<dyn Emulator>)> {
+        let shared = &self.shared;
+        let instruments = &self.config.instruments;
+        let mut out: Vec<(Role, Box<dyn Emulator>)> = Vec::new();
+        match instruments.voltmeters {
+            Voltmeters::Three34401a => {
+                for (channel, role) in [Role::DmmX, Role::DmmY, Role::DmmZ].into_iter().enumerate()
+                {
+                    out.push((
+                        role,
+                        Box::new(Dmm34401a::new(role, channel, Arc::clone(shared))),
+                    ));
+                }
+            }
+            Voltmeters::Scanner34970a => out.push((
+                Role::Scanner,
+                Box::new(Scanner34970a::new(
+                    instruments.scanner_channels,
+                    Arc::clone(shared),
+                )),
+            )),
+            Voltmeters::None => {}
+        }
+        let display = match instruments.readout {
+            ReadoutKind::Nd28x => Some(Display::Decimal(instruments.readout_decimals)),
+            ReadoutKind::Nd1100 => Some(Display::Dms),
+            ReadoutKind::None => None,
+        };
+        if let Some(display) = display {
+            out.push((
+                Role::Readout,
+                Box::new(Readout::new(display, Arc::clone(shared))),
+            ));
+        }
+        if let Some(stage) = instruments.stage {
+            out.push((
+                Role::Stage,
+                Box::new(Smc100::new(stage.address, Arc::clone(shared))),
+            ));
+        }
+        out
+    }
+
+    /// The path a driver should open for each role: the stable link when `links_dir` is set,
+    /// else the pseudo-terminal (a vanished port is then absent).
+    pub fn ports(&self) -> BTreeMap<Role, String> {
+        self.ports
+            .keys()
+            .filter_map(|role| self.port(*role).map(|p| (*role, p)))
+            .collect()
+    }
+
+    /// The path a driver should open for `role` (see [`RunningBench::ports`]).
+    pub fn port(&self, role: Role) -> Option<String> {
+        let handle = self.ports.get(&role)?;
+        match self.link_path(role) {
+            Some(link) => Some(link.to_string_lossy().into_owned()),
+            None => handle.path(),
+        }
+    }
+
+    /// The current pseudo-terminal of each role that is not vanished (`/dev/pts/N`).
+    pub fn pty_paths(&self) -> BTreeMap<Role, String> {
+        self.ports
+            .iter()
+            .filter_map(|(role, handle)| handle.path().map(|p| (*role, p)))
+            .collect()
+    }
+
+    /// The roles this bench runs.
+    pub fn roles(&self) -> Vec<Role> {
+        self.ports.keys().copied().collect()
+    }
+
+    /// The ports as the ports file's TOML text.
+    pub fn ports_toml(&self) -> String {
+        ports_to_toml(&self.ports())
+    }
+
+    /// Writes the ports file to `path` now and again whenever a port changes.
+    pub fn set_ports_file(&self, path: &Path) -> Result<(), SimError> {
+        *crate::lock(&self.ports_file) = Some(path.to_path_buf());
+        self.rewrite_ports_file()
+    }
+
+    fn rewrite_ports_file(&self) -> Result<(), SimError> {
+        let path = crate::lock(&self.ports_file).clone();
+        match path {
+            Some(path) => write_ports_file(&path, &self.ports()),
+            None => Ok(()),
+        }
+    }
+
+    fn link_path(&self, role: Role) -> Option<PathBuf> {
+        self.config
+            .links_dir
+            .as_ref()
+            .map(|dir| dir.join(role.name()))
+    }
+
+    fn update_link(&self, role: Role) -> Result<(), SimError> {
+        let Some(link) = self.link_path(role) else {
+            return Ok(());
+        };
+        let io = |source| SimError::Io {
+            path: link.clone(),
+            source,
+        };
+        if let Some(dir) = link.parent() {
+            std::fs::create_dir_all(dir).map_err(io)?;
+        }
+        match std::fs::remove_file(&link) {
+            Ok(()) => {}
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+            Err(e) => return Err(io(e)),
+        }
+        if let Some(target) = self.ports.get(&role).and_then(PortHandle::path) {
+            std::os::unix::fs::symlink(target, &link).map_err(io)?;
+        }
+        Ok(())
+    }
+
+    /// The configuration the bench runs.
+    pub fn config(&self) -> &SimConfig {
+        &self.config
+    }
+
+    /// The simulated clock.
+    pub fn clock(&self) -> SimClock {
+        self.shared.clock
+    }
+
+    /// Simulated seconds since the start.
+    pub fn sim_time_s(&self) -> f64 {
+        self.shared.now_s()
+    }
+
+    /// The operator mounts the block in `mounting` (the physics follows, unless a
+    /// [`Fault::WrongMounting`] is in force).
+    pub fn set_mounting(&self, mounting: Mounting) {
+        self.shared.world().set_mounting(mounting);
+    }
+
+    /// The operator puts the block in the gravity check's attitude with tilt `beta_deg`.
+    pub fn set_check_attitude(&self, beta_deg: f64) -> Result<(), SimError> {
+        finite("beta_deg", beta_deg)?;
+        self.shared.world().requested = Attitude::Check { beta_deg };
+        Ok(())
+    }
+
+    /// The operator turns the manual head to `target_deg` now (with the angle-setting error).
+    pub fn turn_head_to(&self, target_deg: f64) -> Result<(), SimError> {
+        finite("target_deg", target_deg)?;
+        let mut guard = self.shared.world();
+        let world = &mut *guard;
+        world
+            .stand
+            .turn_head_to(target_deg, &mut world.rng)
+            .map_err(|()| SimError::NoManualHead)
+    }
+
+    /// Tells the simulated operator the next target: the head is turned there after the
+    /// configured operator delay (at once when it is zero).
+    pub fn announce_target(&self, target_deg: f64) -> Result<(), SimError> {
+        finite("target_deg", target_deg)?;
+        let now = self.shared.now_s();
+        let mut guard = self.shared.world();
+        let world = &mut *guard;
+        world
+            .stand
+            .announce_target(target_deg, now, &mut world.rng)
+            .map_err(|()| SimError::NoManualHead)
+    }
+
+    /// Sets the block's temperature, C (the coefficients follow their temperature coefficients).
+    pub fn set_block_temperature_c(&self, temperature_c: f64) -> Result<(), SimError> {
+        finite("temperature_c", temperature_c)?;
+        self.shared.world().block.set_temperature_c(temperature_c);
+        Ok(())
+    }
+
+    /// What is true now: coefficients, bench errors, attitude, shaft angle, specific force,
+    /// noise-free voltages.
+    pub fn truth(&self) -> Truth {
+        let now = self.shared.now_s();
+        self.shared.world().truth(now)
+    }
+
+    fn require(&self, role: Role) -> Result<&PortHandle, SimError> {
+        self.ports.get(&role).ok_or(SimError::NoSuchRole(role))
+    }
+
+    /// Injects a fault (see [`Fault`] for each kind's effect).
+    pub fn inject(&self, fault: Fault) -> Result<(), SimError> {
+        match &fault {
+            Fault::Vanish { role } => {
+                self.require(*role)?.vanish()?;
+                self.update_link(*role)?;
+                return self.rewrite_ports_file();
+            }
+            Fault::Reappear { role } => {
+                self.reappear(*role)?;
+                return Ok(());
+            }
+            Fault::StageStall => {
+                let now = self.shared.now_s();
+                let mut world = self.shared.world();
+                let stage = world
+                    .stand
+                    .stage_mut()
+                    .ok_or(SimError::NoSuchRole(Role::Stage))?;
+                stage.arm_stall(now);
+                return Ok(());
+            }
+            Fault::DelayReplies {
+                role, wall_delay_s, ..
+            } => {
+                self.require(*role)?;
+                if !(wall_delay_s.is_finite() && *wall_delay_s >= 0.0) {
+                    return Err(SimError::InvalidValue(format!(
+                        "wall_delay_s must be finite and >= 0, got {wall_delay_s}"
+                    )));
+                }
+            }
+            Fault::DropReplies { role, .. } | Fault::GarbleReplies { role, .. } => {
+                self.require(*role)?;
+            }
+            Fault::Overload { role, .. } => {
+                self.require(*role)?;
+                if matches!(role, Role::Readout | Role::Stage) {
+                    return Err(SimError::InvalidValue(format!(
+                        "{role} has no readings to overload"
+                    )));
+                }
+            }
+            Fault::EncoderJitter { amplitude_arcsec } => {
+                self.require(Role::Readout)?;
+                finite("amplitude_arcsec", *amplitude_arcsec)?;
+            }
+            Fault::EncoderError { .. } => {
+                self.require(Role::Readout)?;
+            }
+            Fault::WrongMounting { .. } => {}
+            Fault::Clear => {
+                if let Some(stage) = self.shared.world().stand.stage_mut() {
+                    stage.clear_stall();
+                }
+            }
+        }
+        tracing::info!(?fault, "fault injected");
+        self.shared.world().faults.apply(&fault);
+        Ok(())
+    }
+
+    /// Brings a vanished port back on a new pseudo-terminal; returns the path a driver should
+    /// open (the new pty, or the unchanged link when `links_dir` is set). Same as
+    /// [`Fault::Reappear`].
+    pub fn reappear(&self, role: Role) -> Result<String, SimError> {
+        let pty = self.require(role)?.reappear()?;
+        self.update_link(role)?;
+        self.rewrite_ports_file()?;
+        Ok(self.port(role).unwrap_or(pty))
+    }
+
+    /// Stops every emulator and waits for their threads (what dropping the bench does).
+    pub fn shutdown(self) {
+        drop(self);
+    }
+}
+
+fn finite(name: &str, value: f64) -> Result<(), SimError> {
+    if value.is_finite() {
+        Ok(())
+    } else {
+        Err(SimError::InvalidValue(format!(
+            "{name} must be finite, got {value}"
+        )))
+    }
+}
+
+impl Drop for RunningBench {
+    fn drop(&mut self) {
+        self.shared.shutdown.stop();
+        for handle in self.ports.values_mut() {
+            handle.join();
+        }
+        for role in self.ports.keys() {
+            if let Some(link) = self.link_path(*role) {
+                let _ = std::fs::remove_file(link);
+            }
+        }
+        tracing::info!("simulated bench stopped");
+    }
+}

@@ -1,0 +1,461 @@
+//! The simulator's configuration ([`SimConfig`]), deserialisable from TOML, with defaults for
+//! every field so that an empty file is a valid, perfect bench with three 34401A meters and an
+//! ND 28x readout.
+//!
+//! ```toml
+//! time_scale = 0.001          # wall seconds per simulated second
+//! seed = 7
+//! [block]
+//! noise_v = 2e-6
+//! [bench]
+//! angle_setting_sigma_arcsec = 3.3
+//! [bench.magnitudes]          # or [bench.errors] with explicit alpha1..alpha3
+//! alpha1_arcsec = 5.0
+//! alpha2_arcsec = 5.0
+//! alpha3_arcsec = 90.0
+//! [instruments]
+//! voltmeters = "three_34401a"   # or "scanner_34970a", "none"
+//! readout = "nd28x"             # or "nd1100", "none"
+//! [instruments.stage]           # present: an SMC100 drives the shaft; absent: manual head
+//! speed_deg_per_s = 20.0
+//! ```
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+use trical_solver::simulate::typical_block;
+use trical_solver::{BenchErrors, Mounting};
+
+use crate::error::SimError;
+
+/// Everything the simulated bench needs to start.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SimConfig {
+    /// Wall seconds per simulated second (1 = real time, 0.001 = a thousand times faster).
+    pub time_scale: f64,
+    /// Seed of every random draw (bench errors from magnitudes, noise, angle-setting errors).
+    pub seed: u64,
+    /// Local gravity, m/s^2; reported only (the block's voltages are in units of g).
+    pub local_g_mps2: f64,
+    /// The true block.
+    pub block: BlockConfig,
+    /// The stand's errors and encoder.
+    pub bench: BenchConfig,
+    /// Which emulators to start.
+    pub instruments: InstrumentsConfig,
+    /// The simulated operator of the manual dividing head.
+    pub operator: OperatorConfig,
+    /// Where to write the ports file (TOML `[ports]` table); rewritten when a port comes back.
+    pub ports_file: Option<PathBuf>,
+    /// A directory in which to keep one stable symbolic link per role (`<dir>/dmm_x`, ...) to the
+    /// current pseudo-terminal; a vanished port's link is removed, and made again on return.
+    pub links_dir: Option<PathBuf>,
+}
+
+impl Default for SimConfig {
+    fn default() -> Self {
+        SimConfig {
+            time_scale: 1.0,
+            seed: 1,
+            local_g_mps2: trical_solver::units::STANDARD_GRAVITY_MPS2,
+            block: BlockConfig::default(),
+            bench: BenchConfig::default(),
+            instruments: InstrumentsConfig::default(),
+            operator: OperatorConfig::default(),
+            ports_file: None,
+            links_dir: None,
+        }
+    }
+}
+
+/// The true block: coefficients at a reference temperature and how they change.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct BlockConfig {
+    /// Zero offsets `U0x, U0y, U0z` at the reference temperature, volts.
+    pub u0_v: [f64; 3],
+    /// `K` at the reference temperature, row `i` = channel `i`, V/g.
+    pub k_v_per_g: [[f64; 3]; 3],
+    /// One-sigma white noise of every reading of every channel, volts.
+    pub noise_v: f64,
+    /// Second-order terms: `U_i += sum_j second_order[i][j] * a_j^2`, V/g^2.
+    pub second_order_v_per_g2: [[f64; 3]; 3],
+    /// Drift of each zero offset, volts per simulated hour since the bench started.
+    pub bias_drift_v_per_h: [f64; 3],
+    /// First-order temperature coefficient of each of the 12 coefficients, per degree C, in the
+    /// solver's order (`U0x, U0y, U0z`, then `K` row by row): V/C for offsets, V/g/C for `K`.
+    pub temperature_coefficients_per_c: [f64; 12],
+    /// Temperature at which `u0_v` and `k_v_per_g` hold, C.
+    pub reference_temperature_c: f64,
+    /// The block's temperature at the start, C.
+    pub temperature_c: f64,
+}
+
+impl Default for BlockConfig {
+    fn default() -> Self {
+        let typical = typical_block();
+        BlockConfig {
+            u0_v: typical.u0_array(),
+            k_v_per_g: typical.k_rows(),
+            noise_v: 2e-6,
+            second_order_v_per_g2: [[0.0; 3]; 3],
+            bias_drift_v_per_h: [0.0; 3],
+            temperature_coefficients_per_c: [0.0; 12],
+            reference_temperature_c: 20.0,
+            temperature_c: 20.0,
+        }
+    }
+}
+
+/// Bounds of the stand's systematic errors, from which one stand is drawn with the seed
+/// (uniform in `+-bound`, as `trical_solver::simulate::BenchErrorMagnitudes`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct MagnitudesConfig {
+    /// alpha1 bound (shaft tilt), arc-seconds.
+    pub alpha1_arcsec: f64,
+    /// alpha2 bound (zero of the shaft angle), arc-seconds.
+    pub alpha2_arcsec: f64,
+    /// alpha3 bound per rotation axis per mounting (bracket), arc-seconds.
+    pub alpha3_arcsec: f64,
+}
+
+impl Default for MagnitudesConfig {
+    fn default() -> Self {
+        // The seed's bench, method.md section 4.
+        MagnitudesConfig {
+            alpha1_arcsec: 5.0,
+            alpha2_arcsec: 5.0,
+            alpha3_arcsec: 90.0,
+        }
+    }
+}
+
+/// The stand: systematic errors, angle setting and the encoder.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct BenchConfig {
+    /// Explicit alpha1, alpha2, alpha3 (takes precedence over `magnitudes`).
+    pub errors: Option<BenchErrors>,
+    /// Bounds to draw alpha1..alpha3 from with the seed; neither this nor `errors`: a perfect stand.
+    pub magnitudes: Option<MagnitudesConfig>,
+    /// alpha4, one sigma: where the operator leaves the manual head relative to the target, or
+    /// the stage's positioning error, arc-seconds.
+    pub angle_setting_sigma_arcsec: f64,
+    /// Resolution of the angle encoder, arc-seconds (0.36" = 0.0001 deg).
+    pub encoder_resolution_arcsec: f64,
+    /// Mounting of the block at the start.
+    pub initial_mounting: Mounting,
+    /// Shaft angle at the start, degrees.
+    pub initial_shaft_deg: f64,
+}
+
+impl Default for BenchConfig {
+    fn default() -> Self {
+        BenchConfig {
+            errors: None,
+            magnitudes: None,
+            angle_setting_sigma_arcsec: 0.0,
+            encoder_resolution_arcsec: 0.36,
+            initial_mounting: Mounting::M1,
+            initial_shaft_deg: 0.0,
+        }
+    }
+}
+
+/// Which voltmeters read the block.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Voltmeters {
+    /// Three 34401A meters, one per channel (roles `dmm_x`, `dmm_y`, `dmm_z`).
+    #[serde(rename = "three_34401a")]
+    Three34401a,
+    /// One 34970A scanner with three channels (role `scanner`).
+    #[serde(rename = "scanner_34970a")]
+    Scanner34970a,
+    /// No voltmeter.
+    #[serde(rename = "none")]
+    None,
+}
+
+/// Which encoder readout reports the shaft angle.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ReadoutKind {
+    /// Heidenhain ND 28x: decimal degrees.
+    Nd28x,
+    /// Heidenhain ND 1100: degrees, minutes, seconds.
+    Nd1100,
+    /// No readout.
+    None,
+}
+
+/// The emulators to start.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct InstrumentsConfig {
+    /// Three 34401A or one 34970A (or none).
+    pub voltmeters: Voltmeters,
+    /// The scanner's channels reading `Ux`, `Uy`, `Uz` (in that order).
+    pub scanner_channels: [u16; 3],
+    /// The encoder's readout.
+    pub readout: ReadoutKind,
+    /// Decimal places of the ND 28x display (1..=6; 4 = 0.0001 deg).
+    pub readout_decimals: u8,
+    /// An SMC100 stage driving the shaft; absent: a manual dividing head.
+    pub stage: Option<StageConfig>,
+}
+
+impl Default for InstrumentsConfig {
+    fn default() -> Self {
+        InstrumentsConfig {
+            voltmeters: Voltmeters::Three34401a,
+            scanner_channels: [101, 102, 103],
+            readout: ReadoutKind::Nd28x,
+            readout_decimals: 4,
+            stage: None,
+        }
+    }
+}
+
+/// The SMC100 motorised rotation stage.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct StageConfig {
+    /// Controller address (the number in front of every command), 1..=31.
+    pub address: u8,
+    /// Speed of a move, degrees per simulated second.
+    pub speed_deg_per_s: f64,
+    /// Fixed part of the home search, simulated seconds (plus the travel back to 0).
+    pub home_search_s: f64,
+    /// Lowest allowed target, degrees.
+    pub min_deg: f64,
+    /// Highest allowed target, degrees.
+    pub max_deg: f64,
+}
+
+impl Default for StageConfig {
+    fn default() -> Self {
+        StageConfig {
+            address: 1,
+            speed_deg_per_s: 20.0,
+            home_search_s: 2.0,
+            min_deg: -720.0,
+            max_deg: 720.0,
+        }
+    }
+}
+
+/// The simulated operator of the manual head.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct OperatorConfig {
+    /// Simulated seconds between [`crate::RunningBench::announce_target`] and the head being
+    /// turned there.
+    pub delay_s: f64,
+}
+
+impl Default for OperatorConfig {
+    fn default() -> Self {
+        OperatorConfig { delay_s: 5.0 }
+    }
+}
+
+impl SimConfig {
+    /// Parses a configuration from TOML text and validates it.
+    pub fn from_toml_str(text: &str) -> Result<Self, SimError> {
+        let config: SimConfig = toml::from_str(text)?;
+        config.validate()?;
+        Ok(config)
+    }
+
+    /// Reads, parses and validates a configuration file.
+    pub fn from_file(path: &Path) -> Result<Self, SimError> {
+        let text = std::fs::read_to_string(path).map_err(|source| SimError::ConfigFile {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        Self::from_toml_str(&text)
+    }
+
+    /// A fast, noise-free, perfect bench for tests: `time_scale` as given, no operator delay.
+    pub fn for_tests(time_scale: f64) -> Self {
+        SimConfig {
+            time_scale,
+            operator: OperatorConfig { delay_s: 0.0 },
+            ..SimConfig::default()
+        }
+    }
+
+    /// Checks every value's range; [`crate::SimBench::start`] calls it.
+    pub fn validate(&self) -> Result<(), SimError> {
+        let bad = |what: String| Err(SimError::Config(what));
+        if !(self.time_scale.is_finite() && self.time_scale > 0.0 && self.time_scale <= 1000.0) {
+            return bad(format!(
+                "time_scale must be in (0, 1000], got {}",
+                self.time_scale
+            ));
+        }
+        if !(self.local_g_mps2.is_finite() && self.local_g_mps2 > 0.0) {
+            return bad(format!(
+                "local_g_mps2 must be positive, got {}",
+                self.local_g_mps2
+            ));
+        }
+        let b = &self.block;
+        let scalars = [b.reference_temperature_c, b.temperature_c, b.noise_v];
+        let mut all_block = b
+            .u0_v
+            .iter()
+            .chain(b.k_v_per_g.iter().flatten())
+            .chain(b.second_order_v_per_g2.iter().flatten())
+            .chain(b.bias_drift_v_per_h.iter())
+            .chain(b.temperature_coefficients_per_c.iter())
+            .chain(scalars.iter());
+        if all_block.any(|v| !v.is_finite()) {
+            return bad("every [block] value must be finite".into());
+        }
+        if b.noise_v < 0.0 {
+            return bad(format!("block.noise_v must be >= 0, got {}", b.noise_v));
+        }
+        let s = &self.bench;
+        non_negative(
+            "bench.angle_setting_sigma_arcsec",
+            s.angle_setting_sigma_arcsec,
+        )?;
+        non_negative(
+            "bench.encoder_resolution_arcsec",
+            s.encoder_resolution_arcsec,
+        )?;
+        if !s.initial_shaft_deg.is_finite() {
+            return bad("bench.initial_shaft_deg must be finite".into());
+        }
+        if let Some(m) = &s.magnitudes {
+            non_negative("bench.magnitudes.alpha1_arcsec", m.alpha1_arcsec)?;
+            non_negative("bench.magnitudes.alpha2_arcsec", m.alpha2_arcsec)?;
+            non_negative("bench.magnitudes.alpha3_arcsec", m.alpha3_arcsec)?;
+        }
+        if let Some(e) = &s.errors {
+            let finite = [e.shaft_tilt_arcsec, e.phi_zero_arcsec]
+                .iter()
+                .chain(e.bracket_arcsec.values().flatten())
+                .all(|v| v.is_finite());
+            if !finite {
+                return bad("every bench.errors value must be finite".into());
+            }
+        }
+        let i = &self.instruments;
+        let ch = i.scanner_channels;
+        if ch.iter().any(|c| !(101..=399).contains(c))
+            || ch[0] == ch[1]
+            || ch[1] == ch[2]
+            || ch[0] == ch[2]
+        {
+            return bad(format!(
+                "instruments.scanner_channels must be three distinct channels in 101..=399, got {ch:?}"
+            ));
+        }
+        if !(1..=6).contains(&i.readout_decimals) {
+            return bad(format!(
+                "instruments.readout_decimals must be in 1..=6, got {}",
+                i.readout_decimals
+            ));
+        }
+        if let Some(stage) = &i.stage {
+            if !(1..=31).contains(&stage.address) {
+                return bad(format!(
+                    "instruments.stage.address must be in 1..=31, got {}",
+                    stage.address
+                ));
+            }
+            if !(stage.speed_deg_per_s.is_finite() && stage.speed_deg_per_s > 0.0) {
+                return bad("instruments.stage.speed_deg_per_s must be positive".into());
+            }
+            non_negative("instruments.stage.home_search_s", stage.home_search_s)?;
+            if !(stage.min_deg.is_finite()
+                && stage.max_deg.is_finite()
+                && stage.min_deg < stage.max_deg)
+            {
+                return bad("instruments.stage needs finite min_deg < max_deg".into());
+            }
+        }
+        non_negative("operator.delay_s", self.operator.delay_s)?;
+        Ok(())
+    }
+}
+
+fn non_negative(name: &str, value: f64) -> Result<(), SimError> {
+    if value.is_finite() && value >= 0.0 {
+        Ok(())
+    } else {
+        Err(SimError::Config(format!(
+            "{name} must be finite and >= 0, got {value}"
+        )))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn empty_file_is_the_default() {
+        let config = SimConfig::from_toml_str("").unwrap();
+        assert_eq!(config, SimConfig::default());
+        assert_eq!(config.instruments.voltmeters, Voltmeters::Three34401a);
+    }
+
+    #[test]
+    fn full_file_parses() {
+        let text = r#"
+            time_scale = 0.01
+            seed = 9
+            ports_file = "/tmp/ports.toml"
+            [block]
+            noise_v = 1e-5
+            bias_drift_v_per_h = [1e-6, 0.0, 0.0]
+            [bench]
+            angle_setting_sigma_arcsec = 3.3
+            initial_mounting = "M2"
+            [bench.errors]
+            shaft_tilt_arcsec = 4.0
+            phi_zero_arcsec = -2.0
+            [bench.errors.bracket_arcsec]
+            M1 = [10.0, -20.0, 30.0]
+            M2 = [0.0, 5.0, 0.0]
+            [instruments]
+            voltmeters = "scanner_34970a"
+            scanner_channels = [201, 202, 203]
+            readout = "nd1100"
+            [instruments.stage]
+            speed_deg_per_s = 10.0
+            [operator]
+            delay_s = 1.5
+        "#;
+        let config = SimConfig::from_toml_str(text).unwrap();
+        let errors = config.bench.errors.as_ref().unwrap();
+        assert_eq!(errors.bracket_arcsec[&Mounting::M1], [10.0, -20.0, 30.0]);
+        assert_eq!(config.bench.initial_mounting, Mounting::M2);
+        assert_eq!(config.instruments.voltmeters, Voltmeters::Scanner34970a);
+        assert_eq!(config.instruments.readout, ReadoutKind::Nd1100);
+        assert_eq!(config.instruments.stage.unwrap().address, 1);
+        assert_eq!(config.operator.delay_s, 1.5);
+    }
+
+    #[test]
+    fn bad_values_are_refused() {
+        assert!(SimConfig::from_toml_str("time_scale = 0.0").is_err());
+        assert!(SimConfig::from_toml_str("bogus = 1").is_err());
+        assert!(SimConfig::from_toml_str("[block]\nnoise_v = -1.0").is_err());
+        assert!(
+            SimConfig::from_toml_str("[instruments]\nscanner_channels = [101, 101, 102]").is_err()
+        );
+        assert!(SimConfig::from_toml_str("[instruments.stage]\naddress = 40").is_err());
+    }
+
+    #[test]
+    fn the_example_file_parses() {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/sim-bench.toml");
+        SimConfig::from_file(&path).unwrap();
+    }
+}

@@ -1,0 +1,191 @@
+//! The true block and the specific force it feels: model 1 of the solver's coefficients plus
+//! the simulator's extras (temperature, bias drift, second-order terms, white noise), and the
+//! attitudes the block can have on the stand (a mounting, or the gravity check's tilted attitude).
+//!
+//! Geometry is the solver's ([`trical_solver::geometry`]); nothing here re-derives it.
+
+use nalgebra::{Matrix3, Vector3};
+use rand::Rng;
+use rand_distr::{Distribution, Normal};
+use serde::{Deserialize, Serialize};
+use trical_solver::geometry::{check_platform_to_block, platform_specific_force};
+use trical_solver::units::arcsec_to_rad;
+use trical_solver::{BenchErrors, Coefficients, Mounting};
+
+use crate::config::BlockConfig;
+
+/// Simulated seconds in one hour (the unit of the bias drift).
+const SECONDS_PER_HOUR: f64 = 3600.0;
+
+/// How the block sits on the platform.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub enum Attitude {
+    /// One of the method's mountings, with that mounting's bracket error.
+    Mounted(Mounting),
+    /// The gravity check's attitude (method.md section 5): as M1, then turned by `beta_deg`
+    /// about block X so that block Y leaves the shaft by `beta`.
+    Check {
+        /// The tilt of block Y out of the shaft, degrees.
+        beta_deg: f64,
+    },
+}
+
+/// The specific force in block axes (units of g) for an attitude and a true shaft angle.
+///
+/// A mounting uses [`BenchErrors::specific_force`] (alpha1, alpha2 and the mounting's alpha3);
+/// the check attitude uses `check_platform_to_block(beta) * platform_specific_force(phi + alpha2,
+/// alpha1)` (no bracket error).
+pub fn specific_force(errors: &BenchErrors, attitude: Attitude, shaft_deg: f64) -> Vector3<f64> {
+    match attitude {
+        Attitude::Mounted(mounting) => errors.specific_force(mounting, shaft_deg),
+        Attitude::Check { beta_deg } => {
+            let phi_rad = shaft_deg.to_radians() + arcsec_to_rad(errors.phi_zero_arcsec);
+            let tilt_rad = arcsec_to_rad(errors.shaft_tilt_arcsec);
+            check_platform_to_block(beta_deg) * platform_specific_force(phi_rad, tilt_rad)
+        }
+    }
+}
+
+/// The true block: coefficients at a reference temperature, their first-order temperature
+/// dependence, the offsets' drift, second-order terms and white noise.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrueBlock {
+    reference: Coefficients,
+    temperature_coefficients_per_c: [f64; 12],
+    reference_temperature_c: f64,
+    temperature_c: f64,
+    second_order_v_per_g2: Matrix3<f64>,
+    bias_drift_v_per_h: Vector3<f64>,
+    noise: Option<Normal<f64>>,
+    noise_v: f64,
+}
+
+impl TrueBlock {
+    /// The block a configuration describes (the configuration is validated beforehand).
+    pub fn from_config(config: &BlockConfig) -> Self {
+        let noise_v = if config.noise_v.is_finite() && config.noise_v > 0.0 {
+            config.noise_v
+        } else {
+            0.0
+        };
+        TrueBlock {
+            reference: Coefficients::new(config.u0_v, config.k_v_per_g),
+            temperature_coefficients_per_c: config.temperature_coefficients_per_c,
+            reference_temperature_c: config.reference_temperature_c,
+            temperature_c: config.temperature_c,
+            second_order_v_per_g2: Matrix3::from_fn(|i, j| config.second_order_v_per_g2[i][j]),
+            bias_drift_v_per_h: Vector3::from(config.bias_drift_v_per_h),
+            noise: (noise_v > 0.0)
+                .then(|| Normal::new(0.0, noise_v).ok())
+                .flatten(),
+            noise_v,
+        }
+    }
+
+    /// The coefficients at the reference temperature, without drift.
+    pub fn reference_coefficients(&self) -> Coefficients {
+        self.reference
+    }
+
+    /// The block's temperature, C.
+    pub fn temperature_c(&self) -> f64 {
+        self.temperature_c
+    }
+
+    /// Sets the block's temperature, C (the caller checks it is finite).
+    pub fn set_temperature_c(&mut self, temperature_c: f64) {
+        self.temperature_c = temperature_c;
+    }
+
+    /// One-sigma noise of every reading, volts.
+    pub fn noise_v(&self) -> f64 {
+        self.noise_v
+    }
+
+    /// The true coefficients now: the reference coefficients moved by the temperature
+    /// coefficients to the block's temperature, and the offsets by their drift after
+    /// `sim_time_s` simulated seconds.
+    pub fn coefficients_at(&self, sim_time_s: f64) -> Coefficients {
+        let dt_c = self.temperature_c - self.reference_temperature_c;
+        let mut values = self.reference.to_array();
+        for (value, tc) in values.iter_mut().zip(self.temperature_coefficients_per_c) {
+            *value += tc * dt_c;
+        }
+        let mut coefficients = Coefficients::from_array(&values);
+        coefficients.u0_v += self.bias_drift_v_per_h * (sim_time_s / SECONDS_PER_HOUR);
+        coefficients
+    }
+
+    /// The noise-free voltages for specific force `a_g`: model 1 of
+    /// [`TrueBlock::coefficients_at`] plus the second-order terms.
+    pub fn clean_voltages(&self, a_g: &Vector3<f64>, sim_time_s: f64) -> Vector3<f64> {
+        let squares = a_g.component_mul(a_g);
+        self.coefficients_at(sim_time_s).voltages(a_g) + self.second_order_v_per_g2 * squares
+    }
+
+    /// One noisy reading of channel `channel` (0..3) for specific force `a_g`.
+    pub fn sample_v<R: Rng + ?Sized>(
+        &self,
+        channel: usize,
+        a_g: &Vector3<f64>,
+        sim_time_s: f64,
+        rng: &mut R,
+    ) -> f64 {
+        let clean = self.clean_voltages(a_g, sim_time_s);
+        let noise_v = self.noise.map_or(0.0, |n| n.sample(rng));
+        clean.get(channel).copied().unwrap_or(0.0) + noise_v
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+    use trical_solver::geometry::nominal_specific_force;
+
+    #[test]
+    fn perfect_stand_gives_the_method_table() {
+        let errors = BenchErrors::default();
+        let f = specific_force(&errors, Attitude::Mounted(Mounting::M2), 90.0);
+        assert!((f - nominal_specific_force(Mounting::M2, 90.0)).norm() < 1e-15);
+        let beta = 30f64.to_radians();
+        let f = specific_force(&errors, Attitude::Check { beta_deg: 30.0 }, 0.0);
+        assert!((f - Vector3::new(0.0, beta.sin(), beta.cos())).norm() < 1e-15);
+    }
+
+    #[test]
+    fn check_attitude_feels_the_tilt_and_zero_error() {
+        let errors = BenchErrors {
+            shaft_tilt_arcsec: 5.0,
+            phi_zero_arcsec: 3600.0,
+            ..Default::default()
+        };
+        let f = specific_force(&errors, Attitude::Check { beta_deg: 0.0 }, 44.0);
+        // beta = 0 is M1 without bracket error, which is BenchErrors::specific_force for M1.
+        assert!((f - errors.specific_force(Mounting::M1, 44.0)).norm() < 1e-15);
+    }
+
+    #[test]
+    fn temperature_drift_and_second_order() {
+        let mut config = BlockConfig {
+            noise_v: 0.0,
+            ..BlockConfig::default()
+        };
+        config.temperature_coefficients_per_c[0] = 1e-4; // U0x
+        config.temperature_coefficients_per_c[3] = 1e-5; // Kxx
+        config.bias_drift_v_per_h = [0.0, 2e-6, 0.0];
+        config.second_order_v_per_g2[2][2] = 1e-3;
+        let mut block = TrueBlock::from_config(&config);
+        block.set_temperature_c(30.0);
+        let c = block.coefficients_at(7200.0);
+        let r = block.reference_coefficients();
+        assert!((c.u0_v[0] - (r.u0_v[0] + 1e-3)).abs() < 1e-15);
+        assert!((c.k_v_per_g[(0, 0)] - (r.k_v_per_g[(0, 0)] + 1e-4)).abs() < 1e-15);
+        assert!((c.u0_v[1] - (r.u0_v[1] + 4e-6)).abs() < 1e-15);
+        let a = Vector3::new(0.0, 0.0, 1.0);
+        let u = block.clean_voltages(&a, 7200.0);
+        assert!((u[2] - (c.voltages(&a)[2] + 1e-3)).abs() < 1e-15);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+        assert_eq!(block.sample_v(2, &a, 7200.0, &mut rng), u[2]);
+    }
+}

@@ -1,0 +1,170 @@
+//! The shared state of one simulated bench (`World`: block, stand, attitude, faults, random
+//! numbers) behind one lock, with the clock and the shutdown signal (`Shared`), and the
+//! [`Truth`] snapshot that tests compare instrument replies with.
+
+use std::sync::{Mutex, MutexGuard};
+use std::time::Duration;
+
+use nalgebra::Vector3;
+use rand::Rng;
+use rand_chacha::ChaCha8Rng;
+use serde::Serialize;
+use trical_solver::{BenchErrors, Coefficients, Mounting};
+
+use crate::clock::{Shutdown, SimClock};
+use crate::faults::FaultState;
+use crate::physics::{specific_force, Attitude, TrueBlock};
+use crate::stand::Stand;
+
+/// What is true on the bench at one instant (for tests and diagnosis).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Truth {
+    /// Simulated seconds since the bench started.
+    pub sim_time_s: f64,
+    /// The block's coefficients now (temperature and drift applied).
+    #[serde(skip)]
+    pub coefficients: Coefficients,
+    /// The block's coefficients at its reference temperature, without drift.
+    #[serde(skip)]
+    pub reference_coefficients: Coefficients,
+    /// The stand's systematic errors alpha1, alpha2, alpha3.
+    pub bench_errors: BenchErrors,
+    /// alpha4, one sigma, arc-seconds.
+    pub angle_setting_sigma_arcsec: f64,
+    /// The attitude the operator was asked for.
+    pub requested_attitude: Attitude,
+    /// The attitude the physics uses (differs under [`crate::Fault::WrongMounting`]).
+    pub physical_attitude: Attitude,
+    /// The shaft's true angle, degrees (not normalised).
+    pub shaft_deg: f64,
+    /// The operator's pending target (manual head), degrees.
+    pub pending_target_deg: Option<f64>,
+    /// The specific force in block axes, units of g.
+    pub specific_force_g: [f64; 3],
+    /// The noise-free voltages (model 1 plus second-order terms), volts.
+    pub voltages_v: [f64; 3],
+    /// One-sigma noise of each reading, volts.
+    pub noise_v: f64,
+    /// The block's temperature, C.
+    pub block_temperature_c: f64,
+    /// Local gravity, m/s^2 (reported only).
+    pub local_g_mps2: f64,
+}
+
+/// The block on its stand, with the faults in force and the random generator.
+#[derive(Debug)]
+pub(crate) struct World {
+    pub(crate) block: TrueBlock,
+    pub(crate) errors: BenchErrors,
+    pub(crate) angle_setting_sigma_arcsec: f64,
+    pub(crate) requested: Attitude,
+    pub(crate) stand: Stand,
+    pub(crate) faults: FaultState,
+    pub(crate) rng: ChaCha8Rng,
+    pub(crate) local_g_mps2: f64,
+}
+
+impl World {
+    /// The attitude the physics uses: the requested one, unless a wrong mounting is injected.
+    pub(crate) fn physical_attitude(&self) -> Attitude {
+        match (self.requested, self.faults.wrong_mounting) {
+            (Attitude::Mounted(_), Some(actual)) => Attitude::Mounted(actual),
+            (requested, _) => requested,
+        }
+    }
+
+    /// Sets the requested mounting.
+    pub(crate) fn set_mounting(&mut self, mounting: Mounting) {
+        self.requested = Attitude::Mounted(mounting);
+    }
+
+    /// The specific force in block axes now, units of g.
+    pub(crate) fn specific_force_g(&mut self, now_s: f64) -> Vector3<f64> {
+        let shaft_deg = self.stand.shaft_deg(now_s, &mut self.rng);
+        specific_force(&self.errors, self.physical_attitude(), shaft_deg)
+    }
+
+    /// One noisy reading of channel 0..3 now, volts.
+    pub(crate) fn sample_channel_v(&mut self, channel: usize, now_s: f64) -> f64 {
+        let force = self.specific_force_g(now_s);
+        self.block.sample_v(channel, &force, now_s, &mut self.rng)
+    }
+
+    /// The encoder readout's angle now (jitter applied), degrees in [0, 360), and whether it
+    /// reports a fault.
+    pub(crate) fn encoder_reading(&mut self, now_s: f64) -> (f64, bool) {
+        let read = self.stand.encoder_deg(now_s, &mut self.rng);
+        let amplitude = self.faults.jitter_arcsec;
+        let jitter_deg = if amplitude > 0.0 {
+            self.rng.random_range(-amplitude..=amplitude) / 3600.0
+        } else {
+            0.0
+        };
+        (
+            trical_solver::units::normalize_deg(read + jitter_deg),
+            self.faults.encoder_error,
+        )
+    }
+
+    /// A snapshot of the truth now.
+    pub(crate) fn truth(&mut self, now_s: f64) -> Truth {
+        let shaft_deg = self.stand.shaft_deg(now_s, &mut self.rng);
+        let force = specific_force(&self.errors, self.physical_attitude(), shaft_deg);
+        let voltages = self.block.clean_voltages(&force, now_s);
+        Truth {
+            sim_time_s: now_s,
+            coefficients: self.block.coefficients_at(now_s),
+            reference_coefficients: self.block.reference_coefficients(),
+            bench_errors: self.errors.clone(),
+            angle_setting_sigma_arcsec: self.angle_setting_sigma_arcsec,
+            requested_attitude: self.requested,
+            physical_attitude: self.physical_attitude(),
+            shaft_deg,
+            pending_target_deg: self.stand.pending_target_deg(),
+            specific_force_g: [force[0], force[1], force[2]],
+            voltages_v: [voltages[0], voltages[1], voltages[2]],
+            noise_v: self.block.noise_v(),
+            block_temperature_c: self.block.temperature_c(),
+            local_g_mps2: self.local_g_mps2,
+        }
+    }
+}
+
+/// What every emulator thread shares: the world, the clock, the shutdown signal.
+#[derive(Debug)]
+pub(crate) struct Shared {
+    world: Mutex<World>,
+    pub(crate) clock: SimClock,
+    pub(crate) shutdown: Shutdown,
+}
+
+impl Shared {
+    /// Wraps a world.
+    pub(crate) fn new(world: World, clock: SimClock) -> Self {
+        Shared {
+            world: Mutex::new(world),
+            clock,
+            shutdown: Shutdown::default(),
+        }
+    }
+
+    /// Locks the world (a panicked holder does not poison it for the others).
+    pub(crate) fn world(&self) -> MutexGuard<'_, World> {
+        crate::lock(&self.world)
+    }
+
+    /// Simulated seconds since the start.
+    pub(crate) fn now_s(&self) -> f64 {
+        self.clock.now_s()
+    }
+
+    /// Sleeps `sim_s` simulated seconds; false if the bench is shutting down.
+    pub(crate) fn sleep_sim(&self, sim_s: f64) -> bool {
+        self.shutdown.sleep(self.clock.wall_duration(sim_s))
+    }
+
+    /// Sleeps a wall-clock duration; false if the bench is shutting down.
+    pub(crate) fn sleep_wall(&self, wall: Duration) -> bool {
+        self.shutdown.sleep(wall)
+    }
+}

@@ -1,0 +1,189 @@
+//! Contract test: the project's real drivers (`trical-instruments`) against the emulators, so
+//! both sides agree on the byte protocols.
+
+use trical_instruments::{
+    AngleReadout, Dmm34401a, Dmm34401aOptions, Error, Instrument, NdReadout, NdReadoutOptions,
+    NdStyle, PortSettings, RotaryStage, Scanner34970a, Scanner34970aOptions, Smc100, Smc100Options,
+    StageState, Voltmeter,
+};
+use trical_sim::{Fault, ReadoutKind, Role, SimBench, SimConfig, StageConfig, Voltmeters};
+
+fn fast(settings: PortSettings) -> PortSettings {
+    PortSettings {
+        timeout_ms: 300,
+        reconnect_delay_ms: 10,
+        dsr_wait_ms: 20,
+        ..settings
+    }
+}
+
+fn noisy(time_scale: f64) -> SimConfig {
+    let mut config = SimConfig::for_tests(time_scale);
+    config.block.noise_v = 1e-5;
+    config
+}
+
+#[test]
+fn dmm_driver_reads_the_physics_and_survives_a_vanish() {
+    let bench = SimBench::start(noisy(0.001)).unwrap();
+    bench.turn_head_to(90.0).unwrap();
+    let path = bench.port(Role::DmmX).unwrap();
+    let options = Dmm34401aOptions {
+        samples: 4,
+        ..Default::default()
+    };
+    let mut dmm = Dmm34401a::open(&path, fast(Dmm34401a::default_settings()), options).unwrap();
+    assert_eq!(dmm.identity(), Some("HEWLETT-PACKARD,34401A,0,11-5-2"));
+    let values = dmm.read_volts().unwrap();
+    let expected = bench.truth().voltages_v[0];
+    assert_eq!(values.len(), 4);
+    assert!(
+        values.iter().all(|v| (v - expected).abs() < 1e-4),
+        "{values:?} vs {expected}"
+    );
+
+    bench
+        .inject(Fault::Overload {
+            role: Role::DmmX,
+            count: 1,
+        })
+        .unwrap();
+    assert!(matches!(dmm.read_volts(), Err(Error::Overload { .. })));
+    bench
+        .inject(Fault::GarbleReplies {
+            role: Role::DmmX,
+            count: 1,
+        })
+        .unwrap();
+    assert!(
+        matches!(dmm.read_volts(), Err(Error::Garbled { .. })),
+        "garbled reply"
+    );
+    bench
+        .inject(Fault::DropReplies {
+            role: Role::DmmX,
+            count: 1,
+        })
+        .unwrap();
+    assert!(
+        matches!(dmm.read_volts(), Err(Error::Timeout { .. })),
+        "dropped reply"
+    );
+    assert_eq!(dmm.read_volts().unwrap().len(), 4);
+
+    bench.inject(Fault::Vanish { role: Role::DmmX }).unwrap();
+    let err = dmm.read_volts().unwrap_err();
+    assert!(matches!(err, Error::Disconnected { .. }), "{err:?}");
+    let new_path = bench.reappear(Role::DmmX).unwrap();
+    drop(dmm);
+    let mut dmm = Dmm34401a::open(
+        &new_path,
+        fast(Dmm34401a::default_settings()),
+        Dmm34401aOptions::default(),
+    )
+    .unwrap();
+    assert_eq!(dmm.read_volts().unwrap().len(), 1);
+}
+
+#[test]
+fn scanner_driver_reads_three_channels() {
+    let mut config = noisy(0.001);
+    config.instruments.voltmeters = Voltmeters::Scanner34970a;
+    let bench = SimBench::start(config).unwrap();
+    let options = Scanner34970aOptions {
+        channels: vec![101, 102, 103],
+        ..Default::default()
+    };
+    let path = bench.port(Role::Scanner).unwrap();
+    let mut scanner =
+        Scanner34970a::open(&path, fast(Scanner34970a::default_settings()), options).unwrap();
+    let values = scanner.read_volts().unwrap();
+    let truth = bench.truth();
+    assert_eq!(values.len(), 3);
+    for (v, t) in values.iter().zip(truth.voltages_v) {
+        assert!((v - t).abs() < 1e-4, "{v} vs {t}");
+    }
+}
+
+#[test]
+fn readout_driver_reads_both_styles() {
+    for (kind, style) in [
+        (ReadoutKind::Nd28x, NdStyle::Nd28x),
+        (ReadoutKind::Nd1100, NdStyle::Nd1100),
+    ] {
+        let mut config = SimConfig::for_tests(0.001);
+        config.instruments.readout = kind;
+        let bench = SimBench::start(config).unwrap();
+        bench.turn_head_to(225.5).unwrap();
+        let options = NdReadoutOptions {
+            style,
+            ..Default::default()
+        };
+        let path = bench.port(Role::Readout).unwrap();
+        let mut readout =
+            NdReadout::open(&path, fast(NdReadout::default_settings(style)), options).unwrap();
+        let angle = readout.read_deg().unwrap();
+        assert!((angle - 225.5).abs() < 1e-6, "{style:?}: {angle}");
+        bench.inject(Fault::EncoderError { active: true }).unwrap();
+        assert!(readout.read_deg().is_err(), "{style:?}: encoder fault");
+    }
+}
+
+#[test]
+fn stage_driver_homes_and_moves() {
+    let mut config = SimConfig::for_tests(0.001);
+    config.instruments.stage = Some(StageConfig::default());
+    let bench = SimBench::start(config).unwrap();
+    let options = Smc100Options {
+        poll_interval_ms: 2,
+        ..Default::default()
+    };
+    let path = bench.port(Role::Stage).unwrap();
+    let mut stage = Smc100::open(&path, fast(Smc100::default_settings()), options).unwrap();
+    assert_eq!(stage.state().unwrap().state, StageState::NotReferenced);
+    stage.home().unwrap();
+    assert_eq!(stage.state().unwrap().state, StageState::Ready);
+    stage.move_to_deg(135.0).unwrap();
+    assert!((stage.position_deg().unwrap() - 135.0).abs() < 1e-9);
+    assert!((bench.truth().shaft_deg - 135.0).abs() < 1e-9);
+    bench.inject(Fault::StageStall).unwrap();
+    assert!(stage.move_to_deg(45.0).is_err(), "a stalled move fails");
+    let status = stage.state().unwrap();
+    assert_eq!(status.state, StageState::Disabled);
+    assert!(status.is_fault());
+}
+
+#[test]
+fn dmm_driver_reconnects_through_the_stable_link_after_a_vanish() {
+    let links = tempfile::tempdir().unwrap();
+    let mut config = noisy(0.001);
+    config.links_dir = Some(links.path().to_path_buf());
+    let bench = SimBench::start(config).unwrap();
+    bench.turn_head_to(0.0).unwrap();
+    let link = bench.port(Role::DmmZ).unwrap();
+    assert!(link.starts_with(links.path().to_str().unwrap()), "{link}");
+    let mut dmm = Dmm34401a::open(
+        &link,
+        fast(Dmm34401a::default_settings()),
+        Dmm34401aOptions::default(),
+    )
+    .unwrap();
+    let before = dmm.read_volts().unwrap()[0];
+
+    bench.inject(Fault::Vanish { role: Role::DmmZ }).unwrap();
+    assert!(matches!(dmm.read_volts(), Err(Error::Disconnected { .. })));
+    // While the port is gone, a reconnect is a typed error naming the port, not a hang.
+    let gone = dmm.reconnect().unwrap_err();
+    assert!(gone.to_string().contains(&link), "{gone}");
+
+    bench.reappear(Role::DmmZ).unwrap();
+    // The same driver, the same path: reconnect reopens the link and re-runs the set-up.
+    dmm.reconnect().unwrap();
+    assert_eq!(dmm.identity(), Some("HEWLETT-PACKARD,34401A,0,11-5-2"));
+    let after = dmm.read_volts().unwrap()[0];
+    let expected = bench.truth().voltages_v[2];
+    assert!(
+        (after - expected).abs() < 1e-4 && (before - expected).abs() < 1e-4,
+        "{before} {after} {expected}"
+    );
+}
