@@ -36,6 +36,8 @@ fn drop_joins_every_thread_promptly() {
         }
         meter.command("READ?");
         std::thread::sleep(Duration::from_millis(50));
+        let emulators = bench.roles().len();
+        let before_drop = thread_count();
         let started = Instant::now();
         drop(bench);
         assert!(
@@ -43,6 +45,17 @@ fn drop_joins_every_thread_promptly() {
             "{:?}",
             started.elapsed()
         );
-        assert_eq!(thread_count(), before);
+        // Every emulator thread is gone. Counted against the moment before the drop, so a
+        // thread the test harness starts meanwhile does not count; the kernel may list a joined
+        // thread for a moment longer, so wait for it, bounded.
+        let deadline = Instant::now() + Duration::from_secs(2);
+        while thread_count() > before_drop - emulators && Instant::now() < deadline {
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        assert!(
+            thread_count() <= before_drop - emulators,
+            "{} threads left of {before_drop}",
+            thread_count()
+        );
     }
 }
