@@ -17,11 +17,10 @@
 
 use std::sync::Arc;
 
-use crate::pty::{Emulator, ReplySink};
 use crate::role::Role;
 use crate::scpi::{
-    self, format_reading, matches, Command, ErrorQueue, LineAssembler, LineEvent, ScpiCore,
-    ScpiDevice, DATA_OUT_OF_RANGE, DATA_STALE, ILLEGAL_PARAMETER, MISSING_PARAMETER, OVERLOAD_V,
+    self, format_reading, matches, Command, ErrorQueue, ScpiDevice, ScpiEmulator,
+    DATA_OUT_OF_RANGE, DATA_STALE, ILLEGAL_PARAMETER, MISSING_PARAMETER, OVERLOAD_V,
     PARAMETER_NOT_ALLOWED, TOO_MUCH_DATA,
 };
 use crate::world::Shared;
@@ -113,7 +112,7 @@ pub(crate) fn apply_range(value_v: f64, range_v: Option<f64>, forced_overload: b
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-enum Op {
+pub(crate) enum Op {
     Configure,
     ConfigureQuery,
     Measure,
@@ -198,7 +197,7 @@ impl Default for DmmSettings {
     }
 }
 
-struct Device {
+pub(crate) struct Device {
     role: Role,
     channel: usize,
     shared: Arc<Shared>,
@@ -417,44 +416,21 @@ impl ScpiDevice for Device {
 }
 
 /// The 34401A emulator of one channel.
-pub(crate) struct Dmm34401a {
-    core: ScpiCore,
-    device: Device,
-    lines: LineAssembler,
-}
+pub(crate) type Dmm34401a = ScpiEmulator<Device>;
 
 impl Dmm34401a {
     /// A meter in local with power-on settings, reading channel 0..3 of the block.
     pub(crate) fn new(role: Role, channel: usize, shared: Arc<Shared>) -> Self {
-        Dmm34401a {
-            core: ScpiCore::new(IDN_34401A),
-            device: Device {
+        ScpiEmulator::with_device(
+            IDN_34401A,
+            Device {
                 role,
                 channel,
                 shared,
                 settings: DmmSettings::default(),
                 stored: None,
             },
-            lines: LineAssembler::default(),
-        }
-    }
-}
-
-impl Emulator for Dmm34401a {
-    fn on_bytes(&mut self, bytes: &[u8], out: &mut dyn ReplySink) {
-        for &byte in bytes {
-            match self.lines.push(byte, b"\n") {
-                Some(LineEvent::Line(line)) => {
-                    scpi::run_line(&mut self.core, &mut self.device, &line, out)
-                }
-                Some(LineEvent::Overflow) => self.core.errors.push(TOO_MUCH_DATA),
-                None => {}
-            }
-        }
-    }
-
-    fn reset_input(&mut self) {
-        self.lines.clear();
+        )
     }
 }
 

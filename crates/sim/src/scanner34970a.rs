@@ -21,12 +21,11 @@ use crate::dmm34401a::{
     apply_range, format_short, nplc_for, parse_range_resolution, range_for, LINE_FREQUENCY_HZ,
     MAX_READINGS,
 };
-use crate::pty::{Emulator, ReplySink};
 use crate::role::Role;
 use crate::scpi::{
-    self, format_reading, matches, Command, ErrorQueue, LineAssembler, LineEvent, ScpiCore,
-    ScpiDevice, ScpiError, DATA_OUT_OF_RANGE, DATA_STALE, ILLEGAL_PARAMETER, MISSING_PARAMETER,
-    PARAMETER_NOT_ALLOWED, SETTINGS_CONFLICT, TOO_MUCH_DATA,
+    self, format_reading, matches, Command, ErrorQueue, ScpiDevice, ScpiEmulator, ScpiError,
+    DATA_OUT_OF_RANGE, DATA_STALE, ILLEGAL_PARAMETER, MISSING_PARAMETER, PARAMETER_NOT_ALLOWED,
+    SETTINGS_CONFLICT, TOO_MUCH_DATA,
 };
 use crate::world::Shared;
 
@@ -49,7 +48,7 @@ impl Default for ChannelSettings {
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-enum Op {
+pub(crate) enum Op {
     Configure,
     Measure,
     Nplc,
@@ -89,7 +88,7 @@ const TABLE: &[(&str, Op)] = &[
     ("DISPlay:TEXT", Op::Ignored),
 ];
 
-struct Device {
+pub(crate) struct Device {
     shared: Arc<Shared>,
     /// Channel number -> block channel 0..3.
     channels: BTreeMap<u16, usize>,
@@ -300,18 +299,14 @@ impl ScpiDevice for Device {
 }
 
 /// The 34970A emulator.
-pub(crate) struct Scanner34970a {
-    core: ScpiCore,
-    device: Device,
-    lines: LineAssembler,
-}
+pub(crate) type Scanner34970a = ScpiEmulator<Device>;
 
 impl Scanner34970a {
     /// A scanner in local whose `channels[i]` reads block channel `i`.
     pub(crate) fn new(channels: [u16; 3], shared: Arc<Shared>) -> Self {
-        Scanner34970a {
-            core: ScpiCore::new(IDN_34970A),
-            device: Device {
+        ScpiEmulator::with_device(
+            IDN_34970A,
+            Device {
                 shared,
                 channels: channels.iter().enumerate().map(|(i, c)| (*c, i)).collect(),
                 settings: BTreeMap::new(),
@@ -319,25 +314,6 @@ impl Scanner34970a {
                 trigger_count: 1,
                 stored: None,
             },
-            lines: LineAssembler::default(),
-        }
-    }
-}
-
-impl Emulator for Scanner34970a {
-    fn on_bytes(&mut self, bytes: &[u8], out: &mut dyn ReplySink) {
-        for &byte in bytes {
-            match self.lines.push(byte, b"\n") {
-                Some(LineEvent::Line(line)) => {
-                    scpi::run_line(&mut self.core, &mut self.device, &line, out)
-                }
-                Some(LineEvent::Overflow) => self.core.errors.push(TOO_MUCH_DATA),
-                None => {}
-            }
-        }
-    }
-
-    fn reset_input(&mut self) {
-        self.lines.clear();
+        )
     }
 }

@@ -11,7 +11,7 @@
 
 use std::collections::VecDeque;
 
-use crate::pty::ReplySink;
+use crate::pty::{Emulator, ReplySink};
 
 /// Longest command line kept, bytes; a longer one is discarded with `-223,"Too much data"`.
 pub(crate) const MAX_LINE_BYTES: usize = 1024;
@@ -423,6 +423,43 @@ impl ScpiCore {
             remote: false,
             identity,
         }
+    }
+}
+
+/// The front end every emulated SCPI meter shares: it assembles `\n`-terminated lines from the
+/// port's bytes and runs each on the meter's [`ScpiCore`] and its own device.
+pub(crate) struct ScpiEmulator<D> {
+    core: ScpiCore,
+    device: D,
+    lines: LineAssembler,
+}
+
+impl<D: ScpiDevice> ScpiEmulator<D> {
+    /// A meter in local answering `*IDN?` with `identity`, with its own commands in `device`.
+    pub(crate) fn with_device(identity: &'static str, device: D) -> Self {
+        ScpiEmulator {
+            core: ScpiCore::new(identity),
+            device,
+            lines: LineAssembler::default(),
+        }
+    }
+}
+
+impl<D: ScpiDevice + Send> Emulator for ScpiEmulator<D> {
+    fn on_bytes(&mut self, bytes: &[u8], out: &mut dyn ReplySink) {
+        for &byte in bytes {
+            match self.lines.push(byte, b"\n") {
+                Some(LineEvent::Line(line)) => {
+                    run_line(&mut self.core, &mut self.device, &line, out)
+                }
+                Some(LineEvent::Overflow) => self.core.errors.push(TOO_MUCH_DATA),
+                None => {}
+            }
+        }
+    }
+
+    fn reset_input(&mut self) {
+        self.lines.clear();
     }
 }
 

@@ -13,7 +13,7 @@ use crate::gravity::{sphere_directions, worst_acceleration_error_g, worst_gravit
 use crate::model::{Coefficients, COEFFICIENT_COUNT};
 use crate::plan::TestPlan;
 use crate::reading::Reading;
-use crate::simulate::{BenchErrorMagnitudes, SimulatedTest};
+use crate::simulate::BenchErrorMagnitudes;
 
 /// What an error budget is computed for.
 #[derive(Debug, Clone)]
@@ -369,21 +369,29 @@ fn perturbed_readings(
     angle_offsets_arcsec: &[f64],
     volt_offsets: &[[f64; 3]],
 ) -> Vec<Reading> {
-    let mut test = SimulatedTest::perfect(spec.truth);
-    test.errors = errors.clone();
-    test.encoder = spec.encoder;
-    let mut readings = test.readings(&spec.plan, &mut ChaCha8Rng::seed_from_u64(0));
-    for (k, r) in readings.iter_mut().enumerate() {
-        let shaft_deg = r.phi_set_deg + angle_offsets_arcsec[k] / 3600.0;
-        let v = spec
-            .truth
-            .voltages(&errors.specific_force(r.mounting, shaft_deg));
-        r.u_v = [0, 1, 2].map(|c| v[c] + volt_offsets[k][c]);
-        if spec.encoder {
-            r.phi_read_deg = Some(shaft_deg);
-        }
-    }
-    readings
+    spec.plan
+        .stops
+        .iter()
+        .enumerate()
+        .map(|(k, stop)| {
+            let shaft_deg = stop.phi_deg + angle_offsets_arcsec[k] / 3600.0;
+            let v = spec
+                .truth
+                .voltages(&errors.specific_force(stop.mounting, shaft_deg));
+            Reading {
+                mounting: stop.mounting,
+                pass: stop.pass,
+                position: stop.position,
+                phi_set_deg: stop.phi_deg,
+                phi_read_deg: spec.encoder.then_some(shaft_deg),
+                u_v: [0, 1, 2].map(|c| v[c] + volt_offsets[k][c]),
+                std_v: None,
+                n_samples: 1,
+                temperature_c: None,
+                time_utc: None,
+            }
+        })
+        .collect()
 }
 
 /// The answer to "what bench errors keep the 95th percentile of the worst `|g_p - g|` under a
