@@ -140,7 +140,7 @@ fn dms_deg(field: &[u8]) -> Result<f64, ReplyError> {
         && minutes.len() == 2
         && all_digits(seconds)
         && seconds.len() == 2
-        && fraction.map_or(true, |f| all_digits(f) && f.len() <= 6);
+        && fraction.is_none_or(|f| all_digits(f) && f.len() <= 6);
     if !well_formed {
         return Err(ReplyError::garbled(
             "the value is not DDD.MM.SS with two-digit minutes and seconds",

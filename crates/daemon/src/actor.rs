@@ -1,0 +1,197 @@
+//! One thread per instrument: the actor owns the driver (and so the serial port) and runs the
+//! requests sent to it one at a time. If the instrument could not be opened, or was lost, the
+//! actor holds no driver and every request first tries to open it again; `reconnect` asks the
+//! driver itself to close, wait, reopen and re-send its set-up.
+
+use std::sync::mpsc;
+use std::sync::{Arc, Mutex};
+use std::thread::JoinHandle;
+use std::time::Duration;
+
+use trical_instruments::{Error, Instrument};
+
+/// Opens a driver (the first time, or after it was lost).
+pub type Opener<D> = Box<dyn Fn() -> Result<D, Error> + Send>;
+
+type Job<D> = Box<dyn FnOnce(&mut Slot<D>) + Send>;
+
+/// The driver the actor holds, if any, and how to get one.
+pub struct Slot<D> {
+    driver: Option<D>,
+    open: Opener<D>,
+}
+
+impl<D: Instrument + ?Sized> Slot<Box<D>> {
+    /// The driver, opening it first if needed.
+    pub fn driver(&mut self) -> Result<&mut Box<D>, Error> {
+        if self.driver.is_none() {
+            self.driver = Some((self.open)()?);
+        }
+        Ok(self.driver.as_mut().expect("just opened"))
+    }
+
+    /// Runs `f` on the driver; a lost link drops the driver so the next request reopens it.
+    pub fn with<R>(&mut self, f: impl FnOnce(&mut D) -> Result<R, Error>) -> Result<R, Error> {
+        let result = f(self.driver()?.as_mut());
+        if let Err(e) = &result {
+            if e.is_link_lost() {
+                self.driver = None;
+            }
+        }
+        result
+    }
+
+    /// Reconnects: the driver's own reconnect when there is one, else a fresh open.
+    pub fn reconnect(&mut self) -> Result<(), Error> {
+        match self.driver.as_mut() {
+            Some(driver) => match driver.reconnect() {
+                Ok(()) => Ok(()),
+                Err(e) => {
+                    self.driver = None;
+                    Err(e)
+                }
+            },
+            None => self.driver().map(|_| ()),
+        }
+    }
+}
+
+/// What the rest of the daemon knows about an instrument without asking it.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Status {
+    /// Its identity string, once it has answered.
+    pub identity: Option<String>,
+    /// Whether the last request succeeded.
+    pub connected: bool,
+    /// The last error's text.
+    pub last_error: Option<String>,
+}
+
+/// A handle to an instrument's thread.
+pub struct Actor<D> {
+    name: String,
+    port: String,
+    jobs: Option<mpsc::Sender<Job<D>>>,
+    status: Arc<Mutex<Status>>,
+    thread: Option<JoinHandle<()>>,
+}
+
+/// The actor's thread is gone (it never is while the handle lives, short of a panic).
+fn gone(port: &str) -> Error {
+    Error::Disconnected {
+        port: port.to_string(),
+        command: "a request".to_string(),
+        reason: "the instrument's thread has stopped".to_string(),
+    }
+}
+
+impl<D: Instrument + ?Sized + 'static> Actor<Box<D>> {
+    /// Starts the thread; the driver is opened on the first request.
+    pub fn spawn(name: &str, port: &str, open: Opener<Box<D>>) -> Self {
+        let (jobs, inbox) = mpsc::channel::<Job<Box<D>>>();
+        let thread = std::thread::Builder::new()
+            .name(format!("instrument-{name}"))
+            .spawn(move || {
+                let mut slot = Slot { driver: None, open };
+                for job in inbox {
+                    job(&mut slot);
+                }
+            })
+            .expect("spawning an instrument thread");
+        Actor {
+            name: name.to_string(),
+            port: port.to_string(),
+            jobs: Some(jobs),
+            status: Arc::new(Mutex::new(Status::default())),
+            thread: Some(thread),
+        }
+    }
+
+    /// The instrument's role name.
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+
+    /// Its port path.
+    pub fn port(&self) -> &str {
+        &self.port
+    }
+
+    /// A copy of its status.
+    pub fn status(&self) -> Status {
+        crate::lock(&self.status).clone()
+    }
+
+    /// Sends `f` to the thread and returns where its answer will arrive; the status is updated
+    /// from the answer.
+    pub fn submit<R: Send + 'static>(
+        &self,
+        f: impl FnOnce(&mut D) -> Result<R, Error> + Send + 'static,
+    ) -> mpsc::Receiver<Result<R, Error>> {
+        let (reply, answer) = mpsc::sync_channel(1);
+        let status = Arc::clone(&self.status);
+        let job: Job<Box<D>> = Box::new(move |slot| {
+            let result = slot.with(f);
+            record(&status, slot, &result);
+            let _ = reply.send(result);
+        });
+        if let Some(jobs) = &self.jobs {
+            let _ = jobs.send(job);
+        }
+        answer
+    }
+
+    /// Runs `f` on the instrument and waits for the answer.
+    pub fn call<R: Send + 'static>(
+        &self,
+        f: impl FnOnce(&mut D) -> Result<R, Error> + Send + 'static,
+    ) -> Result<R, Error> {
+        wait(&self.port, self.submit(f))
+    }
+
+    /// Reconnects the instrument (driver reconnect or fresh open) and waits.
+    pub fn reconnect(&self) -> Result<(), Error> {
+        let (reply, answer) = mpsc::sync_channel(1);
+        let status = Arc::clone(&self.status);
+        let job: Job<Box<D>> = Box::new(move |slot| {
+            let result = slot.reconnect();
+            record(&status, slot, &result);
+            let _ = reply.send(result);
+        });
+        if let Some(jobs) = &self.jobs {
+            let _ = jobs.send(job);
+        }
+        wait(&self.port, answer)
+    }
+}
+
+/// Waits for an answer; the drivers' own timeouts bound every request, so this only guards
+/// against a thread that died.
+pub fn wait<R>(port: &str, answer: mpsc::Receiver<Result<R, Error>>) -> Result<R, Error> {
+    answer
+        .recv_timeout(Duration::from_secs(600))
+        .unwrap_or_else(|_| Err(gone(port)))
+}
+
+fn record<D: Instrument + ?Sized, R>(
+    status: &Mutex<Status>,
+    slot: &Slot<Box<D>>,
+    result: &Result<R, Error>,
+) {
+    let mut status = crate::lock(status);
+    status.connected = result.is_ok();
+    status.last_error = result.as_ref().err().map(|e| e.to_string());
+    if let Some(driver) = &slot.driver {
+        status.identity = driver.identity().map(str::to_string);
+    }
+}
+
+impl<D> Drop for Actor<D> {
+    fn drop(&mut self) {
+        // Closing the channel ends the thread's loop after its current request.
+        self.jobs.take();
+        if let Some(thread) = self.thread.take() {
+            let _ = thread.join();
+        }
+    }
+}

@@ -1,0 +1,463 @@
+//! The daemon's core, free of gRPC: the runs it knows (from the journal at start-up and new
+//! ones), starting, steering and resuming them, results and exports. The gRPC service is a thin
+//! layer over this.
+
+use std::collections::BTreeMap;
+use std::sync::{mpsc, Arc, Mutex};
+
+use trical_journal::{Journal, RunMeta, RunState};
+use trical_proto::v1 as pb;
+use trical_solver::{Mounting, SolverKind, TestPlan};
+
+use crate::engine::Engine;
+use crate::hardware::Hardware;
+use crate::operator::PromptHook;
+use crate::run::{Command, RunHandle};
+use crate::settings::EngineSettings;
+
+/// Why an API call was refused; each maps to one gRPC status code.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ApiError {
+    /// No such run (or result).
+    #[error("{0}")]
+    NotFound(String),
+    /// A request field is wrong.
+    #[error("{field}: {message}")]
+    InvalidArgument {
+        /// The field's name.
+        field: &'static str,
+        /// What is wrong with it.
+        message: String,
+    },
+    /// The call does not fit the run's or the bench's state.
+    #[error("{0}")]
+    FailedPrecondition(String),
+    /// Storage failed.
+    #[error("{0}")]
+    Internal(String),
+}
+
+fn invalid(field: &'static str, message: impl Into<String>) -> ApiError {
+    ApiError::InvalidArgument {
+        field,
+        message: message.into(),
+    }
+}
+
+/// Defaults of new runs' plans.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlanDefaults {
+    /// Passes per mounting.
+    pub passes: u32,
+}
+
+/// The daemon's state.
+pub struct Daemon {
+    journal: Journal,
+    hardware: Arc<Hardware>,
+    settings: EngineSettings,
+    defaults: PlanDefaults,
+    config_snapshot: serde_json::Value,
+    hook: Option<Arc<dyn PromptHook>>,
+    runs: Mutex<BTreeMap<String, Arc<RunHandle>>>,
+}
+
+/// Parses a plan as a client gives it: `standard`, `extended`, or custom stops
+/// `M1:0,90,180;M2:0,90` (each mounting's angles in degrees), with `passes` passes.
+pub fn parse_plan(text: &str, passes: u32) -> Result<TestPlan, ApiError> {
+    let plan = match text.trim() {
+        "" | "standard" => TestPlan::standard(),
+        "extended" => TestPlan::extended(),
+        "check" => {
+            return Err(invalid(
+                "plan",
+                "check runs are not available in this version of tricald",
+            ))
+        }
+        custom => {
+            let mut stops = Vec::new();
+            for part in custom.split(';').filter(|p| !p.trim().is_empty()) {
+                let (name, angles) = part.split_once(':').ok_or_else(|| {
+                    invalid(
+                        "plan",
+                        format!("{part:?} is not MOUNTING:ANGLE,ANGLE,... (e.g. M1:0,90,180)"),
+                    )
+                })?;
+                let mounting: Mounting =
+                    name.parse()
+                        .map_err(|e: trical_solver::geometry::UnknownMounting| {
+                            invalid("plan", e.to_string())
+                        })?;
+                for angle in angles.split(',') {
+                    let deg: f64 = angle.trim().parse().map_err(|_| {
+                        invalid(
+                            "plan",
+                            format!("{angle:?} in {part:?} is not an angle in degrees"),
+                        )
+                    })?;
+                    stops.push((mounting, deg));
+                }
+            }
+            TestPlan::custom(&stops, passes)
+        }
+    };
+    plan.validate()
+        .map_err(|e| invalid("plan", e.to_string()))?;
+    Ok(plan)
+}
+
+impl Daemon {
+    /// The daemon over `journal`: every run found there is loaded, and one left active by a
+    /// crash is marked PAUSED (interrupted), to be resumed with `resume`. `hook` is told of
+    /// every prompt (the simulated operator).
+    pub fn open(
+        journal: Journal,
+        hardware: Arc<Hardware>,
+        settings: EngineSettings,
+        defaults: PlanDefaults,
+        config_snapshot: serde_json::Value,
+        hook: Option<Arc<dyn PromptHook>>,
+    ) -> Result<Self, ApiError> {
+        let daemon = Daemon {
+            journal,
+            hardware,
+            settings,
+            defaults,
+            config_snapshot,
+            hook,
+            runs: Mutex::new(BTreeMap::new()),
+        };
+        let ids = daemon
+            .journal
+            .run_ids()
+            .map_err(|e| ApiError::Internal(e.to_string()))?;
+        for id in ids {
+            match daemon.load_run(&id) {
+                Ok(run) => {
+                    crate::lock(&daemon.runs).insert(id, run);
+                }
+                Err(e) => tracing::error!(run = %id, error = %e, "cannot load the run; left alone"),
+            }
+        }
+        Ok(daemon)
+    }
+
+    fn load_run(&self, id: &str) -> Result<Arc<RunHandle>, String> {
+        let journal = self.journal.open_run(id).map_err(|e| e.to_string())?;
+        let meta = journal.meta().map_err(|e| e.to_string())?;
+        let readings = journal.readings().map_err(|e| e.to_string())?;
+        let events = journal.events().map_err(|e| e.to_string())?;
+        let events: Vec<pb::RunEvent> = events
+            .items
+            .into_iter()
+            .filter_map(|v| serde_json::from_value(v).ok())
+            .collect();
+        let interrupted = matches!(
+            meta.state,
+            RunState::Running | RunState::AwaitingOperator | RunState::Suspended
+        );
+        let run = Arc::new(RunHandle::new(journal, meta, events, readings.items.len()));
+        if interrupted {
+            tracing::warn!(run = %id, stops = readings.items.len(), "found an interrupted run: marked paused");
+            run.update(|v| v.meta.interrupted = true);
+            run.set_state(
+                RunState::Paused,
+                Some("interrupted: the daemon stopped while the run was active; resume it to continue".to_string()),
+            );
+        }
+        Ok(run)
+    }
+
+    /// The bench's description.
+    pub fn bench_info(&self) -> pb::BenchInfo {
+        pb::BenchInfo {
+            daemon_version: env!("CARGO_PKG_VERSION").to_string(),
+            stand_kind: self.settings.stand.name().to_string(),
+            instruments: self
+                .hardware
+                .entries()
+                .into_iter()
+                .map(|e| pb::InstrumentInfo {
+                    role: e.role,
+                    kind: String::new(),
+                    port: e.port,
+                    identity: e.status.identity.unwrap_or_default(),
+                    connected: e.status.connected,
+                    last_error: e.status.last_error.unwrap_or_default(),
+                })
+                .collect(),
+            g_mps2: self.settings.g_mps2,
+            active_run_id: self.active_run().map(|r| r.id.clone()).unwrap_or_default(),
+        }
+    }
+
+    /// The hardware, for live bench samples.
+    pub fn hardware(&self) -> &Arc<Hardware> {
+        &self.hardware
+    }
+
+    fn active_run(&self) -> Option<Arc<RunHandle>> {
+        crate::lock(&self.runs)
+            .values()
+            .find(|r| r.has_engine())
+            .cloned()
+    }
+
+    /// A run by id.
+    pub fn run(&self, id: &str) -> Result<Arc<RunHandle>, ApiError> {
+        if id.is_empty() {
+            return Err(invalid("run_id", "is empty"));
+        }
+        crate::lock(&self.runs)
+            .get(id)
+            .cloned()
+            .ok_or_else(|| ApiError::NotFound(format!("no run {id:?}")))
+    }
+
+    /// Starts a run.
+    pub fn start_run(&self, request: &pb::StartRunRequest) -> Result<pb::Run, ApiError> {
+        if request.unit_serial.trim().is_empty() {
+            return Err(invalid(
+                "unit_serial",
+                "is empty: give the block's serial number",
+            ));
+        }
+        if request.operator.trim().is_empty() {
+            return Err(invalid("operator", "is empty: say who runs the test"));
+        }
+        let plan = parse_plan(&request.plan, self.defaults.passes)?;
+        let solver = match request.solver.trim() {
+            "" => crate::results::default_solver(&plan.mountings()),
+            name => name
+                .parse::<SolverKind>()
+                .map_err(|e| invalid("solver", e))?,
+        };
+        if let Some(active) = self.active_run() {
+            return Err(ApiError::FailedPrecondition(format!(
+                "run {} is active ({:?}): pause or abort it first",
+                active.id,
+                active.state()
+            )));
+        }
+        let now = crate::clock::now_utc();
+        let id = self.journal.new_run_id(request.unit_serial.trim(), &now);
+        let meta = RunMeta {
+            id: id.clone(),
+            unit_serial: request.unit_serial.trim().to_string(),
+            operator: request.operator.trim().to_string(),
+            plan_name: if request.plan.trim().is_empty() {
+                "standard".to_string()
+            } else {
+                request.plan.trim().to_string()
+            },
+            plan,
+            solver: solver.name().to_string(),
+            notes: request.notes.clone(),
+            created_utc: now,
+            state: RunState::Paused,
+            daemon_version: env!("CARGO_PKG_VERSION").to_string(),
+            instruments: self
+                .hardware
+                .entries()
+                .into_iter()
+                .map(|e| (e.role, e.status.identity.unwrap_or_default()))
+                .collect(),
+            config: self.config_snapshot.clone(),
+            last_fault: None,
+            coefficients_from_run: None,
+            interrupted: false,
+        };
+        let journal = self
+            .journal
+            .create_run(&meta)
+            .map_err(|e| ApiError::Internal(e.to_string()))?;
+        let run = Arc::new(RunHandle::new(journal, meta, Vec::new(), 0));
+        crate::lock(&self.runs).insert(id, Arc::clone(&run));
+        self.spawn_engine(&run);
+        Ok(crate::convert::run_to_pb(&run.view()))
+    }
+
+    fn spawn_engine(&self, run: &Arc<RunHandle>) {
+        let (tx, rx) = mpsc::channel();
+        let engine = Engine::new(
+            Arc::clone(run),
+            run.view().meta.plan.clone(),
+            Arc::clone(&self.hardware),
+            self.settings.clone(),
+            rx,
+            self.hook.clone(),
+        );
+        // Running before the thread starts, so a client never sees a started run as paused.
+        run.set_state(RunState::Running, None);
+        let thread = std::thread::Builder::new()
+            .name(format!("run-{}", run.id))
+            .spawn(move || engine.run())
+            .expect("spawning a run thread");
+        run.attach(tx, thread);
+    }
+
+    /// Runs, newest first, filtered by unit and state.
+    pub fn list_runs(&self, unit_serial: &str, state: Option<RunState>) -> Vec<pb::Run> {
+        let mut runs: Vec<pb::Run> = crate::lock(&self.runs)
+            .values()
+            .map(|r| r.view())
+            .filter(|v| unit_serial.is_empty() || v.meta.unit_serial == unit_serial)
+            .filter(|v| state.is_none_or(|s| v.meta.state == s))
+            .map(|v| crate::convert::run_to_pb(&v))
+            .collect();
+        runs.sort_by(|a, b| b.created_utc.cmp(&a.created_utc).then(b.id.cmp(&a.id)));
+        runs
+    }
+
+    /// One run.
+    pub fn get_run(&self, id: &str) -> Result<pb::Run, ApiError> {
+        Ok(crate::convert::run_to_pb(&self.run(id)?.view()))
+    }
+
+    fn command(&self, id: &str, command: Command) -> Result<pb::Run, ApiError> {
+        let run = self.run(id)?;
+        if !run.send(command) {
+            return Err(ApiError::FailedPrecondition(format!(
+                "run {id} is {:?}: nothing is working on it",
+                run.state()
+            )));
+        }
+        Ok(crate::convert::run_to_pb(&run.view()))
+    }
+
+    /// Answers the open prompt of a run.
+    pub fn respond(
+        &self,
+        id: &str,
+        prompt_id: &str,
+        accept: bool,
+        note: &str,
+    ) -> Result<pb::Run, ApiError> {
+        let run = self.run(id)?;
+        let open = run.view().prompt.map(|p| p.prompt_id);
+        if open.as_deref() != Some(prompt_id) {
+            return Err(match open {
+                Some(open) => invalid(
+                    "prompt_id",
+                    format!("{prompt_id:?} is not the open prompt (that is {open:?})"),
+                ),
+                None => ApiError::FailedPrecondition(format!("run {id} has no open prompt")),
+            });
+        }
+        self.command(
+            id,
+            Command::Respond {
+                prompt_id: prompt_id.to_string(),
+                accept,
+                note: note.to_string(),
+            },
+        )
+    }
+
+    /// Pauses a run.
+    pub fn pause(&self, id: &str, immediate: bool) -> Result<pb::Run, ApiError> {
+        self.command(id, Command::Pause { immediate })
+    }
+
+    /// Aborts a run (a paused one directly).
+    pub fn abort(&self, id: &str, reason: &str) -> Result<pb::Run, ApiError> {
+        let run = self.run(id)?;
+        let reason = if reason.trim().is_empty() {
+            "aborted by a client".to_string()
+        } else {
+            reason.to_string()
+        };
+        if run.has_engine() {
+            return self.command(id, Command::Abort { reason });
+        }
+        if run.state().is_terminal() {
+            return Err(ApiError::FailedPrecondition(format!(
+                "run {id} has already ended ({:?})",
+                run.state()
+            )));
+        }
+        run.set_state(RunState::Aborted, Some(reason));
+        Ok(crate::convert::run_to_pb(&run.view()))
+    }
+
+    /// Resumes a paused run at its first unrecorded stop.
+    pub fn resume(&self, id: &str) -> Result<pb::Run, ApiError> {
+        let run = self.run(id)?;
+        if run.has_engine() {
+            return Err(ApiError::FailedPrecondition(format!(
+                "run {id} is already running"
+            )));
+        }
+        if run.state() != RunState::Paused {
+            return Err(ApiError::FailedPrecondition(format!(
+                "run {id} is {:?}; only a paused run can be resumed",
+                run.state()
+            )));
+        }
+        if let Some(active) = self.active_run() {
+            return Err(ApiError::FailedPrecondition(format!(
+                "run {} is active: pause or abort it first",
+                active.id
+            )));
+        }
+        run.join();
+        self.spawn_engine(&run);
+        Ok(crate::convert::run_to_pb(&run.view()))
+    }
+
+    /// The stored result of a run.
+    pub fn result(&self, id: &str) -> Result<pb::RunResult, ApiError> {
+        let run = self.run(id)?;
+        let json = run
+            .with_journal(|j| j.result())
+            .map_err(|e| ApiError::Internal(e.to_string()))?
+            .ok_or_else(|| {
+                ApiError::NotFound(format!("run {id} has no result yet ({:?})", run.state()))
+            })?;
+        Ok(crate::results::result_to_pb(&json))
+    }
+
+    /// Solves a run's journalled readings again with another estimator and stores that result.
+    pub fn resolve(&self, id: &str, solver: &str) -> Result<pb::RunResult, ApiError> {
+        let run = self.run(id)?;
+        let kind: SolverKind = solver.parse().map_err(|e| invalid("solver", e))?;
+        if run.state() != RunState::Completed {
+            return Err(ApiError::FailedPrecondition(format!(
+                "run {id} is {:?}, not completed",
+                run.state()
+            )));
+        }
+        let readings = run
+            .with_journal(|j| j.readings())
+            .map_err(|e| ApiError::Internal(e.to_string()))?
+            .items;
+        let json = crate::results::solve_run(id, &readings, kind.name(), self.settings.g_mps2)
+            .map_err(ApiError::FailedPrecondition)?;
+        run.with_journal(|j| j.write_result(&json))
+            .map_err(|e| ApiError::Internal(e.to_string()))?;
+        run.update(|v| v.meta.solver = kind.name().to_string());
+        let meta = run.view().meta;
+        run.with_journal(|j| j.write_meta(&meta))
+            .map_err(|e| ApiError::Internal(e.to_string()))?;
+        run.emit(pb::run_event::Kind::ResultReady(kind.name().to_string()));
+        Ok(crate::results::result_to_pb(&json))
+    }
+
+    /// A run's readings.csv, byte for byte.
+    pub fn export(&self, id: &str) -> Result<Vec<u8>, ApiError> {
+        self.run(id)?
+            .with_journal(|j| j.readings_csv_bytes())
+            .map_err(|e| ApiError::Internal(e.to_string()))
+    }
+
+    /// Stops every engine at a consistent point (runs left PAUSED, interrupted) and waits.
+    pub fn shutdown(&self) {
+        let runs: Vec<_> = crate::lock(&self.runs).values().cloned().collect();
+        for run in &runs {
+            run.send(Command::Shutdown);
+        }
+        for run in &runs {
+            run.join();
+        }
+    }
+}

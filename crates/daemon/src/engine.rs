@@ -1,0 +1,548 @@
+//! The run engine: one thread per engine session works through a run's plan from its first
+//! unrecorded stop. For each stop: make sure the block is in the right mounting (an operator
+//! prompt), bring the shaft to the angle (prompt the operator and watch the encoder on a manual
+//! head; command the stage and verify with the encoder on a motorised one), settle, measure the
+//! three channels, check the stop (sample std, encoder still), record it in the journal. After
+//! the last stop it solves and stores the result.
+//!
+//! Every wait polls the run's command channel, so pause, abort and shutdown are honoured
+//! promptly. An instrument fault suspends the run: the engine reconnects with back-off and, once
+//! the bench answers, takes the stop again (re-verifying the angle); past the suspend limit the
+//! run fails with the reason. A session ends in PAUSED, ABORTED, FAILED or COMPLETED; never in
+//! RUNNING.
+//!
+//! The gravity signature: the first two stops of each mounting are held back until the channel
+//! along the shaft is seen to stay flat between them; if another channel is the flat one, the
+//! block is in another mounting, the operator is told which, and the mounting starts again.
+
+use std::sync::mpsc::{Receiver, RecvTimeoutError};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use trical_instruments::Error as InstrumentError;
+use trical_journal::RunState;
+use trical_proto::v1 as pb;
+use trical_solver::{Mounting, Reading, Stop, TestPlan};
+
+use crate::hardware::Hardware;
+use crate::operator::PromptHook;
+use crate::run::{Command, RunHandle};
+use crate::settings::{EngineSettings, StandKind};
+
+/// Why a session stops before the plan is done.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Halt {
+    /// Paused by a client.
+    Pause,
+    /// Aborted, with the reason.
+    Abort(String),
+    /// The daemon is shutting down.
+    Shutdown,
+    /// A fault that cannot be waited out, with the reason.
+    Fail(String),
+}
+
+/// Why one attempt at a stop did not give a reading.
+enum StopError {
+    Halt(Halt),
+    Instrument(InstrumentError),
+    Unstable(String),
+}
+
+impl From<Halt> for StopError {
+    fn from(h: Halt) -> Self {
+        StopError::Halt(h)
+    }
+}
+
+impl From<InstrumentError> for StopError {
+    fn from(e: InstrumentError) -> Self {
+        StopError::Instrument(e)
+    }
+}
+
+/// One engine session on one run.
+pub struct Engine {
+    run: Arc<RunHandle>,
+    plan: TestPlan,
+    hardware: Arc<Hardware>,
+    settings: EngineSettings,
+    commands: Receiver<Command>,
+    hook: Option<Arc<dyn PromptHook>>,
+    pause_requested: bool,
+    prompt_counter: u64,
+}
+
+/// The smaller angle between two directions, degrees.
+pub fn angle_distance_deg(a: f64, b: f64) -> f64 {
+    let d = (a - b).rem_euclid(360.0);
+    d.min(360.0 - d)
+}
+
+fn mean_and_std(values: &[f64]) -> (f64, f64) {
+    let n = values.len().max(1) as f64;
+    let mean = values.iter().sum::<f64>() / n;
+    let var = if values.len() > 1 {
+        values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1.0)
+    } else {
+        0.0
+    };
+    (mean, var.sqrt())
+}
+
+/// The mounting whose shaft axis is `channel` (the channel that stays flat as the shaft turns).
+fn mounting_with_shaft_channel(channel: usize) -> Mounting {
+    match channel {
+        0 => Mounting::M3,
+        1 => Mounting::M1,
+        _ => Mounting::M2,
+    }
+}
+
+impl Engine {
+    /// A session on `run` with its plan, the bench, the command channel and the prompt hook.
+    pub fn new(
+        run: Arc<RunHandle>,
+        plan: TestPlan,
+        hardware: Arc<Hardware>,
+        settings: EngineSettings,
+        commands: Receiver<Command>,
+        hook: Option<Arc<dyn PromptHook>>,
+    ) -> Self {
+        Engine {
+            run,
+            plan,
+            hardware,
+            settings,
+            commands,
+            hook,
+            pause_requested: false,
+            prompt_counter: 0,
+        }
+    }
+
+    /// Runs the session to its end and leaves the run in its final state for this session.
+    pub fn run(mut self) {
+        let outcome = self.work();
+        let run = Arc::clone(&self.run);
+        match outcome {
+            Ok(()) => {}
+            Err(Halt::Pause) => run.set_state(RunState::Paused, None),
+            Err(Halt::Shutdown) => {
+                run.update(|v| v.meta.interrupted = true);
+                run.set_state(
+                    RunState::Paused,
+                    Some("interrupted: the daemon stopped".to_string()),
+                );
+            }
+            Err(Halt::Abort(reason)) => run.set_state(RunState::Aborted, Some(reason)),
+            Err(Halt::Fail(reason)) => {
+                run.emit(pb::run_event::Kind::Fault(reason.clone()));
+                run.set_state(RunState::Failed, Some(reason));
+            }
+        }
+        run.update(|v| {
+            v.current = None;
+            v.session = None;
+        });
+        run.detach();
+    }
+
+    fn work(&mut self) -> Result<(), Halt> {
+        let recorded = self
+            .run
+            .with_journal(|j| j.readings())
+            .map_err(|e| Halt::Fail(format!("cannot read the journal: {e}")))?
+            .items;
+        for (i, r) in recorded.iter().enumerate() {
+            let stop = self.plan.stops.get(i);
+            if stop.map(|s| (s.mounting, s.pass, s.position))
+                != Some((r.mounting, r.pass, r.position))
+            {
+                return Err(Halt::Fail(format!(
+                    "the journal's row {} ({} pass {} position {}) is not the plan's stop {}",
+                    i + 1,
+                    r.mounting,
+                    r.pass,
+                    r.position,
+                    i + 1
+                )));
+            }
+        }
+        let mut index = recorded.len();
+        self.run.update(|v| {
+            v.stops_done = index;
+            v.session = Some((Instant::now(), index));
+            v.meta.interrupted = false;
+        });
+        self.run.set_state(RunState::Running, None);
+        let mut mounted: Option<Mounting> = None;
+        let mut held: Vec<Reading> = Vec::new();
+        while index < self.plan.stops.len() {
+            if self.pause_requested {
+                return Err(Halt::Pause);
+            }
+            let stop = self.plan.stops[index];
+            if mounted != Some(stop.mounting) {
+                self.prompt_mount(stop.mounting, None)?;
+                mounted = Some(stop.mounting);
+            }
+            self.run.update(|v| v.current = Some(stop));
+            self.run.emit(pb::run_event::Kind::StopStarted(
+                crate::convert::stop_to_pb(&stop),
+            ));
+            let reading = self.take_stop(&stop)?;
+            if self.is_signature_stop(index) {
+                held.push(reading);
+                if held.len() == 2 {
+                    if let Some(actual) = self.signature_mismatch(stop.mounting, &held) {
+                        held.clear();
+                        self.prompt_mount(stop.mounting, Some(actual))?;
+                        index = self.segment_start(index);
+                        continue;
+                    }
+                    for r in std::mem::take(&mut held) {
+                        self.record(r)?;
+                    }
+                }
+            } else {
+                self.record(reading)?;
+            }
+            index += 1;
+        }
+        self.finish()
+    }
+
+    /// The index of the first stop of the contiguous block of stops in `index`'s mounting.
+    fn segment_start(&self, index: usize) -> usize {
+        let mounting = self.plan.stops[index].mounting;
+        let mut start = index;
+        while start > 0 && self.plan.stops[start - 1].mounting == mounting {
+            start -= 1;
+        }
+        start
+    }
+
+    /// The first two stops of a mounting's block, when their angles differ enough to see the
+    /// signature and neither is recorded yet.
+    fn is_signature_stop(&self, index: usize) -> bool {
+        let start = self.segment_start(index);
+        let done = self.run.view().stops_done;
+        if index > start + 1 || start < done || start + 1 >= self.plan.stops.len() {
+            return false;
+        }
+        let (a, b) = (self.plan.stops[start], self.plan.stops[start + 1]);
+        a.mounting == b.mounting && angle_distance_deg(a.phi_deg, b.phi_deg) >= 20.0
+    }
+
+    /// The mounting the block seems to be in, when it is not `expected`.
+    fn signature_mismatch(&self, expected: Mounting, held: &[Reading]) -> Option<Mounting> {
+        let change: Vec<f64> = (0..3)
+            .map(|c| (held[1].u_v[c] - held[0].u_v[c]).abs())
+            .collect();
+        let flat = (0..3).min_by(|a, b| change[*a].total_cmp(&change[*b]))?;
+        let others = change
+            .iter()
+            .enumerate()
+            .filter(|(c, _)| *c != flat)
+            .map(|(_, v)| *v)
+            .fold(0.0, f64::max);
+        // A clear signature: the flattest channel moves far less than the others.
+        if change[flat] > 0.2 * others {
+            return None;
+        }
+        let actual = mounting_with_shaft_channel(flat);
+        (actual != expected).then_some(actual)
+    }
+
+    fn record(&mut self, reading: Reading) -> Result<(), Halt> {
+        self.run
+            .with_journal(|j| j.append_reading(&reading))
+            .map_err(|e| Halt::Fail(format!("cannot record the stop in the journal: {e}")))?;
+        self.run.update(|v| v.stops_done += 1);
+        self.run.emit(pb::run_event::Kind::StopRecorded(
+            crate::convert::recorded_to_pb(&reading),
+        ));
+        Ok(())
+    }
+
+    fn finish(&mut self) -> Result<(), Halt> {
+        let readings = self
+            .run
+            .with_journal(|j| j.readings())
+            .map_err(|e| Halt::Fail(format!("cannot read the journal: {e}")))?
+            .items;
+        let solver = self.run.view().meta.solver.clone();
+        let result =
+            crate::results::solve_run(&self.run.id, &readings, &solver, self.settings.g_mps2)
+                .map_err(|e| Halt::Fail(format!("the readings cannot be solved: {e}")))?;
+        self.run
+            .with_journal(|j| j.write_result(&result))
+            .map_err(|e| Halt::Fail(format!("cannot store the result: {e}")))?;
+        self.run.emit(pb::run_event::Kind::ResultReady(solver));
+        self.run.update(|v| v.current = None);
+        self.run.set_state(RunState::Completed, None);
+        Ok(())
+    }
+
+    /// Takes one stop, waiting out instrument faults and re-measuring unstable stops.
+    fn take_stop(&mut self, stop: &Stop) -> Result<Reading, Halt> {
+        let mut unstable = 0;
+        loop {
+            match self.try_stop(stop) {
+                Ok(reading) => return Ok(reading),
+                Err(StopError::Halt(h)) => return Err(h),
+                Err(StopError::Instrument(e)) => self.suspend(e)?,
+                Err(StopError::Unstable(why)) => {
+                    unstable += 1;
+                    if unstable > self.settings.max_remeasure {
+                        return Err(Halt::Fail(format!(
+                            "{} pass {} position {}: {why}, {} times",
+                            stop.mounting, stop.pass, stop.position, unstable
+                        )));
+                    }
+                    self.run.emit(pb::run_event::Kind::Fault(format!(
+                        "{why}: measuring the stop again"
+                    )));
+                }
+            }
+        }
+    }
+
+    fn try_stop(&mut self, stop: &Stop) -> Result<Reading, StopError> {
+        match self.settings.stand {
+            StandKind::Manual => self.await_head(stop.phi_deg)?,
+            StandKind::Motorised => {
+                self.hardware.move_stage_to(stop.phi_deg)?;
+                let read = self.hardware.read_angle_deg()?;
+                if angle_distance_deg(read, stop.phi_deg) > self.settings.angle_tolerance_deg {
+                    return Err(StopError::Unstable(format!(
+                        "the stage is at {:.4} deg by the encoder, not {:.4}",
+                        read, stop.phi_deg
+                    )));
+                }
+            }
+        }
+        self.sleep(self.settings.settle)?;
+        let before = self.hardware.read_angle_deg()?;
+        let samples = self.hardware.measure(self.settings.samples_per_stop)?;
+        let after = self.hardware.read_angle_deg()?;
+        if angle_distance_deg(before, after) > self.settings.stillness_tolerance_deg {
+            return Err(StopError::Unstable(format!(
+                "the shaft moved from {before:.4} to {after:.4} deg during the measurement"
+            )));
+        }
+        let mut u_v = [0.0; 3];
+        let mut std_v = [0.0; 3];
+        for c in 0..3 {
+            (u_v[c], std_v[c]) = mean_and_std(&samples[c]);
+        }
+        if let Some(c) = (0..3).find(|c| std_v[*c] > self.settings.max_std_v) {
+            return Err(StopError::Unstable(format!(
+                "channel {} scattered by {:.3e} V (limit {:.1e} V)",
+                ["x", "y", "z"][c],
+                std_v[c],
+                self.settings.max_std_v
+            )));
+        }
+        let n = samples.iter().map(Vec::len).min().unwrap_or(0) as u32;
+        Ok(Reading {
+            mounting: stop.mounting,
+            pass: stop.pass,
+            position: stop.position,
+            phi_set_deg: stop.phi_deg,
+            phi_read_deg: Some(before),
+            u_v,
+            std_v: (n > 1).then_some(std_v),
+            n_samples: n,
+            temperature_c: None,
+            time_utc: Some(crate::clock::now_utc()),
+        })
+    }
+
+    /// Manual head: until the encoder reads within tolerance of `target_deg` and stays still
+    /// for the stillness window. The operator is prompted only when the head is elsewhere.
+    fn await_head(&mut self, target_deg: f64) -> Result<(), StopError> {
+        let tolerance = self.settings.angle_tolerance_deg;
+        let mut prompted = false;
+        loop {
+            let angle = self.hardware.read_angle_deg()?;
+            if angle_distance_deg(angle, target_deg) <= tolerance {
+                // Still for the window?
+                let start = Instant::now();
+                let mut still = true;
+                while start.elapsed() < self.settings.stillness_window {
+                    self.sleep(self.settings.poll_interval)?;
+                    let now = self.hardware.read_angle_deg()?;
+                    if angle_distance_deg(now, angle) > self.settings.stillness_tolerance_deg {
+                        still = false;
+                        break;
+                    }
+                }
+                if still {
+                    if prompted {
+                        self.run.emit(pb::run_event::Kind::PromptAnswered(format!(
+                            "the head is at {angle:.4} deg"
+                        )));
+                        self.run.set_state(RunState::Running, None);
+                    }
+                    return Ok(());
+                }
+                continue;
+            }
+            if !prompted {
+                let prompt = self.new_prompt(
+                    "turn",
+                    format!("Turn the dividing head to {target_deg:.4} deg (the encoder reads {angle:.4} deg)"),
+                    None,
+                    target_deg,
+                );
+                self.open_prompt(prompt);
+                prompted = true;
+            }
+            self.sleep(self.settings.poll_interval)?;
+        }
+    }
+
+    fn new_prompt(
+        &mut self,
+        kind: &str,
+        text: String,
+        mounting: Option<Mounting>,
+        target_deg: f64,
+    ) -> pb::Prompt {
+        self.prompt_counter += 1;
+        pb::Prompt {
+            prompt_id: format!("{}-{}", self.run.events.last_seq() + 1, self.prompt_counter),
+            kind: kind.to_string(),
+            text,
+            mounting: mounting.map(|m| m.to_string()).unwrap_or_default(),
+            target_deg,
+        }
+    }
+
+    fn open_prompt(&self, prompt: pb::Prompt) {
+        self.run.update(|v| v.prompt = Some(prompt.clone()));
+        self.run.set_state(RunState::AwaitingOperator, None);
+        self.run.update(|v| v.prompt = Some(prompt.clone()));
+        if let Some(hook) = &self.hook {
+            hook.on_prompt(&prompt);
+        }
+        self.run.emit(pb::run_event::Kind::Prompt(prompt));
+    }
+
+    /// Asks the operator to mount the block as `mounting` (saying what it looks like, when a
+    /// wrong mounting was seen) and waits for the answer.
+    fn prompt_mount(&mut self, mounting: Mounting, seen: Option<Mounting>) -> Result<(), Halt> {
+        let (kind, text) = match seen {
+            None => ("mount", format!("Mount the block as {mounting} ({}), then accept", mounting.description())),
+            Some(actual) => (
+                "wrong_mounting",
+                format!(
+                    "The block looks mounted as {actual} ({}), not {mounting}: remount it as {mounting} ({}), then accept",
+                    actual.description(),
+                    mounting.description()
+                ),
+            ),
+        };
+        let prompt = self.new_prompt(kind, text, Some(mounting), 0.0);
+        let id = prompt.prompt_id.clone();
+        self.open_prompt(prompt);
+        loop {
+            match self.next_command(None)? {
+                Some(Command::Respond {
+                    prompt_id,
+                    accept,
+                    note,
+                }) if prompt_id == id => {
+                    if !accept {
+                        return Err(Halt::Abort(format!(
+                            "the operator cancelled the prompt {id}: {note}"
+                        )));
+                    }
+                    self.run.emit(pb::run_event::Kind::PromptAnswered(format!(
+                        "{id} accepted: {note}"
+                    )));
+                    self.run.set_state(RunState::Running, None);
+                    return Ok(());
+                }
+                _ => {
+                    if self.pause_requested {
+                        return Err(Halt::Pause);
+                    }
+                }
+            }
+        }
+    }
+
+    /// Waits out an instrument fault: SUSPENDED, reconnect with back-off until the bench
+    /// answers (then RUNNING again) or the suspend limit passes (then a failure).
+    fn suspend(&mut self, error: InstrumentError) -> Result<(), Halt> {
+        let reason = error.to_string();
+        self.run.emit(pb::run_event::Kind::Fault(format!(
+            "{reason}: suspended, reconnecting"
+        )));
+        self.run
+            .set_state(RunState::Suspended, Some(reason.clone()));
+        let started = Instant::now();
+        let mut backoff = self.settings.backoff_initial;
+        loop {
+            self.sleep(backoff)?;
+            match self.hardware.reconnect_all() {
+                Ok(()) => {
+                    self.run.emit(pb::run_event::Kind::Recovered(format!(
+                        "the bench answers again after {reason}"
+                    )));
+                    self.run.set_state(RunState::Running, None);
+                    return Ok(());
+                }
+                Err(e) => {
+                    if started.elapsed() >= self.settings.suspend_limit {
+                        return Err(Halt::Fail(format!(
+                            "{e}; not recovered within the suspend limit of {:.0} s (first fault: {reason})",
+                            self.settings.suspend_limit.as_secs_f64()
+                        )));
+                    }
+                    tracing::warn!(run = %self.run.id, error = %e, "reconnect failed; retrying");
+                }
+            }
+            backoff = (backoff * 2).min(self.settings.backoff_max);
+        }
+    }
+
+    /// Sleeps for `duration`, handling commands as they come.
+    fn sleep(&mut self, duration: Duration) -> Result<(), Halt> {
+        let deadline = Instant::now() + duration;
+        loop {
+            let now = Instant::now();
+            if now >= deadline {
+                return Ok(());
+            }
+            // Commands other than halts are not expected here: a response to a stale prompt.
+            self.next_command(Some(deadline - now))?;
+        }
+    }
+
+    /// The next command within `timeout` (forever when `None`), with pause, abort and shutdown
+    /// turned into halts (a deferred pause only sets the flag).
+    fn next_command(&mut self, timeout: Option<Duration>) -> Result<Option<Command>, Halt> {
+        let command = match timeout {
+            Some(t) => match self.commands.recv_timeout(t) {
+                Ok(c) => c,
+                Err(RecvTimeoutError::Timeout) => return Ok(None),
+                Err(RecvTimeoutError::Disconnected) => return Err(Halt::Shutdown),
+            },
+            None => self.commands.recv().map_err(|_| Halt::Shutdown)?,
+        };
+        match command {
+            Command::Pause { immediate: true } => Err(Halt::Pause),
+            Command::Pause { immediate: false } => {
+                self.pause_requested = true;
+                Ok(None)
+            }
+            Command::Abort { reason } => Err(Halt::Abort(reason)),
+            Command::Shutdown => Err(Halt::Shutdown),
+            other => Ok(Some(other)),
+        }
+    }
+}

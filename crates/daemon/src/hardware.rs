@@ -1,0 +1,143 @@
+//! The bench as the run engine sees it: the voltmeters (three meters read in parallel, or one
+//! scanner), the encoder readout, and the stage when the stand is motorised, each behind its
+//! actor. No protocol detail shows here.
+
+use trical_instruments::{AngleReadout, Error, RotaryStage, Voltmeter};
+
+use crate::actor::{wait, Actor, Status};
+
+/// How the three channels are read.
+pub enum Voltmeters {
+    /// One meter per channel (x, y, z), read at the same time.
+    Three([Actor<Box<dyn Voltmeter>>; 3]),
+    /// One scanner whose scan gives the three channels in order.
+    Scanner(Actor<Box<dyn Voltmeter>>),
+}
+
+/// The bench's instruments.
+pub struct Hardware {
+    /// The voltmeters.
+    pub voltmeters: Voltmeters,
+    /// The encoder readout of the shaft angle.
+    pub readout: Actor<Box<dyn AngleReadout>>,
+    /// The motorised stage, when there is one.
+    pub stage: Option<Actor<Box<dyn RotaryStage>>>,
+}
+
+/// One instrument's entry in `GetBench`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct InstrumentEntry {
+    /// Role name (`dmm_x`, `scanner`, `readout`, `stage`, ...).
+    pub role: String,
+    /// Its port.
+    pub port: String,
+    /// What is known of it.
+    pub status: Status,
+}
+
+impl Hardware {
+    /// The shaft angle, degrees in [0, 360).
+    pub fn read_angle_deg(&self) -> Result<f64, Error> {
+        self.readout.call(|r| r.read_deg())
+    }
+
+    /// `samples` readings of each channel (volts), the three meters read at once.
+    pub fn measure(&self, samples: usize) -> Result<[Vec<f64>; 3], Error> {
+        match &self.voltmeters {
+            Voltmeters::Three(meters) => {
+                // The meters were set up to take `samples` readings per READ?.
+                let pending: Vec<_> = meters
+                    .iter()
+                    .map(|m| m.submit(|v| v.read_volts()))
+                    .collect();
+                let mut out: [Vec<f64>; 3] = Default::default();
+                let mut first_error = None;
+                for ((slot, answer), meter) in out.iter_mut().zip(pending).zip(meters) {
+                    match wait(meter.port(), answer) {
+                        Ok(values) => *slot = values,
+                        Err(e) => {
+                            first_error.get_or_insert(e);
+                        }
+                    }
+                }
+                match first_error {
+                    Some(e) => Err(e),
+                    None => Ok(out),
+                }
+            }
+            Voltmeters::Scanner(scanner) => {
+                let mut out: [Vec<f64>; 3] = Default::default();
+                for _ in 0..samples.max(1) {
+                    let scan = scanner.call(|v| v.read_volts())?;
+                    if scan.len() != 3 {
+                        return Err(Error::Garbled {
+                            port: scanner.port().to_string(),
+                            command: "READ?".to_string(),
+                            reply: format!("{scan:?}"),
+                            reason: format!("{} readings where the scan list has 3", scan.len()),
+                        });
+                    }
+                    for (channel, value) in out.iter_mut().zip(scan) {
+                        channel.push(value);
+                    }
+                }
+                Ok(out)
+            }
+        }
+    }
+
+    /// Moves the stage to `target_deg` (motorised stands only) and waits until it is there.
+    pub fn move_stage_to(&self, target_deg: f64) -> Result<(), Error> {
+        match &self.stage {
+            Some(stage) => stage.call(move |s| {
+                if s.state()?.state == trical_instruments::StageState::NotReferenced {
+                    s.home()?;
+                }
+                s.move_to_deg(target_deg)
+            }),
+            None => Ok(()),
+        }
+    }
+
+    /// Reconnects every instrument; the first failure is returned after all were tried.
+    pub fn reconnect_all(&self) -> Result<(), Error> {
+        let mut results = vec![self.readout.reconnect()];
+        match &self.voltmeters {
+            Voltmeters::Three(meters) => results.extend(meters.iter().map(|m| m.reconnect())),
+            Voltmeters::Scanner(s) => results.push(s.reconnect()),
+        }
+        if let Some(stage) = &self.stage {
+            results.push(stage.reconnect());
+        }
+        results.into_iter().collect()
+    }
+
+    /// Every instrument with its status.
+    pub fn entries(&self) -> Vec<InstrumentEntry> {
+        let mut out = Vec::new();
+        let mut add = |name: &str, port: &str, status: Status| {
+            out.push(InstrumentEntry {
+                role: name.to_string(),
+                port: port.to_string(),
+                status,
+            })
+        };
+        match &self.voltmeters {
+            Voltmeters::Three(meters) => {
+                for m in meters {
+                    add(m.name(), m.port(), m.status());
+                }
+            }
+            Voltmeters::Scanner(s) => add(s.name(), s.port(), s.status()),
+        }
+        add(
+            self.readout.name(),
+            self.readout.port(),
+            self.readout.status(),
+        );
+        if let Some(stage) = &self.stage {
+            add(stage.name(), stage.port(), stage.status());
+        }
+        out
+    }
+}

@@ -1,0 +1,186 @@
+//! One run as the daemon holds it: its journal, its event log, what clients see of it (state,
+//! progress, the open prompt), and the command channel of the engine thread working on it.
+
+use std::sync::mpsc;
+use std::sync::Mutex;
+use std::thread::JoinHandle;
+use std::time::Instant;
+
+use trical_journal::{RunJournal, RunMeta, RunState};
+use trical_proto::v1 as pb;
+use trical_solver::Stop;
+
+use crate::events::EventLog;
+
+/// What a client may ask of a running engine.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Command {
+    /// Answer to the open prompt.
+    Respond {
+        /// Which prompt.
+        prompt_id: String,
+        /// Accept (done as asked) or cancel (abort the run).
+        accept: bool,
+        /// The operator's note.
+        note: String,
+    },
+    /// Pause at the end of the stop, or at once.
+    Pause {
+        /// At once, abandoning the stop in progress.
+        immediate: bool,
+    },
+    /// Abort the run.
+    Abort {
+        /// Why.
+        reason: String,
+    },
+    /// The daemon is stopping: leave the run paused (interrupted).
+    Shutdown,
+}
+
+/// What clients see of a run.
+#[derive(Debug, Clone)]
+pub struct RunView {
+    /// The journalled metadata (state, unit, plan, ...).
+    pub meta: RunMeta,
+    /// Stops recorded.
+    pub stops_done: usize,
+    /// The stop being taken, when any.
+    pub current: Option<Stop>,
+    /// The open prompt, when awaiting the operator.
+    pub prompt: Option<pb::Prompt>,
+    /// When this engine session started and how many stops were recorded then (for the ETA).
+    pub session: Option<(Instant, usize)>,
+}
+
+/// A run: journal, events, view and engine.
+pub struct RunHandle {
+    /// Its id.
+    pub id: String,
+    /// Its events.
+    pub events: EventLog,
+    journal: Mutex<RunJournal>,
+    view: Mutex<RunView>,
+    commands: Mutex<Option<mpsc::Sender<Command>>>,
+    thread: Mutex<Option<JoinHandle<()>>>,
+}
+
+impl RunHandle {
+    /// A handle on an existing journal (a new run, or one found at start-up).
+    pub fn new(
+        journal: RunJournal,
+        meta: RunMeta,
+        events: Vec<pb::RunEvent>,
+        stops_done: usize,
+    ) -> Self {
+        RunHandle {
+            id: meta.id.clone(),
+            events: EventLog::new(&meta.id, events),
+            journal: Mutex::new(journal),
+            view: Mutex::new(RunView {
+                meta,
+                stops_done,
+                current: None,
+                prompt: None,
+                session: None,
+            }),
+            commands: Mutex::new(None),
+            thread: Mutex::new(None),
+        }
+    }
+
+    /// Runs `f` on the journal.
+    pub fn with_journal<R>(&self, f: impl FnOnce(&mut RunJournal) -> R) -> R {
+        f(&mut crate::lock(&self.journal))
+    }
+
+    /// A copy of the view.
+    pub fn view(&self) -> RunView {
+        crate::lock(&self.view).clone()
+    }
+
+    /// Changes the view with `f`.
+    pub fn update(&self, f: impl FnOnce(&mut RunView)) {
+        f(&mut crate::lock(&self.view));
+    }
+
+    /// Appends an event to the log and the journal (the journal lock orders both).
+    pub fn emit(&self, kind: pb::run_event::Kind) {
+        let mut journal = crate::lock(&self.journal);
+        let event = self.events.push(kind);
+        match serde_json::to_value(&event) {
+            Ok(json) => {
+                if let Err(e) = journal.append_event(&json) {
+                    tracing::error!(run = %self.id, error = %e, "cannot journal an event");
+                }
+            }
+            Err(e) => tracing::error!(run = %self.id, error = %e, "cannot encode an event"),
+        }
+    }
+
+    /// Sets the run's state (and its last fault, when given), journals the metadata and emits
+    /// the change.
+    pub fn set_state(&self, state: RunState, fault: Option<String>) {
+        let meta = {
+            let mut view = crate::lock(&self.view);
+            let changed = view.meta.state != state;
+            view.meta.state = state;
+            if let Some(f) = &fault {
+                view.meta.last_fault = Some(f.clone());
+            }
+            if state != RunState::AwaitingOperator {
+                view.prompt = None;
+            }
+            if !changed && fault.is_none() {
+                return;
+            }
+            view.meta.clone()
+        };
+        if let Err(e) = self.with_journal(|j| j.write_meta(&meta)) {
+            tracing::error!(run = %self.id, error = %e, "cannot journal the run's state");
+        }
+        self.emit(pb::run_event::Kind::StateChanged(
+            crate::convert::state_to_pb(state) as i32,
+        ));
+    }
+
+    /// The run's state.
+    pub fn state(&self) -> RunState {
+        crate::lock(&self.view).meta.state
+    }
+
+    /// Sends a command to the engine working on the run; false when none is.
+    pub fn send(&self, command: Command) -> bool {
+        crate::lock(&self.commands)
+            .as_ref()
+            .map(|tx| tx.send(command).is_ok())
+            .unwrap_or(false)
+    }
+
+    /// Records the engine thread now working on the run.
+    pub fn attach(&self, commands: mpsc::Sender<Command>, thread: JoinHandle<()>) {
+        *crate::lock(&self.commands) = Some(commands);
+        *crate::lock(&self.thread) = Some(thread);
+    }
+
+    /// Whether an engine thread is working on the run.
+    pub fn has_engine(&self) -> bool {
+        crate::lock(&self.thread)
+            .as_ref()
+            .map(|t| !t.is_finished())
+            .unwrap_or(false)
+    }
+
+    /// Called by the engine thread as it ends.
+    pub fn detach(&self) {
+        crate::lock(&self.commands).take();
+    }
+
+    /// Waits for the engine thread to end.
+    pub fn join(&self) {
+        let thread = crate::lock(&self.thread).take();
+        if let Some(t) = thread {
+            let _ = t.join();
+        }
+    }
+}

@@ -1,0 +1,176 @@
+//! From a loaded configuration to running parts: the simulated bench when `[sim]` asks for one,
+//! the instruments' actors (ports resolved, `sim:<role>` to the simulated bench's stable links),
+//! the engine's settings and the API tokens.
+
+use std::sync::Arc;
+
+use trical_instruments::{
+    AngleReadout, Dmm34401a, NdReadout, RotaryStage, Scanner34970a, Smc100, Voltmeter,
+};
+use trical_sim::{RunningBench, SimBench};
+
+use crate::actor::Actor;
+use crate::auth::{Role, Tokens};
+use crate::config::{Config, PortRef, StandKind as ConfigStand, TokenRole, VoltmeterMode};
+use crate::hardware::{Hardware, Voltmeters};
+use crate::settings::{EngineSettings, StandKind};
+
+/// A port that cannot be resolved (a `sim:` port without a simulated bench).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{0}")]
+pub struct WiringError(pub String);
+
+/// Starts the simulated bench of `[sim]`, with stable links under the data directory.
+pub fn start_sim(config: &Config) -> Result<Option<Arc<RunningBench>>, WiringError> {
+    let Some(sim) = &config.sim else {
+        return Ok(None);
+    };
+    let mut bench_config = sim.bench.clone();
+    if bench_config.links_dir.is_none() {
+        bench_config.links_dir = Some(config.storage.data_dir.join("sim-ports"));
+    }
+    SimBench::start(bench_config)
+        .map(|b| Some(Arc::new(b)))
+        .map_err(|e| WiringError(format!("cannot start the simulated bench of [sim]: {e}")))
+}
+
+fn resolve(port: &PortRef, sim: Option<&RunningBench>) -> Result<String, WiringError> {
+    match port {
+        PortRef::Device(path) => Ok(path.clone()),
+        PortRef::Sim(role) => sim.and_then(|b| b.port(*role)).ok_or_else(|| {
+            WiringError(format!(
+                "port sim:{} needs a simulated bench with that instrument",
+                role.name()
+            ))
+        }),
+    }
+}
+
+/// The instruments' actors. Drivers are opened on first use, so an unplugged instrument shows
+/// as disconnected rather than stopping the daemon.
+pub fn hardware(config: &Config, sim: Option<&RunningBench>) -> Result<Hardware, WiringError> {
+    let instruments = &config.instruments;
+    let voltmeters = match instruments.voltmeter_mode {
+        VoltmeterMode::ThreeDmm => {
+            let dmms = instruments.dmms().ok_or_else(|| {
+                WiringError("three-dmm mode needs [instruments.dmm_x], dmm_y and dmm_z".into())
+            })?;
+            let names = ["dmm_x", "dmm_y", "dmm_z"];
+            let mut actors = Vec::new();
+            for (dmm, name) in dmms.iter().zip(names) {
+                let path = resolve(&dmm.port, sim)?;
+                let settings = dmm.settings.clone();
+                let mut options = dmm.options.clone();
+                options.nplc = instruments.nplc;
+                options.samples = instruments.samples_per_stop;
+                let open_path = path.clone();
+                actors.push(Actor::spawn(
+                    name,
+                    &path,
+                    Box::new(move || {
+                        Dmm34401a::open(&open_path, settings.clone(), options.clone())
+                            .map(|d| Box::new(d) as Box<dyn Voltmeter>)
+                    }),
+                ));
+            }
+            let [x, y, z]: [Actor<Box<dyn Voltmeter>>; 3] = actors
+                .try_into()
+                .map_err(|_| WiringError("three voltmeters expected".into()))?;
+            Voltmeters::Three([x, y, z])
+        }
+        VoltmeterMode::Scanner => {
+            let scanner = instruments
+                .scanner
+                .as_ref()
+                .ok_or_else(|| WiringError("scanner mode needs [instruments.scanner]".into()))?;
+            let path = resolve(&scanner.port, sim)?;
+            let (settings, options, open_path) = (
+                scanner.settings.clone(),
+                scanner.options.clone(),
+                path.clone(),
+            );
+            Voltmeters::Scanner(Actor::spawn(
+                "scanner",
+                &path,
+                Box::new(move || {
+                    Scanner34970a::open(&open_path, settings.clone(), options.clone())
+                        .map(|d| Box::new(d) as Box<dyn Voltmeter>)
+                }),
+            ))
+        }
+    };
+    let readout = &instruments.readout;
+    let path = resolve(&readout.port, sim)?;
+    let mut options = readout.options.clone();
+    options.style = readout.style;
+    let (settings, open_path) = (readout.settings.clone(), path.clone());
+    let readout = Actor::spawn(
+        "readout",
+        &path,
+        Box::new(move || {
+            NdReadout::open(&open_path, settings.clone(), options.clone())
+                .map(|d| Box::new(d) as Box<dyn AngleReadout>)
+        }),
+    );
+    let stage = match (&instruments.stage, config.stand.kind) {
+        (Some(stage), ConfigStand::Motorised) => {
+            let path = resolve(&stage.port, sim)?;
+            let (settings, options, open_path) =
+                (stage.settings.clone(), stage.options.clone(), path.clone());
+            Some(Actor::spawn(
+                "stage",
+                &path,
+                Box::new(move || {
+                    Smc100::open(&open_path, settings.clone(), options.clone())
+                        .map(|d| Box::new(d) as Box<dyn RotaryStage>)
+                }),
+            ))
+        }
+        _ => None,
+    };
+    Ok(Hardware {
+        voltmeters,
+        readout,
+        stage,
+    })
+}
+
+/// The engine's settings from the configuration.
+pub fn engine_settings(config: &Config) -> EngineSettings {
+    EngineSettings {
+        stand: match config.stand.kind {
+            ConfigStand::Manual => StandKind::Manual,
+            ConfigStand::Motorised => StandKind::Motorised,
+        },
+        angle_tolerance_deg: config.stand.angle_tolerance_deg(),
+        stillness_window: config.stand.stillness_window(),
+        stillness_tolerance_deg: config.stand.stillness_tolerance_deg(),
+        poll_interval: std::time::Duration::from_millis(20),
+        settle: config.plan.settle(),
+        samples_per_stop: config.instruments.samples_per_stop as usize,
+        max_std_v: config.plan.max_std_v,
+        max_remeasure: config.plan.max_remeasure,
+        backoff_initial: config.faults.backoff(0),
+        backoff_max: std::time::Duration::from_secs_f64(config.faults.backoff_max_s),
+        suspend_limit: config.faults.suspend_limit(),
+        g_mps2: config.g_mps2(),
+    }
+}
+
+/// The API tokens from the configuration.
+pub fn tokens(config: &Config) -> Tokens {
+    Tokens::new(
+        config
+            .server
+            .tokens
+            .iter()
+            .map(|t| {
+                let role = match t.role {
+                    TokenRole::Operator => Role::Operator,
+                    TokenRole::Viewer => Role::Viewer,
+                };
+                (t.secret().to_string(), role)
+            })
+            .collect(),
+    )
+}

@@ -1,0 +1,176 @@
+//! Shared set-up of the daemon's end-to-end tests: a simulated bench on real ptys, a daemon on
+//! a loopback port with its real gRPC server, a client, and a simulated operator that answers
+//! prompts through the API.
+#![allow(dead_code)]
+
+use std::path::Path;
+use std::sync::Arc;
+use std::time::Duration;
+
+use tonic::transport::Channel;
+use trical_proto::v1 as pb;
+use trical_proto::v1::bench_client::BenchClient;
+use trical_sim::{RunningBench, SimBench, SimConfig, StageConfig};
+use trical_solver::Mounting;
+use tricald::config::Config;
+use tricald::server::{start, RunningDaemon, StartOptions};
+
+/// How the bench is driven.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Stand {
+    /// Dividing head turned by the (simulated) operator.
+    Manual,
+    /// SMC100 stage.
+    Motorised,
+}
+
+/// A simulated bench for the tests: noise, no bench errors, fast time, stable links.
+pub fn bench(dir: &Path, stand: Stand) -> Arc<RunningBench> {
+    let mut config = SimConfig::for_tests(0.0005);
+    config.block.noise_v = 2e-6;
+    config.links_dir = Some(dir.join("links"));
+    if stand == Stand::Motorised {
+        config.instruments.stage = Some(StageConfig::default());
+    }
+    Arc::new(SimBench::start(config).unwrap())
+}
+
+/// The daemon's config text for the tests' bench.
+pub fn config_text(stand: Stand, extra: &str) -> String {
+    let (kind, stage, sim_config) = match stand {
+        Stand::Manual => ("manual", "", ""),
+        Stand::Motorised => (
+            "motorised",
+            "stage = { port = \"sim:stage\", options = { poll_interval_ms = 2 } }\n",
+            "config = \"sim-bench.toml\"",
+        ),
+    };
+    format!(
+        r#"
+[storage]
+data_dir = "data"
+[stand]
+kind = "{kind}"
+stillness_window_s = 0.02
+[instruments]
+voltmeter_mode = "three-dmm"
+nplc = 1.0
+samples_per_stop = 5
+dmm_x = {{ port = "sim:dmm_x" }}
+dmm_y = {{ port = "sim:dmm_y" }}
+dmm_z = {{ port = "sim:dmm_z" }}
+readout = {{ port = "sim:readout", style = "nd28x" }}
+{stage}
+[plan]
+settle_s = 0.0
+[faults]
+backoff_initial_s = 0.02
+backoff_max_s = 0.2
+suspend_limit_s = 3.0
+[sim]
+{sim_config}
+time_scale = 0.0005
+{extra}
+"#
+    )
+}
+
+/// Loads a config written into `dir` (with the sim config file its `[sim]` names).
+pub fn config(dir: &Path, text: &str) -> Config {
+    std::fs::write(
+        dir.join("sim-bench.toml"),
+        "time_scale = 0.0005\n[instruments.stage]\n",
+    )
+    .unwrap();
+    let path = dir.join("tricald.toml");
+    std::fs::write(&path, text).unwrap();
+    Config::load(&path).unwrap()
+}
+
+/// Starts a daemon on 127.0.0.1:0 over `bench`.
+pub async fn daemon(config: &Config, bench: &Arc<RunningBench>) -> RunningDaemon {
+    start(
+        config,
+        StartOptions {
+            sim: Some(Arc::clone(bench)),
+            listen: Some("127.0.0.1:0".parse().unwrap()),
+            ..Default::default()
+        },
+    )
+    .await
+    .unwrap()
+}
+
+/// A client of the daemon.
+pub async fn client(daemon: &RunningDaemon) -> BenchClient<Channel> {
+    BenchClient::connect(format!("http://{}", daemon.addr))
+        .await
+        .unwrap()
+}
+
+/// Plays the operator through the API until the run ends: turns the simulated head to each
+/// announced angle, remounts the block as asked and accepts; returns every event seen.
+pub async fn operate(
+    mut client: BenchClient<Channel>,
+    bench: Arc<RunningBench>,
+    run_id: String,
+) -> Vec<pb::RunEvent> {
+    let mut seen = Vec::new();
+    let mut stream = client
+        .watch_run(pb::WatchRunRequest {
+            run_id: run_id.clone(),
+            after_seq: 0,
+        })
+        .await
+        .unwrap()
+        .into_inner();
+    while let Some(event) = stream.message().await.unwrap() {
+        if let Some(pb::run_event::Kind::Prompt(prompt)) = &event.kind {
+            match prompt.kind.as_str() {
+                "turn" => bench.turn_head_to(prompt.target_deg).unwrap(),
+                _ => {
+                    bench.set_mounting(prompt.mounting.parse::<Mounting>().unwrap());
+                    client
+                        .respond_prompt(pb::RespondPromptRequest {
+                            run_id: run_id.clone(),
+                            prompt_id: prompt.prompt_id.clone(),
+                            accept: true,
+                            note: "done".into(),
+                        })
+                        .await
+                        .unwrap();
+                }
+            }
+        }
+        seen.push(event);
+    }
+    seen
+}
+
+/// Waits until the run is in `state` (or panics after `timeout`).
+pub async fn wait_for_state(
+    client: &mut BenchClient<Channel>,
+    run_id: &str,
+    state: pb::RunState,
+    timeout: Duration,
+) -> pb::Run {
+    let deadline = tokio::time::Instant::now() + timeout;
+    loop {
+        let run = client
+            .get_run(pb::GetRunRequest {
+                run_id: run_id.to_string(),
+            })
+            .await
+            .unwrap()
+            .into_inner();
+        if run.state == state as i32 {
+            return run;
+        }
+        assert!(
+            tokio::time::Instant::now() < deadline,
+            "run {run_id} is {:?}, not {state:?}",
+            run.state()
+        );
+        tokio::time::sleep(Duration::from_millis(10)).await;
+    }
+}

@@ -1,0 +1,99 @@
+//! `run.json`: what a run is ([`RunMeta`]) and where it stands ([`RunState`]).
+
+use std::collections::BTreeMap;
+
+use serde::{Deserialize, Serialize};
+use trical_solver::TestPlan;
+
+/// The state of a run as recorded in `run.json` (serialised in `snake_case`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RunState {
+    /// Stops are being measured.
+    Running,
+    /// Waiting for the operator to act (re-mount the block, turn a manual head, confirm).
+    AwaitingOperator,
+    /// Paused on request.
+    Paused,
+    /// Waiting out a fault, with a time limit.
+    Suspended,
+    /// Every stop recorded and the result written.
+    Completed,
+    /// Stopped on request before completion.
+    Aborted,
+    /// Stopped by a fault it could not recover from.
+    Failed,
+}
+
+impl RunState {
+    /// `Completed`, `Aborted` or `Failed`: the run will not change any more.
+    pub fn is_terminal(self) -> bool {
+        matches!(self, Self::Completed | Self::Aborted | Self::Failed)
+    }
+
+    /// Any non-terminal state: a run in progress, which blocks a new `StartRun`.
+    pub fn is_active(self) -> bool {
+        !self.is_terminal()
+    }
+
+    /// The `snake_case` name used in `run.json`.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Running => "running",
+            Self::AwaitingOperator => "awaiting_operator",
+            Self::Paused => "paused",
+            Self::Suspended => "suspended",
+            Self::Completed => "completed",
+            Self::Aborted => "aborted",
+            Self::Failed => "failed",
+        }
+    }
+}
+
+impl std::fmt::Display for RunState {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+/// The contents of `run.json`. Fields after `state` default when absent, so older files load.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunMeta {
+    /// The run id, also the directory name.
+    pub id: String,
+    /// Serial number of the block under test.
+    pub unit_serial: String,
+    /// Who runs the test.
+    pub operator: String,
+    /// The stops of the test.
+    pub plan: TestPlan,
+    /// The plan's name as the client gave it.
+    pub plan_name: String,
+    /// The solver asked for.
+    pub solver: String,
+    /// Free-text notes.
+    #[serde(default)]
+    pub notes: String,
+    /// Creation time, RFC 3339 UTC.
+    pub created_utc: String,
+    /// Where the run stands.
+    pub state: RunState,
+    /// Version of the daemon that created the run.
+    #[serde(default)]
+    pub daemon_version: String,
+    /// Instrument identities by role (`voltmeter_x` -> `*IDN?` reply, ...).
+    #[serde(default)]
+    pub instruments: BTreeMap<String, String>,
+    /// A snapshot of the daemon's configuration, secrets removed by the caller.
+    #[serde(default)]
+    pub config: serde_json::Value,
+    /// The last fault seen, if any.
+    #[serde(default)]
+    pub last_fault: Option<String>,
+    /// For a check run: the run whose coefficients are being checked.
+    #[serde(default)]
+    pub coefficients_from_run: Option<String>,
+    /// The daemon stopped (crash, restart) while the run was active.
+    #[serde(default)]
+    pub interrupted: bool,
+}

@@ -1,0 +1,321 @@
+//! One run's directory: [`RunJournal`] appends readings and events line by line with an fsync
+//! each, rewrites `run.json` and `result.json` atomically, and reads everything back while
+//! dropping (never parsing) a torn last line.
+//!
+//! Opening a run does not modify it, so a reader may open a run that the engine is appending
+//! to. A torn tail is cut off by the first append through a handle (see [`RunJournal::repairs`]),
+//! so only the writer of a run ever truncates its files.
+
+use std::fs::{File, OpenOptions};
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use trical_readings::ReadingsError;
+use trical_solver::Reading;
+
+use crate::error::{IoContext, JournalError};
+use crate::fsutil::{atomic_write, read, split_torn};
+use crate::meta::RunMeta;
+
+/// The run metadata file.
+pub(crate) const RUN_JSON: &str = "run.json";
+/// The readings file.
+pub(crate) const READINGS_CSV: &str = "readings.csv";
+/// The event log.
+pub(crate) const EVENTS_JSONL: &str = "events.jsonl";
+/// The solver's result.
+pub(crate) const RESULT_JSON: &str = "result.json";
+
+/// Items read back from a line-oriented file, and the torn last line dropped, if there was one.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Recovered<T> {
+    /// The items of the complete lines, in file order.
+    pub items: Vec<T>,
+    /// The text after the last `\n` (an interrupted write), which was not parsed.
+    pub dropped_torn_line: Option<String>,
+}
+
+/// A torn tail cut off a file before this handle's first append to it.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Repair {
+    /// The file that was truncated.
+    pub path: PathBuf,
+    /// The text that was cut off.
+    pub dropped: String,
+}
+
+/// An append-only line file and whether its tail has been checked since it was opened.
+#[derive(Debug)]
+struct LineFile {
+    path: PathBuf,
+    file: File,
+    /// The header a new (empty) file starts with.
+    header: Option<String>,
+    checked: bool,
+}
+
+impl LineFile {
+    fn open(path: PathBuf, header: Option<String>) -> Result<Self, JournalError> {
+        let file = OpenOptions::new()
+            .append(true)
+            .create(true)
+            .open(&path)
+            .at(&path)?;
+        Ok(LineFile {
+            path,
+            file,
+            header,
+            checked: false,
+        })
+    }
+
+    /// Cuts a torn tail and writes the header into an empty file, so appends start clean.
+    fn repair(&mut self, repairs: &mut Vec<Repair>) -> Result<(), JournalError> {
+        let (clean, torn) = split_torn(&read(&self.path)?);
+        if let Some(dropped) = torn {
+            tracing::warn!(file = %self.path.display(), dropped = %dropped,
+                "truncating a torn last line (an interrupted write) before appending");
+            self.file.set_len(clean as u64).at(&self.path)?;
+            repairs.push(Repair {
+                path: self.path.clone(),
+                dropped,
+            });
+        }
+        if clean == 0 {
+            if let Some(header) = &self.header {
+                self.file
+                    .write_all(format!("{header}\n").as_bytes())
+                    .at(&self.path)?;
+            }
+        }
+        self.file.sync_data().at(&self.path)
+    }
+
+    /// Appends one line (which must end in `\n`) and fsyncs; on failure, cuts the file back.
+    fn append(&mut self, line: &str, repairs: &mut Vec<Repair>) -> Result<(), JournalError> {
+        if !self.checked {
+            self.repair(repairs)?;
+            self.checked = true;
+        }
+        let before = self.file.metadata().at(&self.path)?.len();
+        let written = self
+            .file
+            .write_all(line.as_bytes())
+            .and_then(|()| self.file.sync_data());
+        if let Err(source) = written {
+            // Best effort: leave no partial line behind; re-check the tail on the next append.
+            let _ = self
+                .file
+                .set_len(before)
+                .and_then(|()| self.file.sync_data());
+            self.checked = false;
+            return Err(JournalError::Io {
+                path: self.path.clone(),
+                source,
+            });
+        }
+        Ok(())
+    }
+
+    /// The complete lines' bytes and the torn tail, with a warning naming the file.
+    fn read_complete(&self) -> Result<(Vec<u8>, Option<String>), JournalError> {
+        let mut bytes = read(&self.path)?;
+        let (clean, torn) = split_torn(&bytes);
+        if let Some(dropped) = &torn {
+            tracing::warn!(file = %self.path.display(), dropped = %dropped,
+                "ignoring a torn last line (an interrupted write)");
+        }
+        bytes.truncate(clean);
+        Ok((bytes, torn))
+    }
+}
+
+/// An open run directory: `run.json`, `readings.csv`, `events.jsonl`, `result.json`.
+#[derive(Debug)]
+pub struct RunJournal {
+    id: String,
+    dir: PathBuf,
+    readings: LineFile,
+    events: LineFile,
+    repairs: Vec<Repair>,
+}
+
+impl RunJournal {
+    /// Opens the files of an existing run directory (creating an absent readings or events
+    /// file, empty) without changing their contents.
+    pub(crate) fn open(id: &str, dir: PathBuf) -> Result<Self, JournalError> {
+        Ok(RunJournal {
+            id: id.to_string(),
+            readings: LineFile::open(dir.join(READINGS_CSV), Some(trical_readings::header_line()))?,
+            events: LineFile::open(dir.join(EVENTS_JSONL), None)?,
+            dir,
+            repairs: Vec::new(),
+        })
+    }
+
+    /// The run id.
+    pub fn id(&self) -> &str {
+        &self.id
+    }
+
+    /// The run directory.
+    pub fn dir(&self) -> &Path {
+        &self.dir
+    }
+
+    /// The torn tails this handle cut off before its first append to each file (also logged
+    /// with `tracing::warn!`). Reads before that append report them as `dropped_torn_line`.
+    pub fn repairs(&self) -> &[Repair] {
+        &self.repairs
+    }
+
+    /// Reads `run.json`.
+    pub fn meta(&self) -> Result<RunMeta, JournalError> {
+        let path = self.dir.join(RUN_JSON);
+        serde_json::from_slice(&read(&path)?).map_err(|source| JournalError::Json { path, source })
+    }
+
+    /// Replaces `run.json` atomically. Refuses metadata whose `id` is not this run's.
+    pub fn write_meta(&self, meta: &RunMeta) -> Result<(), JournalError> {
+        let path = self.dir.join(RUN_JSON);
+        if meta.id != self.id {
+            return Err(JournalError::Invalid {
+                path,
+                reason: format!("metadata of run {:?} given to run {:?}", meta.id, self.id),
+            });
+        }
+        write_json(&path, meta)
+    }
+
+    /// Appends one reading as a `readings.csv` row and fsyncs it: when this returns `Ok`, the
+    /// stop is recorded. Refuses a reading whose row would span lines (a newline in `time_utc`).
+    pub fn append_reading(&mut self, reading: &Reading) -> Result<(), JournalError> {
+        let row = trical_readings::format_row(reading);
+        if row.contains(['\n', '\r']) {
+            return Err(JournalError::Invalid {
+                path: self.readings.path.clone(),
+                reason: format!("the reading's row would span lines: {row:?}"),
+            });
+        }
+        self.readings.append(&format!("{row}\n"), &mut self.repairs)
+    }
+
+    /// The recorded readings. A header-only (or empty) file is zero readings; a bad complete
+    /// line is [`JournalError::Corrupt`] with its line number.
+    pub fn readings(&self) -> Result<Recovered<Reading>, JournalError> {
+        let (bytes, dropped_torn_line) = self.readings.read_complete()?;
+        let path = &self.readings.path;
+        let items = match trical_readings::parse(bytes.as_slice()) {
+            Ok(file) => file.readings,
+            Err(ReadingsError::NoRows | ReadingsError::NoHeader) => Vec::new(),
+            Err(ReadingsError::Io(source)) => {
+                return Err(JournalError::Io {
+                    path: path.clone(),
+                    source,
+                })
+            }
+            Err(e) => return Err(corrupt_readings(path, &e)),
+        };
+        Ok(Recovered {
+            items,
+            dropped_torn_line,
+        })
+    }
+
+    /// Appends one event (a JSON object) as a line of `events.jsonl` and fsyncs it.
+    pub fn append_event(&mut self, event: &serde_json::Value) -> Result<(), JournalError> {
+        if !event.is_object() {
+            return Err(JournalError::Invalid {
+                path: self.events.path.clone(),
+                reason: format!("an event must be a JSON object, not {event}"),
+            });
+        }
+        // Compact JSON escapes newlines inside strings, so this is one line.
+        self.events.append(&format!("{event}\n"), &mut self.repairs)
+    }
+
+    /// The recorded events. Blank lines are skipped; a bad complete line is
+    /// [`JournalError::Corrupt`] with its line number.
+    pub fn events(&self) -> Result<Recovered<serde_json::Value>, JournalError> {
+        let (bytes, dropped_torn_line) = self.events.read_complete()?;
+        let mut items = Vec::new();
+        for (index, line) in bytes.split(|&b| b == b'\n').enumerate() {
+            if line.iter().all(u8::is_ascii_whitespace) {
+                continue;
+            }
+            let value = serde_json::from_slice(line).map_err(|e| JournalError::Corrupt {
+                path: self.events.path.clone(),
+                line: index as u64 + 1,
+                reason: e.to_string(),
+            })?;
+            items.push(value);
+        }
+        Ok(Recovered {
+            items,
+            dropped_torn_line,
+        })
+    }
+
+    /// Replaces `result.json` atomically.
+    pub fn write_result(&self, result: &serde_json::Value) -> Result<(), JournalError> {
+        write_json(&self.dir.join(RESULT_JSON), result)
+    }
+
+    /// Reads `result.json`; `None` when the run has no result yet.
+    pub fn result(&self) -> Result<Option<serde_json::Value>, JournalError> {
+        let path = self.dir.join(RESULT_JSON);
+        match std::fs::read(&path) {
+            Ok(bytes) => serde_json::from_slice(&bytes)
+                .map(Some)
+                .map_err(json_err(&path)),
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
+            Err(source) => Err(JournalError::Io { path, source }),
+        }
+    }
+
+    /// The bytes of `readings.csv` exactly as on disk (for download). While another handle is
+    /// appending, the last line may be incomplete.
+    pub fn readings_csv_bytes(&self) -> Result<Vec<u8>, JournalError> {
+        read(&self.readings.path)
+    }
+}
+
+/// Writes pretty JSON with a final newline, atomically.
+pub(crate) fn write_json<T: serde::Serialize>(path: &Path, value: &T) -> Result<(), JournalError> {
+    let mut bytes = serde_json::to_vec_pretty(value).map_err(json_err(path))?;
+    bytes.push(b'\n');
+    atomic_write(path, &bytes)
+}
+
+fn json_err(path: &Path) -> impl Fn(serde_json::Error) -> JournalError + '_ {
+    move |source| JournalError::Json {
+        path: path.to_path_buf(),
+        source,
+    }
+}
+
+/// A readings parse error as [`JournalError::Corrupt`], its line number lifted out.
+fn corrupt_readings(path: &Path, e: &ReadingsError) -> JournalError {
+    use ReadingsError as E;
+    let line = match e {
+        E::MissingColumn { line, .. }
+        | E::UnknownColumn { line, .. }
+        | E::DuplicateColumn { line, .. }
+        | E::BadCell { line, .. }
+        | E::EmptyCell { line, .. }
+        | E::PartialStd { line }
+        | E::Malformed { line, .. } => *line,
+        E::Io(_) | E::NoHeader | E::NoRows => 0,
+    };
+    let text = e.to_string();
+    let reason = [format!("line {line}: "), format!("line {line}, ")]
+        .iter()
+        .find_map(|prefix| text.strip_prefix(prefix.as_str()))
+        .unwrap_or(&text)
+        .to_string();
+    JournalError::Corrupt {
+        path: path.to_path_buf(),
+        line,
+        reason,
+    }
+}

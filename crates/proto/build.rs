@@ -1,0 +1,22 @@
+//! Compiles `proto/trical/v1/*.proto` with protox (pure Rust, no protoc) and generates the
+//! tonic server and client; also writes the descriptor set for server reflection.
+
+use std::path::PathBuf;
+
+use prost::Message;
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../proto");
+    println!("cargo:rerun-if-changed={}", root.display());
+    let fds = protox::compile([root.join("trical/v1/bench.proto")], [&root])?;
+    let out = PathBuf::from(std::env::var("OUT_DIR")?);
+    std::fs::write(out.join("trical_v1_descriptor.bin"), fds.encode_to_vec())?;
+    // serde on every message: the daemon journals its events as JSON lines.
+    tonic_prost_build::configure()
+        .type_attribute(
+            ".trical.v1",
+            "#[derive(serde::Serialize, serde::Deserialize)]",
+        )
+        .compile_fds(fds)?;
+    Ok(())
+}
