@@ -106,6 +106,35 @@ pub fn parse_plan(text: &str, passes: u32) -> Result<TestPlan, ApiError> {
     Ok(plan)
 }
 
+/// A journalled event (a line of `events.jsonl`) back as the API's message. A stop's
+/// `temperature_c` (no sensor) and `phi_read_deg` (no encoder) are NaN, which serde_json writes
+/// as `null` and will not read back as a number: they come back as NaN.
+fn decode_event(mut value: serde_json::Value) -> Result<pb::RunEvent, serde_json::Error> {
+    const NAN_FIELDS: [&str; 2] = ["phi_read_deg", "temperature_c"];
+    let mut nan = [false; 2];
+    if let Some(recorded) = value
+        .pointer_mut("/kind/StopRecorded")
+        .and_then(serde_json::Value::as_object_mut)
+    {
+        for (field, is_nan) in NAN_FIELDS.iter().zip(&mut nan) {
+            if recorded.get(*field).is_some_and(serde_json::Value::is_null) {
+                recorded.insert(field.to_string(), serde_json::json!(0.0));
+                *is_nan = true;
+            }
+        }
+    }
+    let mut event: pb::RunEvent = serde_json::from_value(value)?;
+    if let Some(pb::run_event::Kind::StopRecorded(r)) = &mut event.kind {
+        if nan[0] {
+            r.phi_read_deg = f64::NAN;
+        }
+        if nan[1] {
+            r.temperature_c = f64::NAN;
+        }
+    }
+    Ok(event)
+}
+
 impl Daemon {
     /// The daemon over `journal`: every run found there is loaded, and one left active by a
     /// crash is marked PAUSED (interrupted), to be resumed with `resume`. `hook` is told of
@@ -150,7 +179,13 @@ impl Daemon {
         let events: Vec<pb::RunEvent> = events
             .items
             .into_iter()
-            .filter_map(|v| serde_json::from_value(v).ok())
+            .filter_map(|v| match decode_event(v) {
+                Ok(event) => Some(event),
+                Err(e) => {
+                    tracing::warn!(run = %id, error = %e, "cannot read back a journalled event; skipped");
+                    None
+                }
+            })
             .collect();
         let interrupted = matches!(
             meta.state,
@@ -196,10 +231,11 @@ impl Daemon {
         &self.hardware
     }
 
+    /// The run an engine is working on (not one whose engine is just ending).
     fn active_run(&self) -> Option<Arc<RunHandle>> {
         crate::lock(&self.runs)
             .values()
-            .find(|r| r.has_engine())
+            .find(|r| r.has_engine() && !r.state().is_terminal() && r.state() != RunState::Paused)
             .cloned()
     }
 
@@ -367,8 +403,10 @@ impl Daemon {
         } else {
             reason.to_string()
         };
-        if run.has_engine() {
-            return self.command(id, Command::Abort { reason });
+        if run.send(Command::Abort {
+            reason: reason.clone(),
+        }) {
+            return Ok(crate::convert::run_to_pb(&run.view()));
         }
         if run.state().is_terminal() {
             return Err(ApiError::FailedPrecondition(format!(
@@ -383,11 +421,6 @@ impl Daemon {
     /// Resumes a paused run at its first unrecorded stop.
     pub fn resume(&self, id: &str) -> Result<pb::Run, ApiError> {
         let run = self.run(id)?;
-        if run.has_engine() {
-            return Err(ApiError::FailedPrecondition(format!(
-                "run {id} is already running"
-            )));
-        }
         if run.state() != RunState::Paused {
             return Err(ApiError::FailedPrecondition(format!(
                 "run {id} is {:?}; only a paused run can be resumed",
@@ -400,6 +433,7 @@ impl Daemon {
                 active.id
             )));
         }
+        // A paused run's engine thread is ending or gone.
         run.join();
         self.spawn_engine(&run);
         Ok(crate::convert::run_to_pb(&run.view()))

@@ -125,6 +125,8 @@ impl Engine {
     pub fn run(mut self) {
         let outcome = self.work();
         let run = Arc::clone(&self.run);
+        // No more commands: from here the run's state is final for this session.
+        run.detach();
         match outcome {
             Ok(()) => {}
             Err(Halt::Pause) => run.set_state(RunState::Paused, None),
@@ -145,7 +147,6 @@ impl Engine {
             v.current = None;
             v.session = None;
         });
-        run.detach();
     }
 
     fn work(&mut self) -> Result<(), Halt> {

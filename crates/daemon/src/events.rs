@@ -34,6 +34,12 @@ impl EventLog {
     /// Appends an event of `kind` with the next sequence number and returns it (for the
     /// journal). The number is assigned under the lock, so numbers have no gaps.
     pub fn push(&self, kind: run_event::Kind) -> RunEvent {
+        self.push_with(kind, |_| {})
+    }
+
+    /// As [`EventLog::push`], calling `before` with the numbered event before it is in the
+    /// history or sent to any watcher (the run journals it there).
+    pub fn push_with(&self, kind: run_event::Kind, before: impl FnOnce(&RunEvent)) -> RunEvent {
         let mut history = crate::lock(&self.history);
         let event = RunEvent {
             run_id: self.run_id.clone(),
@@ -41,6 +47,7 @@ impl EventLog {
             time_utc: crate::clock::now_utc(),
             kind: Some(kind),
         };
+        before(&event);
         history.push(event.clone());
         // No receivers is fine: nobody is watching.
         let _ = self.live.send(event.clone());

@@ -104,18 +104,20 @@ impl RunHandle {
         f(&mut crate::lock(&self.view));
     }
 
-    /// Appends an event to the log and the journal (the journal lock orders both).
+    /// Appends an event to the journal and then to the log (the journal lock orders both): it
+    /// is fsynced before any watcher sees it, so a crash never takes back an event a client
+    /// has seen (nor gives its number to another event after the restart).
     pub fn emit(&self, kind: pb::run_event::Kind) {
         let mut journal = crate::lock(&self.journal);
-        let event = self.events.push(kind);
-        match serde_json::to_value(&event) {
-            Ok(json) => {
-                if let Err(e) = journal.append_event(&json) {
-                    tracing::error!(run = %self.id, error = %e, "cannot journal an event");
+        self.events
+            .push_with(kind, |event| match serde_json::to_value(event) {
+                Ok(json) => {
+                    if let Err(e) = journal.append_event(&json) {
+                        tracing::error!(run = %self.id, error = %e, "cannot journal an event");
+                    }
                 }
-            }
-            Err(e) => tracing::error!(run = %self.id, error = %e, "cannot encode an event"),
-        }
+                Err(e) => tracing::error!(run = %self.id, error = %e, "cannot encode an event"),
+            });
     }
 
     /// Sets the run's state (and its last fault, when given), journals the metadata and emits

@@ -16,6 +16,9 @@ use crate::config::Config;
 use crate::daemon::{Daemon, PlanDefaults};
 use crate::service::BenchService;
 
+/// How long a stop waits for open calls and streams before cutting them.
+const SHUTDOWN_GRACE: std::time::Duration = std::time::Duration::from_secs(2);
+
 /// Why the daemon could not start.
 #[derive(Debug, thiserror::Error)]
 pub enum ServeError {
@@ -68,8 +71,15 @@ impl RunningDaemon {
         if let Some(stop) = self.stop.take() {
             let _ = stop.send(());
         }
-        if let Some(task) = self.task.take() {
-            let _ = task.await;
+        if let Some(mut task) = self.task.take() {
+            // Graceful: in-flight calls finish; endless streams (WatchBench) are cut after a
+            // grace period.
+            if tokio::time::timeout(SHUTDOWN_GRACE, &mut task)
+                .await
+                .is_err()
+            {
+                task.abort();
+            }
         }
         let daemon = Arc::clone(&self.daemon);
         let _ = tokio::task::spawn_blocking(move || daemon.shutdown()).await;

@@ -129,18 +129,18 @@ impl Bench for BenchService {
         self.tokens.check(&request, Access::Read)?;
         let body = request.into_inner();
         let run = self.daemon.run(&body.run_id)?;
-        let (history, mut live) = run.events.watch(body.after_seq);
+        // Ended before the watch: every event of the run is in the history.
         let ended = run.state().is_terminal() && !run.has_engine();
+        let (history, mut live) = run.events.watch(body.after_seq);
         let (tx, rx) = mpsc::channel(256);
         tokio::spawn(async move {
             let mut last = body.after_seq;
             for event in history {
                 last = event.seq;
                 let done = terminal_state_change(&event);
-                if tx.send(Ok(event)).await.is_err() {
-                    return;
-                }
-                if done && ended {
+                // A terminal state is final: the run has ended (its engine may still be
+                // finishing, so `ended` can be false; the event will not come again live).
+                if tx.send(Ok(event)).await.is_err() || done {
                     return;
                 }
             }
