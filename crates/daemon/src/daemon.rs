@@ -9,7 +9,7 @@ use trical_journal::{Journal, RunMeta, RunState};
 use trical_proto::v1 as pb;
 use trical_solver::{Mounting, SolverKind, TestPlan};
 
-use crate::engine::Engine;
+use crate::engine::{CheckSource, Engine};
 use crate::hardware::Hardware;
 use crate::operator::PromptHook;
 use crate::run::{Command, RunHandle};
@@ -49,6 +49,21 @@ fn invalid(field: &'static str, message: impl Into<String>) -> ApiError {
 pub struct PlanDefaults {
     /// Passes per mounting.
     pub passes: u32,
+    /// The gravity check's platform angles, degrees.
+    pub check_angles_deg: Vec<f64>,
+}
+
+/// The plan of a check run: the block in the check attitude (based on M1) at each angle.
+pub fn check_plan(angles_deg: &[f64]) -> TestPlan {
+    let mut plan = TestPlan::custom(
+        &angles_deg
+            .iter()
+            .map(|a| (Mounting::M1, *a))
+            .collect::<Vec<_>>(),
+        1,
+    );
+    plan.name = "check".to_string();
+    plan
 }
 
 /// The daemon's state.
@@ -68,12 +83,8 @@ pub fn parse_plan(text: &str, passes: u32) -> Result<TestPlan, ApiError> {
     let plan = match text.trim() {
         "" | "standard" => TestPlan::standard(),
         "extended" => TestPlan::extended(),
-        "check" => {
-            return Err(invalid(
-                "plan",
-                "check runs are not available in this version of tricald",
-            ))
-        }
+        "check" => return Err(invalid("plan", "a check plan is made by start_run")),
+
         custom => {
             let mut stops = Vec::new();
             for part in custom.split(';').filter(|p| !p.trim().is_empty()) {
@@ -261,12 +272,25 @@ impl Daemon {
         if request.operator.trim().is_empty() {
             return Err(invalid("operator", "is empty: say who runs the test"));
         }
-        let plan = parse_plan(&request.plan, self.defaults.passes)?;
+        let check_source = if request.plan.trim() == "check" {
+            Some(self.latest_calibration(request.unit_serial.trim())?)
+        } else {
+            None
+        };
+        let plan = match &check_source {
+            Some(_) => check_plan(&self.defaults.check_angles_deg),
+            None => parse_plan(&request.plan, self.defaults.passes)?,
+        };
         let solver = match request.solver.trim() {
-            "" => crate::results::default_solver(&plan.mountings()),
+            _ if check_source.is_some() => "check".to_string(),
+            "" => crate::results::default_solver(&plan.mountings())
+                .name()
+                .to_string(),
             name => name
                 .parse::<SolverKind>()
-                .map_err(|e| invalid("solver", e))?,
+                .map_err(|e| invalid("solver", e))?
+                .name()
+                .to_string(),
         };
         if let Some(active) = self.active_run() {
             return Err(ApiError::FailedPrecondition(format!(
@@ -287,7 +311,7 @@ impl Daemon {
                 request.plan.trim().to_string()
             },
             plan,
-            solver: solver.name().to_string(),
+            solver,
             notes: request.notes.clone(),
             created_utc: now,
             state: RunState::Paused,
@@ -300,7 +324,7 @@ impl Daemon {
                 .collect(),
             config: self.config_snapshot.clone(),
             last_fault: None,
-            coefficients_from_run: None,
+            coefficients_from_run: check_source,
             interrupted: false,
         };
         let journal = self
@@ -309,11 +333,55 @@ impl Daemon {
             .map_err(|e| ApiError::Internal(e.to_string()))?;
         let run = Arc::new(RunHandle::new(journal, meta, Vec::new(), 0));
         crate::lock(&self.runs).insert(id, Arc::clone(&run));
-        self.spawn_engine(&run);
+        self.spawn_engine(&run)?;
         Ok(crate::convert::run_to_pb(&run.view()))
     }
 
-    fn spawn_engine(&self, run: &Arc<RunHandle>) {
+    /// The unit's latest completed calibration (not a check run) with a stored result.
+    fn latest_calibration(&self, unit_serial: &str) -> Result<String, ApiError> {
+        let runs: Vec<_> = crate::lock(&self.runs).values().cloned().collect();
+        runs.iter()
+            .map(|r| r.view().meta)
+            .filter(|m| {
+                m.unit_serial == unit_serial
+                    && m.state == RunState::Completed
+                    && m.coefficients_from_run.is_none()
+            })
+            .max_by(|a, b| a.created_utc.cmp(&b.created_utc).then(a.id.cmp(&b.id)))
+            .map(|m| m.id)
+            .ok_or_else(|| {
+                ApiError::FailedPrecondition(format!(
+                    "unit {unit_serial:?} has no completed calibration to check: calibrate it first"
+                ))
+            })
+    }
+
+    /// The checked calibration of a check run.
+    fn check_source(&self, run: &RunHandle) -> Result<Option<CheckSource>, ApiError> {
+        let Some(source_id) = run.view().meta.coefficients_from_run else {
+            return Ok(None);
+        };
+        let result = self.result_json(&source_id)?;
+        let coefficients = crate::results::coefficients_of(&result).ok_or_else(|| {
+            ApiError::Internal(format!("run {source_id}'s result has no coefficients"))
+        })?;
+        Ok(Some(CheckSource {
+            run_id: source_id,
+            coefficients,
+        }))
+    }
+
+    fn result_json(&self, id: &str) -> Result<serde_json::Value, ApiError> {
+        let run = self.run(id)?;
+        run.with_journal(|j| j.result())
+            .map_err(|e| ApiError::Internal(e.to_string()))?
+            .ok_or_else(|| {
+                ApiError::NotFound(format!("run {id} has no result yet ({:?})", run.state()))
+            })
+    }
+
+    fn spawn_engine(&self, run: &Arc<RunHandle>) -> Result<(), ApiError> {
+        let check = self.check_source(run)?;
         let (tx, rx) = mpsc::channel();
         let engine = Engine::new(
             Arc::clone(run),
@@ -322,6 +390,7 @@ impl Daemon {
             self.settings.clone(),
             rx,
             self.hook.clone(),
+            check,
         );
         // Running before the thread starts, so a client never sees a started run as paused.
         run.set_state(RunState::Running, None);
@@ -330,6 +399,7 @@ impl Daemon {
             .spawn(move || engine.run())
             .expect("spawning a run thread");
         run.attach(tx, thread);
+        Ok(())
     }
 
     /// Runs, newest first, filtered by unit and state.
@@ -435,7 +505,7 @@ impl Daemon {
         }
         // A paused run's engine thread is ending or gone.
         run.join();
-        self.spawn_engine(&run);
+        self.spawn_engine(&run)?;
         Ok(crate::convert::run_to_pb(&run.view()))
     }
 

@@ -69,8 +69,18 @@ pub struct Engine {
     settings: EngineSettings,
     commands: Receiver<Command>,
     hook: Option<Arc<dyn PromptHook>>,
+    check: Option<CheckSource>,
     pause_requested: bool,
     prompt_counter: u64,
+}
+
+/// For a check run: the calibration whose coefficients are checked.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CheckSource {
+    /// The calibration run.
+    pub run_id: String,
+    /// Its coefficients.
+    pub coefficients: trical_solver::Coefficients,
 }
 
 /// The smaller angle between two directions, degrees.
@@ -108,6 +118,7 @@ impl Engine {
         settings: EngineSettings,
         commands: Receiver<Command>,
         hook: Option<Arc<dyn PromptHook>>,
+        check: Option<CheckSource>,
     ) -> Self {
         Engine {
             run,
@@ -116,6 +127,7 @@ impl Engine {
             settings,
             commands,
             hook,
+            check,
             pause_requested: false,
             prompt_counter: 0,
         }
@@ -227,6 +239,9 @@ impl Engine {
     /// The first two stops of a mounting's block, when their angles differ enough to see the
     /// signature and neither is recorded yet.
     fn is_signature_stop(&self, index: usize) -> bool {
+        if self.check.is_some() {
+            return false;
+        }
         let start = self.segment_start(index);
         let done = self.run.view().stops_done;
         if index > start + 1 || start < done || start + 1 >= self.plan.stops.len() {
@@ -274,9 +289,15 @@ impl Engine {
             .map_err(|e| Halt::Fail(format!("cannot read the journal: {e}")))?
             .items;
         let solver = self.run.view().meta.solver.clone();
-        let result =
-            crate::results::solve_run(&self.run.id, &readings, &solver, self.settings.g_mps2)
-                .map_err(|e| Halt::Fail(format!("the readings cannot be solved: {e}")))?;
+        let result = match &self.check {
+            Some(source) => {
+                crate::results::check_run(&self.run.id, &readings, source, self.settings.g_mps2)
+            }
+            None => {
+                crate::results::solve_run(&self.run.id, &readings, &solver, self.settings.g_mps2)
+            }
+        }
+        .map_err(|e| Halt::Fail(format!("the readings cannot be solved: {e}")))?;
         self.run
             .with_journal(|j| j.write_result(&result))
             .map_err(|e| Halt::Fail(format!("cannot store the result: {e}")))?;
@@ -435,18 +456,33 @@ impl Engine {
     /// Asks the operator to mount the block as `mounting` (saying what it looks like, when a
     /// wrong mounting was seen) and waits for the answer.
     fn prompt_mount(&mut self, mounting: Mounting, seen: Option<Mounting>) -> Result<(), Halt> {
-        let (kind, text) = match seen {
-            None => ("mount", format!("Mount the block as {mounting} ({}), then accept", mounting.description())),
-            Some(actual) => (
+        let beta = self.settings.check_beta_deg;
+        let (kind, text, target) = match (seen, &self.check) {
+            (_, Some(source)) => (
+                "mount_check",
+                format!(
+                    "Mount the block for the gravity check of run {}: as {mounting} ({}), then tilted by {beta} deg about its X axis; then accept",
+                    source.run_id,
+                    mounting.description()
+                ),
+                beta,
+            ),
+            (None, None) => (
+                "mount",
+                format!("Mount the block as {mounting} ({}), then accept", mounting.description()),
+                0.0,
+            ),
+            (Some(actual), None) => (
                 "wrong_mounting",
                 format!(
                     "The block looks mounted as {actual} ({}), not {mounting}: remount it as {mounting} ({}), then accept",
                     actual.description(),
                     mounting.description()
                 ),
+                0.0,
             ),
         };
-        let prompt = self.new_prompt(kind, text, Some(mounting), 0.0);
+        let prompt = self.new_prompt(kind, text, Some(mounting), target);
         let id = prompt.prompt_id.clone();
         self.open_prompt(prompt);
         loop {

@@ -35,6 +35,11 @@ impl PromptHook for SimOperator {
                     tracing::warn!(error = %e, "the simulated operator cannot turn the head");
                 }
             }
+            "mount_check" => {
+                if let Err(e) = self.bench.set_check_attitude(prompt.target_deg) {
+                    tracing::warn!(error = %e, "the simulated operator cannot tilt the block");
+                }
+            }
             "mount" | "wrong_mounting" => match prompt.mounting.parse::<Mounting>() {
                 Ok(m) => self.bench.set_mounting(m),
                 Err(e) => tracing::warn!(error = %e, "the simulated operator cannot remount"),

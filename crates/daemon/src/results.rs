@@ -35,6 +35,47 @@ pub fn solve_run(
     Ok(json)
 }
 
+/// A check run's `result.json`: `|a|` of every reading by the checked calibration's
+/// coefficients against the admissible band (method.md section 5).
+pub fn check_run(
+    run_id: &str,
+    readings: &[Reading],
+    source: &crate::engine::CheckSource,
+    g_mps2: f64,
+) -> Result<serde_json::Value, String> {
+    let voltages: Vec<_> = readings.iter().map(Reading::voltages).collect();
+    let check = trical_solver::gravity::gravity_check(
+        &source.coefficients,
+        &voltages,
+        g_mps2,
+        trical_solver::gravity::DEFAULT_G_ADMISSIBLE_G,
+    )
+    .map_err(|e| e.to_string())?;
+    let c = &source.coefficients;
+    Ok(serde_json::json!({
+        "run_id": run_id,
+        "kind": "check",
+        "solver": "check",
+        "coefficients_from_run": source.run_id,
+        "coefficients": {"u0_v": c.u0_array(), "k_v_per_g": c.k_rows()},
+        "std": null,
+        "g_mps2": g_mps2,
+        "gravity_check": check,
+    }))
+}
+
+/// The coefficients of a stored result.
+pub fn coefficients_of(json: &serde_json::Value) -> Option<trical_solver::Coefficients> {
+    let u0 = numbers(&json["coefficients"]["u0_v"]);
+    let k = numbers(&json["coefficients"]["k_v_per_g"]);
+    (u0.len() == 3 && k.len() == 9).then(|| {
+        trical_solver::Coefficients::new(
+            [u0[0], u0[1], u0[2]],
+            [[k[0], k[1], k[2]], [k[3], k[4], k[5]], [k[6], k[7], k[8]]],
+        )
+    })
+}
+
 fn numbers(value: &serde_json::Value) -> Vec<f64> {
     match value {
         serde_json::Value::Array(items) => items.iter().flat_map(numbers).collect(),
@@ -94,7 +135,10 @@ pub fn result_to_pb(json: &serde_json::Value) -> pb::RunResult {
             worst_deviation_g: check["worst_deviation_g"].as_f64().unwrap_or(f64::NAN),
             pass: check["pass"].as_bool().unwrap_or(false),
         }),
-        coefficients_from_run: String::new(),
+        coefficients_from_run: json["coefficients_from_run"]
+            .as_str()
+            .unwrap_or_default()
+            .to_string(),
         report_json: json.to_string(),
         g_mps2: json["g_mps2"].as_f64().unwrap_or(f64::NAN),
     }

@@ -115,6 +115,7 @@ pub async fn start(config: &Config, options: StartOptions) -> Result<RunningDaem
         crate::wiring::engine_settings(config),
         PlanDefaults {
             passes: config.plan.passes,
+            check_angles_deg: config.plan.check_angles_deg(),
         },
         config.snapshot_json(),
         hook,

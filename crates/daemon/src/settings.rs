@@ -51,6 +51,8 @@ pub struct EngineSettings {
     pub suspend_limit: Duration,
     /// Local gravity, m/s^2.
     pub g_mps2: f64,
+    /// The gravity check's tilt of the block (its Y axis away from the shaft), degrees.
+    pub check_beta_deg: f64,
 }
 
 impl EngineSettings {
@@ -70,6 +72,7 @@ impl EngineSettings {
             backoff_max: Duration::from_millis(200),
             suspend_limit: Duration::from_secs(5),
             g_mps2: trical_solver::units::STANDARD_GRAVITY_MPS2,
+            check_beta_deg: 30.0,
         }
     }
 }

@@ -154,6 +154,7 @@ pub fn engine_settings(config: &Config) -> EngineSettings {
         backoff_max: std::time::Duration::from_secs_f64(config.faults.backoff_max_s),
         suspend_limit: config.faults.suspend_limit(),
         g_mps2: config.g_mps2(),
+        check_beta_deg: config.plan.check_beta_deg,
     }
 }
 

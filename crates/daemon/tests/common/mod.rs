@@ -109,7 +109,8 @@ pub async fn client(daemon: &RunningDaemon) -> BenchClient<Channel> {
 }
 
 /// Plays the operator through the API until the run ends: turns the simulated head to each
-/// announced angle, remounts the block as asked and accepts; returns every event seen.
+/// announced angle, remounts (or tilts, for a check) the block as asked and accepts; returns
+/// every event seen.
 pub async fn operate(
     mut client: BenchClient<Channel>,
     bench: Arc<RunningBench>,
@@ -128,8 +129,12 @@ pub async fn operate(
         if let Some(pb::run_event::Kind::Prompt(prompt)) = &event.kind {
             match prompt.kind.as_str() {
                 "turn" => bench.turn_head_to(prompt.target_deg).unwrap(),
-                _ => {
-                    bench.set_mounting(prompt.mounting.parse::<Mounting>().unwrap());
+                kind => {
+                    if kind == "mount_check" {
+                        bench.set_check_attitude(prompt.target_deg).unwrap();
+                    } else {
+                        bench.set_mounting(prompt.mounting.parse::<Mounting>().unwrap());
+                    }
                     client
                         .respond_prompt(pb::RespondPromptRequest {
                             run_id: run_id.clone(),
