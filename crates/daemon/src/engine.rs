@@ -137,8 +137,13 @@ impl Engine {
     pub fn run(mut self) {
         let outcome = self.work();
         let run = Arc::clone(&self.run);
-        // No more commands: from here the run's state is final for this session.
+        // No more commands: from here the run's state is final for this session, and no stop
+        // is in progress when a client sees that state.
         run.detach();
+        run.update(|v| {
+            v.current = None;
+            v.session = None;
+        });
         match outcome {
             Ok(()) => {}
             Err(Halt::Pause) => run.set_state(RunState::Paused, None),
@@ -155,10 +160,6 @@ impl Engine {
                 run.set_state(RunState::Failed, Some(reason));
             }
         }
-        run.update(|v| {
-            v.current = None;
-            v.session = None;
-        });
     }
 
     fn work(&mut self) -> Result<(), Halt> {

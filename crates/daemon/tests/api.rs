@@ -345,3 +345,92 @@ async fn health_and_reflection_are_served() {
     assert!((sample.u_v[2] - bench.truth().voltages_v[2]).abs() < 1e-4);
     daemon.shutdown().await;
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_deferred_pause_ends_the_stop_then_resume_finishes_the_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let bench = bench(dir.path(), Stand::Manual);
+    let daemon = daemon(&config(dir.path(), &config_text(Stand::Manual, "")), &bench).await;
+    let mut api = client(&daemon).await;
+    let run = api
+        .start_run(start("standard", "", "SN-P"))
+        .await
+        .unwrap()
+        .into_inner();
+    let operator = tokio::spawn(operate(
+        client(&daemon).await,
+        bench.clone(),
+        run.id.clone(),
+    ));
+    let deadline = tokio::time::Instant::now() + Duration::from_secs(60);
+    while api
+        .get_run(pb::GetRunRequest {
+            run_id: run.id.clone(),
+        })
+        .await
+        .unwrap()
+        .into_inner()
+        .stops_done
+        < 10
+    {
+        assert!(tokio::time::Instant::now() < deadline);
+        tokio::time::sleep(Duration::from_millis(5)).await;
+    }
+    api.pause_run(pb::PauseRunRequest {
+        run_id: run.id.clone(),
+        immediate: false,
+    })
+    .await
+    .unwrap();
+    let paused = wait_for_state(
+        &mut api,
+        &run.id,
+        pb::RunState::Paused,
+        Duration::from_secs(20),
+    )
+    .await;
+    // Paused between stops: everything counted is on disk, nothing half-taken.
+    let on_disk = trical_readings::parse(
+        std::fs::read(
+            dir.path()
+                .join("data/runs")
+                .join(&run.id)
+                .join("readings.csv"),
+        )
+        .unwrap()
+        .as_slice(),
+    )
+    .unwrap()
+    .readings
+    .len();
+    assert_eq!(on_disk as u32, paused.stops_done);
+    assert!(paused.current.is_none());
+    api.resume_run(pb::ResumeRunRequest {
+        run_id: run.id.clone(),
+    })
+    .await
+    .unwrap();
+    let operator_after = tokio::spawn(operate(
+        client(&daemon).await,
+        bench.clone(),
+        run.id.clone(),
+    ));
+    wait_for_state(
+        &mut api,
+        &run.id,
+        pb::RunState::Completed,
+        Duration::from_secs(120),
+    )
+    .await;
+    let _ = operator_after.await;
+    operator.abort();
+    let done = api
+        .get_run(pb::GetRunRequest {
+            run_id: run.id.clone(),
+        })
+        .await
+        .unwrap()
+        .into_inner();
+    assert_eq!(done.stops_done, 54);
+    daemon.shutdown().await;
+}
