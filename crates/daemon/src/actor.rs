@@ -70,6 +70,7 @@ pub struct Status {
 /// A handle to an instrument's thread.
 pub struct Actor<D> {
     name: String,
+    kind: String,
     port: String,
     jobs: Option<mpsc::Sender<Job<D>>>,
     status: Arc<Mutex<Status>>,
@@ -86,8 +87,9 @@ fn gone(port: &str) -> Error {
 }
 
 impl<D: Instrument + ?Sized + 'static> Actor<Box<D>> {
-    /// Starts the thread; the driver is opened on the first request.
-    pub fn spawn(name: &str, port: &str, open: Opener<Box<D>>) -> Self {
+    /// Starts the thread for the instrument of role `name` and driver `kind` (e.g.
+    /// `dmm-34401a`) on `port`; the driver is opened on the first request.
+    pub fn spawn(name: &str, kind: &str, port: &str, open: Opener<Box<D>>) -> Self {
         let (jobs, inbox) = mpsc::channel::<Job<Box<D>>>();
         let thread = std::thread::Builder::new()
             .name(format!("instrument-{name}"))
@@ -100,6 +102,7 @@ impl<D: Instrument + ?Sized + 'static> Actor<Box<D>> {
             .expect("spawning an instrument thread");
         Actor {
             name: name.to_string(),
+            kind: kind.to_string(),
             port: port.to_string(),
             jobs: Some(jobs),
             status: Arc::new(Mutex::new(Status::default())),
@@ -110,6 +113,11 @@ impl<D: Instrument + ?Sized + 'static> Actor<Box<D>> {
     /// The instrument's role name.
     pub fn name(&self) -> &str {
         &self.name
+    }
+
+    /// Its driver kind (`dmm-34401a`, `scanner-34970a`, `readout-nd28x`, ...).
+    pub fn kind(&self) -> &str {
+        &self.kind
     }
 
     /// Its port path.

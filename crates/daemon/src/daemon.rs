@@ -225,7 +225,7 @@ impl Daemon {
                 .into_iter()
                 .map(|e| pb::InstrumentInfo {
                     role: e.role,
-                    kind: String::new(),
+                    kind: e.kind,
                     port: e.port,
                     identity: e.status.identity.unwrap_or_default(),
                     connected: e.status.connected,

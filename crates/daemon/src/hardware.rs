@@ -29,6 +29,8 @@ pub struct Hardware {
 pub struct InstrumentEntry {
     /// Role name (`dmm_x`, `scanner`, `readout`, `stage`, ...).
     pub role: String,
+    /// Driver kind (`dmm-34401a`, ...).
+    pub kind: String,
     /// Its port.
     pub port: String,
     /// What is known of it.
@@ -115,9 +117,10 @@ impl Hardware {
     /// Every instrument with its status.
     pub fn entries(&self) -> Vec<InstrumentEntry> {
         let mut out = Vec::new();
-        let mut add = |name: &str, port: &str, status: Status| {
+        let mut add = |name: &str, kind: &str, port: &str, status: Status| {
             out.push(InstrumentEntry {
                 role: name.to_string(),
+                kind: kind.to_string(),
                 port: port.to_string(),
                 status,
             })
@@ -125,18 +128,19 @@ impl Hardware {
         match &self.voltmeters {
             Voltmeters::Three(meters) => {
                 for m in meters {
-                    add(m.name(), m.port(), m.status());
+                    add(m.name(), m.kind(), m.port(), m.status());
                 }
             }
-            Voltmeters::Scanner(s) => add(s.name(), s.port(), s.status()),
+            Voltmeters::Scanner(s) => add(s.name(), s.kind(), s.port(), s.status()),
         }
         add(
             self.readout.name(),
+            self.readout.kind(),
             self.readout.port(),
             self.readout.status(),
         );
         if let Some(stage) = &self.stage {
-            add(stage.name(), stage.port(), stage.status());
+            add(stage.name(), stage.kind(), stage.port(), stage.status());
         }
         out
     }

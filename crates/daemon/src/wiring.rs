@@ -66,6 +66,7 @@ pub fn hardware(config: &Config, sim: Option<&RunningBench>) -> Result<Hardware,
                 let open_path = path.clone();
                 actors.push(Actor::spawn(
                     name,
+                    "dmm-34401a",
                     &path,
                     Box::new(move || {
                         Dmm34401a::open(&open_path, settings.clone(), options.clone())
@@ -91,6 +92,7 @@ pub fn hardware(config: &Config, sim: Option<&RunningBench>) -> Result<Hardware,
             );
             Voltmeters::Scanner(Actor::spawn(
                 "scanner",
+                "scanner-34970a",
                 &path,
                 Box::new(move || {
                     Scanner34970a::open(&open_path, settings.clone(), options.clone())
@@ -103,9 +105,14 @@ pub fn hardware(config: &Config, sim: Option<&RunningBench>) -> Result<Hardware,
     let path = resolve(&readout.port, sim)?;
     let mut options = readout.options.clone();
     options.style = readout.style;
+    let readout_kind = match readout.style {
+        trical_instruments::NdStyle::Nd28x => "readout-nd28x",
+        trical_instruments::NdStyle::Nd1100 => "readout-nd1100",
+    };
     let (settings, open_path) = (readout.settings.clone(), path.clone());
     let readout = Actor::spawn(
         "readout",
+        readout_kind,
         &path,
         Box::new(move || {
             NdReadout::open(&open_path, settings.clone(), options.clone())
@@ -119,6 +126,7 @@ pub fn hardware(config: &Config, sim: Option<&RunningBench>) -> Result<Hardware,
                 (stage.settings.clone(), stage.options.clone(), path.clone());
             Some(Actor::spawn(
                 "stage",
+                "stage-smc100",
                 &path,
                 Box::new(move || {
                     Smc100::open(&open_path, settings.clone(), options.clone())

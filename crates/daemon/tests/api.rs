@@ -285,6 +285,11 @@ async fn tokens_and_roles_are_enforced() {
         .into_inner();
     assert_eq!(info.stand_kind, "manual");
     assert_eq!(info.instruments.len(), 4);
+    let kinds: Vec<&str> = info.instruments.iter().map(|i| i.kind.as_str()).collect();
+    assert_eq!(
+        kinds,
+        vec!["dmm-34401a", "dmm-34401a", "dmm-34401a", "readout-nd28x"]
+    );
     let e = api
         .start_run(with("view-secret-1", start("standard", "", "SN")))
         .await

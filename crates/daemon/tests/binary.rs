@@ -78,3 +78,87 @@ fn listening_beyond_loopback_needs_tls_and_tokens_or_insecure() {
         "{stderr}"
     );
 }
+
+/// Kills the child on every exit path.
+struct Child(std::process::Child);
+
+impl Drop for Child {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn sigterm_leaves_the_active_run_paused_and_journalled() {
+    use trical_proto::v1 as pb;
+    let dir = tempfile::tempdir().unwrap();
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let text = config_text(Stand::Manual, "").replace(
+        "[storage]",
+        &format!("[server]\nlisten = \"127.0.0.1:{port}\"\n[storage]"),
+    );
+    let path = write_config(dir.path(), &text);
+    let mut child = Child(
+        tricald()
+            .arg("--config")
+            .arg(&path)
+            .stderr(std::process::Stdio::null())
+            .spawn()
+            .unwrap(),
+    );
+    let mut api = None;
+    for _ in 0..200 {
+        if let Ok(c) =
+            pb::bench_client::BenchClient::connect(format!("http://127.0.0.1:{port}")).await
+        {
+            api = Some(c);
+            break;
+        }
+        tokio::time::sleep(std::time::Duration::from_millis(50)).await;
+    }
+    let mut api = api.expect("tricald answers");
+    let run = api
+        .start_run(pb::StartRunRequest {
+            unit_serial: "SN-T".into(),
+            operator: "test".into(),
+            plan: "standard".into(),
+            solver: String::new(),
+            notes: String::new(),
+        })
+        .await
+        .unwrap()
+        .into_inner();
+    common::wait_for_state(
+        &mut api,
+        &run.id,
+        pb::RunState::AwaitingOperator,
+        std::time::Duration::from_secs(10),
+    )
+    .await;
+    let status = Command::new("kill")
+        .args(["-TERM", &child.0.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let mut exited = None;
+    for _ in 0..200 {
+        if let Some(s) = child.0.try_wait().unwrap() {
+            exited = Some(s);
+            break;
+        }
+        tokio::time::sleep(std::time::Duration::from_millis(25)).await;
+    }
+    assert!(exited.expect("tricald stops on SIGTERM").success());
+    let meta: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(dir.path().join("data/runs").join(&run.id).join("run.json"))
+            .unwrap(),
+    )
+    .unwrap();
+    assert_eq!(meta["state"], "paused");
+    assert_eq!(meta["interrupted"], true);
+}
