@@ -61,6 +61,10 @@ impl From<InstrumentError> for StopError {
     }
 }
 
+/// Stillness windows in a row that may fail, with the head at its target, before the stop
+/// counts as unstable (an encoder that jitters, a shaft that creeps).
+const RESTLESS_WINDOWS: u32 = 20;
+
 /// One engine session on one run.
 pub struct Engine {
     run: Arc<RunHandle>,
@@ -388,6 +392,7 @@ impl Engine {
     fn await_head(&mut self, target_deg: f64) -> Result<(), StopError> {
         let tolerance = self.settings.angle_tolerance_deg;
         let mut prompted = false;
+        let mut restless = 0;
         loop {
             let angle = self.hardware.read_angle_deg()?;
             if angle_distance_deg(angle, target_deg) <= tolerance {
@@ -410,6 +415,14 @@ impl Engine {
                         self.run.set_state(RunState::Running, None);
                     }
                     return Ok(());
+                }
+                restless += 1;
+                if restless > RESTLESS_WINDOWS {
+                    return Err(StopError::Unstable(format!(
+                        "the encoder does not stay within {:.1}\" for {:.1} s at {target_deg:.4} deg",
+                        self.settings.stillness_tolerance_deg * 3600.0,
+                        self.settings.stillness_window.as_secs_f64()
+                    )));
                 }
                 continue;
             }

@@ -254,3 +254,40 @@ async fn a_wrongly_mounted_block_is_caught_by_the_gravity_signature() {
     );
     daemon.shutdown().await;
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_jittering_encoder_fails_the_run_after_bounded_remeasures() {
+    let dir = tempfile::tempdir().unwrap();
+    let bench = bench(dir.path(), Stand::Manual);
+    let daemon = daemon(&config(dir.path(), &config_text(Stand::Manual, "")), &bench).await;
+    let mut api = client(&daemon).await;
+    // +-20" of jitter: within the 30" angle tolerance, never still to 5".
+    bench
+        .inject(Fault::EncoderJitter {
+            amplitude_arcsec: 20.0,
+        })
+        .unwrap();
+    let run = api.start_run(start_request()).await.unwrap().into_inner();
+    let operator = tokio::spawn(operate(
+        client(&daemon).await,
+        bench.clone(),
+        run.id.clone(),
+    ));
+    let failed = wait_for_state(
+        &mut api,
+        &run.id,
+        pb::RunState::Failed,
+        Duration::from_secs(60),
+    )
+    .await;
+    // Either the head never reads still, or it moves during the measurement: each is measured
+    // again a bounded number of times (max_remeasure = 3), then the run fails with the reason.
+    let f = &failed.last_fault;
+    assert!(
+        f.contains("does not stay within") || f.contains("moved"),
+        "{f}"
+    );
+    assert!(f.ends_with("4 times"), "{f}");
+    let _ = tokio::time::timeout(Duration::from_secs(10), operator).await;
+    daemon.shutdown().await;
+}

@@ -13,7 +13,11 @@ async fn tls_with_a_token_works_and_plain_text_is_refused() {
     let certified = rcgen::generate_simple_self_signed(vec!["localhost".to_string()]).unwrap();
     let cert_pem = certified.cert.pem();
     std::fs::write(dir.path().join("cert.pem"), &cert_pem).unwrap();
-    std::fs::write(dir.path().join("key.pem"), certified.key_pair.serialize_pem()).unwrap();
+    std::fs::write(
+        dir.path().join("key.pem"),
+        certified.key_pair.serialize_pem(),
+    )
+    .unwrap();
     let bench = bench(dir.path(), Stand::Manual);
     let text = config_text(Stand::Manual, "").replace(
         "[storage]",
@@ -33,7 +37,9 @@ async fn tls_with_a_token_works_and_plain_text_is_refused() {
         .unwrap();
     let mut api = pb::bench_client::BenchClient::new(channel);
     let mut request = tonic::Request::new(pb::GetBenchRequest {});
-    request.metadata_mut().insert("authorization", "Bearer tls-view-1".parse().unwrap());
+    request
+        .metadata_mut()
+        .insert("authorization", "Bearer tls-view-1".parse().unwrap());
     let info = api.get_bench(request).await.unwrap().into_inner();
     assert_eq!(info.stand_kind, "manual");
 
