@@ -9,7 +9,7 @@ use crate::actor::{wait, Actor, Status};
 /// How the three channels are read.
 pub enum Voltmeters {
     /// One meter per channel (x, y, z), read at the same time.
-    Three([Actor<Box<dyn Voltmeter>>; 3]),
+    Three(Box<[Actor<Box<dyn Voltmeter>>; 3]>),
     /// One scanner whose scan gives the three channels in order.
     Scanner(Actor<Box<dyn Voltmeter>>),
 }
@@ -54,7 +54,7 @@ impl Hardware {
                     .collect();
                 let mut out: [Vec<f64>; 3] = Default::default();
                 let mut first_error = None;
-                for ((slot, answer), meter) in out.iter_mut().zip(pending).zip(meters) {
+                for ((slot, answer), meter) in out.iter_mut().zip(pending).zip(meters.iter()) {
                     match wait(meter.port(), answer) {
                         Ok(values) => *slot = values,
                         Err(e) => {
@@ -127,7 +127,7 @@ impl Hardware {
         };
         match &self.voltmeters {
             Voltmeters::Three(meters) => {
-                for m in meters {
+                for m in meters.iter() {
                     add(m.name(), m.kind(), m.port(), m.status());
                 }
             }

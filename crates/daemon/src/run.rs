@@ -12,6 +12,18 @@ use trical_solver::Stop;
 
 use crate::events::EventLog;
 
+/// States a restart treats alike (an engine was working: the run is resumed as interrupted)
+/// share a class; run.json is rewritten only when the class changes.
+fn durable_class(state: RunState) -> u8 {
+    match state {
+        RunState::Running | RunState::AwaitingOperator | RunState::Suspended => 0,
+        RunState::Paused => 1,
+        RunState::Completed => 2,
+        RunState::Aborted => 3,
+        RunState::Failed => 4,
+    }
+}
+
 /// What a client may ask of a running engine.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Command {
@@ -125,7 +137,8 @@ impl RunHandle {
     pub fn set_state(&self, state: RunState, fault: Option<String>) {
         let meta = {
             let mut view = crate::lock(&self.view);
-            let changed = view.meta.state != state;
+            let previous = view.meta.state;
+            let changed = previous != state;
             view.meta.state = state;
             if let Some(f) = &fault {
                 view.meta.last_fault = Some(f.clone());
@@ -136,10 +149,15 @@ impl RunHandle {
             if !changed && fault.is_none() {
                 return;
             }
-            view.meta.clone()
+            let durable_change = durable_class(previous) != durable_class(state) || fault.is_some();
+            durable_change.then(|| view.meta.clone())
         };
-        if let Err(e) = self.with_journal(|j| j.write_meta(&meta)) {
-            tracing::error!(run = %self.id, error = %e, "cannot journal the run's state");
+        // run.json is rewritten (two fsyncs) only when what a restart needs changes: the
+        // RUNNING <-> AWAITING_OPERATOR swings of every manual stop are in the events alone.
+        if let Some(meta) = meta {
+            if let Err(e) = self.with_journal(|j| j.write_meta(&meta)) {
+                tracing::error!(run = %self.id, error = %e, "cannot journal the run's state");
+            }
         }
         self.emit(pb::run_event::Kind::StateChanged(
             crate::convert::state_to_pb(state) as i32,

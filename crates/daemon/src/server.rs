@@ -158,7 +158,17 @@ pub async fn start(config: &Config, options: StartOptions) -> Result<RunningDaem
         .add_service(health_service)
         .add_service(reflection)
         .add_service(BenchServer::new(service));
-    let incoming = tokio_stream::wrappers::TcpListenerStream::new(listener);
+    // TCP_NODELAY on every connection: a prompt's answer and the events after it are small
+    // writes that Nagle's algorithm would hold back by tens of milliseconds.
+    let incoming = tokio_stream::StreamExt::map(
+        tokio_stream::wrappers::TcpListenerStream::new(listener),
+        |conn| {
+            if let Ok(stream) = &conn {
+                let _ = stream.set_nodelay(true);
+            }
+            conn
+        },
+    );
     let task = tokio::spawn(router.serve_with_incoming_shutdown(incoming, async {
         let _ = stopped.await;
     }));

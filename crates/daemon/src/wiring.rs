@@ -15,6 +15,9 @@ use crate::config::{Config, PortRef, StandKind as ConfigStand, TokenRole, Voltme
 use crate::hardware::{Hardware, Voltmeters};
 use crate::settings::{EngineSettings, StandKind};
 
+/// How often the encoder is read while waiting for the operator's turn and for stillness.
+const ENCODER_POLL: std::time::Duration = std::time::Duration::from_millis(5);
+
 /// A port that cannot be resolved (a `sim:` port without a simulated bench).
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[error("{0}")]
@@ -77,7 +80,7 @@ pub fn hardware(config: &Config, sim: Option<&RunningBench>) -> Result<Hardware,
             let [x, y, z]: [Actor<Box<dyn Voltmeter>>; 3] = actors
                 .try_into()
                 .map_err(|_| WiringError("three voltmeters expected".into()))?;
-            Voltmeters::Three([x, y, z])
+            Voltmeters::Three(Box::new([x, y, z]))
         }
         VoltmeterMode::Scanner => {
             let scanner = instruments
@@ -153,7 +156,7 @@ pub fn engine_settings(config: &Config) -> EngineSettings {
         angle_tolerance_deg: config.stand.angle_tolerance_deg(),
         stillness_window: config.stand.stillness_window(),
         stillness_tolerance_deg: config.stand.stillness_tolerance_deg(),
-        poll_interval: std::time::Duration::from_millis(20),
+        poll_interval: ENCODER_POLL,
         settle: config.plan.settle(),
         samples_per_stop: config.instruments.samples_per_stop as usize,
         max_std_v: config.plan.max_std_v,
