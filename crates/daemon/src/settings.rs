@@ -54,25 +54,3 @@ pub struct EngineSettings {
     /// The gravity check's tilt of the block (its Y axis away from the shaft), degrees.
     pub check_beta_deg: f64,
 }
-
-impl EngineSettings {
-    /// Fast settings for tests: a simulated bench, no settling, short waits.
-    pub fn for_tests(stand: StandKind) -> Self {
-        EngineSettings {
-            stand,
-            angle_tolerance_deg: 30.0 / 3600.0,
-            stillness_window: Duration::from_millis(20),
-            stillness_tolerance_deg: 5.0 / 3600.0,
-            poll_interval: Duration::from_millis(5),
-            settle: Duration::ZERO,
-            samples_per_stop: 5,
-            max_std_v: 5e-5,
-            max_remeasure: 3,
-            backoff_initial: Duration::from_millis(20),
-            backoff_max: Duration::from_millis(200),
-            suspend_limit: Duration::from_secs(5),
-            g_mps2: trical_solver::units::STANDARD_GRAVITY_MPS2,
-            check_beta_deg: 30.0,
-        }
-    }
-}
