@@ -9,7 +9,6 @@ use trical_solver::model::COEFFICIENT_NAMES;
 use crate::client::{ConnectArgs, Remote};
 use crate::exit::CliError;
 use crate::live::print_json_line;
-use crate::query::list_runs;
 
 /// The coverage factor of the expanded uncertainty a change is compared with.
 pub const COVERAGE_K: f64 = 2.0;
@@ -73,32 +72,22 @@ pub struct History {
 /// Runs `trical history`.
 pub async fn run(args: Args) -> Result<(), CliError> {
     let mut remote = Remote::connect(&args.connect).await?;
-    let mut runs = list_runs(
-        &mut remote,
-        Some(args.unit.clone()),
-        Some(pb::RunState::Completed),
-    )
-    .await?;
-    runs.retain(|r| r.plan != "check");
-    runs.sort_by(|a, b| a.created_utc.cmp(&b.created_utc).then(a.id.cmp(&b.id)));
-    if runs.is_empty() {
+    let history = remote
+        .client
+        .get_unit_history(pb::GetUnitHistoryRequest {
+            unit_serial: args.unit.clone(),
+            limit: 0,
+        })
+        .await
+        .map_err(|s| remote.error(s))?
+        .into_inner();
+    if history.calibrations.is_empty() {
         return Err(CliError::NotFound(format!(
             "unit {} has no completed calibration (see `trical runs --unit {}`)",
             args.unit, args.unit
         )));
     }
-    let mut calibrations = Vec::new();
-    for run in &runs {
-        let result = remote
-            .client
-            .get_result(pb::GetResultRequest {
-                run_id: run.id.clone(),
-            })
-            .await
-            .map_err(|s| remote.error(s))?
-            .into_inner();
-        calibrations.push(calibration(run, &result));
-    }
+    let calibrations: Vec<Calibration> = history.calibrations.iter().map(calibration).collect();
     let history = History {
         unit_serial: args.unit,
         changes: changes(&calibrations),
@@ -112,7 +101,8 @@ pub async fn run(args: Args) -> Result<(), CliError> {
     Ok(())
 }
 
-fn calibration(run: &pb::Run, result: &pb::RunResult) -> Calibration {
+fn calibration(entry: &pb::Calibration) -> Calibration {
+    let run = entry.run.clone().unwrap_or_default();
     let flat = |c: &Option<pb::Coefficients>| -> Vec<f64> {
         c.as_ref()
             .map(|c| c.u0_v.iter().chain(&c.k_v_per_g).copied().collect())
@@ -122,9 +112,9 @@ fn calibration(run: &pb::Run, result: &pb::RunResult) -> Calibration {
     Calibration {
         run_id: run.id.clone(),
         created_utc: run.created_utc.clone(),
-        solver: result.solver.clone(),
-        values: flat(&result.coefficients),
-        std: flat(&result.std),
+        solver: entry.solver.clone(),
+        values: flat(&entry.coefficients),
+        std: flat(&entry.std),
     }
 }
 

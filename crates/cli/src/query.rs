@@ -29,11 +29,35 @@ pub struct RunsArgs {
     /// Only runs in this state (running, paused, completed, failed, ...).
     #[arg(long, value_parser = parse_state)]
     pub state: Option<pb::RunState>,
+    /// Only runs of this plan (standard, extended, check, or a custom plan's text).
+    #[arg(long)]
+    pub plan: Option<String>,
+    /// Only runs created at or after this time (RFC 3339, or a date: 2026-12-01).
+    #[arg(long)]
+    pub since: Option<String>,
+    /// Show at most this many runs, newest first (0: all of them).
+    #[arg(long, default_value_t = 50)]
+    pub limit: usize,
     /// Print JSON.
     #[arg(long)]
     pub json: bool,
     #[command(flatten)]
     pub connect: ConnectArgs,
+}
+
+/// Which runs to list, newest first.
+#[derive(Debug, Clone, Default)]
+pub struct RunQuery {
+    /// Only this unit.
+    pub unit: Option<String>,
+    /// Only this state.
+    pub state: Option<pb::RunState>,
+    /// Only this plan.
+    pub plan: Option<String>,
+    /// Created at or after.
+    pub since: Option<String>,
+    /// At most this many (0: all).
+    pub limit: usize,
 }
 
 /// Arguments of `trical export`.
@@ -92,28 +116,56 @@ pub async fn bench(args: BenchArgs) -> Result<(), CliError> {
     Ok(())
 }
 
-/// The runs the daemon knows, newest first.
-pub async fn list_runs(
-    remote: &mut Remote,
-    unit: Option<String>,
-    state: Option<pb::RunState>,
-) -> Result<Vec<pb::Run>, CliError> {
-    Ok(remote
-        .client
-        .list_runs(pb::ListRunsRequest {
-            unit_serial: unit.unwrap_or_default(),
-            state: state.unwrap_or(pb::RunState::Unspecified) as i32,
-        })
-        .await
-        .map_err(|s| remote.error(s))?
-        .into_inner()
-        .runs)
+/// The runs the daemon knows that match `query`, newest first, paging through `ListRuns`
+/// (pages of up to 1000) until `query.limit` runs or the last page.
+pub async fn list_runs(remote: &mut Remote, query: &RunQuery) -> Result<Vec<pb::Run>, CliError> {
+    const PAGE: usize = 1000;
+    let mut runs = Vec::new();
+    let mut page_token = String::new();
+    loop {
+        let wanted = match query.limit {
+            0 => PAGE,
+            limit => (limit - runs.len()).min(PAGE),
+        };
+        let page = remote
+            .client
+            .list_runs(pb::ListRunsRequest {
+                unit_serial: query.unit.clone().unwrap_or_default(),
+                state: query.state.unwrap_or(pb::RunState::Unspecified) as i32,
+                page_size: wanted as i32,
+                page_token,
+                plan: query.plan.clone().unwrap_or_default(),
+                created_after: query.since.clone().unwrap_or_default(),
+                created_before: String::new(),
+            })
+            .await
+            .map_err(|s| remote.error(s))?
+            .into_inner();
+        runs.extend(page.runs);
+        let full = query.limit != 0 && runs.len() >= query.limit;
+        if page.next_page_token.is_empty() || full {
+            runs.truncate(if query.limit == 0 {
+                usize::MAX
+            } else {
+                query.limit
+            });
+            return Ok(runs);
+        }
+        page_token = page.next_page_token;
+    }
 }
 
 /// Runs `trical runs`.
 pub async fn runs(args: RunsArgs) -> Result<(), CliError> {
     let mut remote = Remote::connect(&args.connect).await?;
-    let runs = list_runs(&mut remote, args.unit, args.state).await?;
+    let query = RunQuery {
+        unit: args.unit,
+        state: args.state,
+        plan: args.plan,
+        since: args.since,
+        limit: args.limit,
+    };
+    let runs = list_runs(&mut remote, &query).await?;
     if args.json {
         print_json_line(&runs);
         return Ok(());

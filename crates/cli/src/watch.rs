@@ -87,7 +87,10 @@ pub async fn default_run(remote: &mut Remote) -> Result<String, CliError> {
     }
     let runs = remote
         .client
-        .list_runs(pb::ListRunsRequest::default())
+        .list_runs(pb::ListRunsRequest {
+            page_size: 1,
+            ..pb::ListRunsRequest::default()
+        })
         .await
         .map_err(|s| remote.error(s))?
         .into_inner()

@@ -320,10 +320,7 @@ async fn connect(addr: &str) -> BenchClient<Channel> {
 /// Mean and largest round trip of `n` unary calls on one warm connection, milliseconds.
 async fn unary_latency_ms(addr: &str, n: usize) -> (f64, f64) {
     let mut api = connect(addr).await;
-    let list = pb::ListRunsRequest {
-        unit_serial: String::new(),
-        state: 0,
-    };
+    let list = pb::ListRunsRequest::default();
     api.list_runs(list.clone()).await.expect("ListRuns");
     let (mut total, mut max) = (0.0, 0.0f64);
     for _ in 0..n {

@@ -1,44 +1,76 @@
-//! Wall-clock time as RFC 3339 UTC text (second resolution), without a date-time crate.
+//! Wall-clock time as RFC 3339 UTC text at second resolution (`YYYY-MM-DDTHH:MM:SSZ`, which
+//! sorts as text in time order: the journal's and the index's `created_utc`), with the `time`
+//! crate.
 
-use std::time::{SystemTime, UNIX_EPOCH};
+use time::format_description::well_known::Rfc3339;
+use time::macros::format_description;
+use time::{Date, OffsetDateTime, UtcOffset};
+
+/// The one text form of a time in the journal, the index and the API.
+const UTC_SECONDS: &[time::format_description::BorrowedFormatItem<'static>] =
+    format_description!("[year]-[month]-[day]T[hour]:[minute]:[second]Z");
 
 /// Now, as `YYYY-MM-DDTHH:MM:SSZ`.
 pub fn now_utc() -> String {
-    let secs = SystemTime::now()
-        .duration_since(UNIX_EPOCH)
-        .map(|d| d.as_secs())
-        .unwrap_or(0);
-    format_utc(secs)
+    format(OffsetDateTime::now_utc())
 }
 
 /// Seconds since the Unix epoch as `YYYY-MM-DDTHH:MM:SSZ` (proleptic Gregorian calendar).
 pub fn format_utc(secs: u64) -> String {
-    let days = (secs / 86_400) as i64;
-    let rem = secs % 86_400;
-    // Howard Hinnant's civil-from-days.
-    let z = days + 719_468;
-    let era = z.div_euclid(146_097);
-    let doe = z.rem_euclid(146_097);
-    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
-    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
-    let mp = (5 * doy + 2) / 153;
-    let day = doy - (153 * mp + 2) / 5 + 1;
-    let month = if mp < 10 { mp + 3 } else { mp - 9 };
-    let year = yoe + era * 400 + i64::from(month <= 2);
-    format!(
-        "{year:04}-{month:02}-{day:02}T{:02}:{:02}:{:02}Z",
-        rem / 3600,
-        (rem / 60) % 60,
-        rem % 60
-    )
+    OffsetDateTime::from_unix_timestamp(secs as i64)
+        .map(format)
+        .unwrap_or_else(|_| "9999-12-31T23:59:59Z".to_string())
+}
+
+fn format(t: OffsetDateTime) -> String {
+    t.to_offset(UtcOffset::UTC)
+        .replace_nanosecond(0)
+        .unwrap_or(t)
+        .format(UTC_SECONDS)
+        .unwrap_or_else(|_| "1970-01-01T00:00:00Z".to_string())
+}
+
+/// A time a client gives (RFC 3339 with any offset, or a date `YYYY-MM-DD` meaning its
+/// midnight UTC) as `YYYY-MM-DDTHH:MM:SSZ` (fractions of a second dropped); an error says what
+/// was expected.
+pub fn parse_utc(text: &str) -> Result<String, String> {
+    let text = text.trim();
+    if let Ok(t) = OffsetDateTime::parse(text, &Rfc3339) {
+        return Ok(format(t));
+    }
+    if let Ok(date) = Date::parse(text, format_description!("[year]-[month]-[day]")) {
+        return Ok(format(date.midnight().assume_utc()));
+    }
+    Err(format!(
+        "{text:.40?} is not a time: give RFC 3339 (2026-12-15T08:00:00Z) or a date (2026-12-15)"
+    ))
 }
 
 #[cfg(test)]
 mod tests {
+    use super::*;
+
     #[test]
     fn known_dates() {
-        assert_eq!(super::format_utc(0), "1970-01-01T00:00:00Z");
-        assert_eq!(super::format_utc(1_796_999_999), "2026-12-11T14:39:59Z");
-        assert_eq!(super::format_utc(951_782_400), "2000-02-29T00:00:00Z");
+        assert_eq!(format_utc(0), "1970-01-01T00:00:00Z");
+        assert_eq!(format_utc(1_796_999_999), "2026-12-11T14:39:59Z");
+        assert_eq!(format_utc(951_782_400), "2000-02-29T00:00:00Z");
+        assert_eq!(now_utc().len(), 20);
+    }
+
+    #[test]
+    fn client_times_are_normalised_to_utc_seconds() {
+        assert_eq!(
+            parse_utc("2026-12-15T10:00:00.75+02:00").unwrap(),
+            "2026-12-15T08:00:00Z"
+        );
+        assert_eq!(parse_utc("2026-12-15").unwrap(), "2026-12-15T00:00:00Z");
+        assert_eq!(
+            parse_utc(" 2026-12-15T08:00:00Z ").unwrap(),
+            "2026-12-15T08:00:00Z"
+        );
+        for bad in ["", "yesterday", "2026-13-01", "2026-12-15 08:00"] {
+            assert!(parse_utc(bad).is_err(), "{bad:?}");
+        }
     }
 }

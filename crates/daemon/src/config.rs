@@ -22,8 +22,11 @@
 //! role = "operator"         # or "viewer" (read and watch only)
 //! token_env = "TRICAL_OPERATOR_TOKEN"   # or token = "..." (inline)
 //!
+//! [bench]
+//! id = "bench-a"            # this bench's name in a lab's shared history; default "local"
+//!
 //! [storage]
-//! data_dir = "data"         # relative to this file
+//! data_dir = "data"         # relative to this file; holds runs/ and index.sqlite3
 //!
 //! [site]                    # g_mps2, or latitude_deg (+ height_m); neither: 9.80665
 //! latitude_deg = 50.45
@@ -180,6 +183,8 @@ pub struct Config {
     pub origin: PathBuf,
     /// `[server]`.
     pub server: ServerConfig,
+    /// `[bench]`.
+    pub bench: BenchConfig,
     /// `[storage]`.
     pub storage: StorageConfig,
     /// `[site]`.
@@ -336,6 +341,31 @@ struct Secret(String);
 impl fmt::Debug for Secret {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         f.write_str("<redacted>")
+    }
+}
+
+/// `[bench]`: which bench this daemon runs.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BenchConfig {
+    /// The bench's id, tagged on every run in the index (a lab's benches share one history):
+    /// 1 to 64 characters of `A-Z a-z 0-9 _ . -`. Default `local`.
+    #[serde(default = "default_bench_id")]
+    pub id: String,
+}
+
+/// The bench id when `[bench] id` is not given.
+pub const DEFAULT_BENCH_ID: &str = "local";
+
+fn default_bench_id() -> String {
+    DEFAULT_BENCH_ID.to_string()
+}
+
+impl Default for BenchConfig {
+    fn default() -> Self {
+        BenchConfig {
+            id: default_bench_id(),
+        }
     }
 }
 
@@ -985,6 +1015,8 @@ struct RawConfig {
     #[serde(default)]
     server: RawServer,
     #[serde(default)]
+    bench: BenchConfig,
+    #[serde(default)]
     storage: RawStorage,
     #[serde(default)]
     site: RawSite,
@@ -1146,6 +1178,7 @@ fn build(
         data_dir: resolve(&dir, &raw.storage.data_dir.unwrap_or_else(|| "data".into())),
     };
     let site = build_site(src, raw.site)?;
+    check_bench(src, &raw.bench)?;
     check_stand(src, &raw.stand)?;
     let sim = match raw.sim {
         Some(raw_sim) => Some(build_sim(src, &dir, raw_sim)?),
@@ -1160,6 +1193,7 @@ fn build(
     Ok(Config {
         origin: src.path.to_path_buf(),
         server,
+        bench: raw.bench,
         storage,
         site,
         stand: raw.stand,
@@ -1340,6 +1374,18 @@ fn build_site(src: &Source<'_>, raw: RawSite) -> Result<SiteConfig, ConfigError>
         ));
     }
     Ok(site)
+}
+
+fn check_bench(src: &Source<'_>, bench: &BenchConfig) -> Result<(), ConfigError> {
+    let id = &bench.id;
+    let allowed = |c: char| c.is_ascii_alphanumeric() || matches!(c, '_' | '.' | '-');
+    if id.is_empty() || id.chars().count() > 64 || !id.chars().all(allowed) {
+        return Err(src.invalid(
+            "bench.id",
+            format!("[bench] id = {id:?}: give 1 to 64 characters of A-Z a-z 0-9 _ . -"),
+        ));
+    }
+    Ok(())
 }
 
 fn check_stand(src: &Source<'_>, stand: &StandConfig) -> Result<(), ConfigError> {

@@ -2,8 +2,8 @@
 //! ones), starting, steering and resuming them, results and exports. The gRPC service is a thin
 //! layer over this.
 
-use std::collections::BTreeMap;
-use std::sync::{mpsc, Arc, Mutex};
+use std::collections::HashMap;
+use std::sync::{mpsc, Arc, Mutex, Weak};
 
 use trical_journal::{Journal, RunMeta, RunState};
 use trical_proto::v1 as pb;
@@ -12,6 +12,7 @@ use trical_solver::{Mounting, SolverKind, TestPlan};
 
 use crate::engine::{CheckSource, Engine};
 use crate::hardware::Hardware;
+use crate::index::{RunIndex, SharedIndex};
 use crate::operator::PromptHook;
 use crate::run::{Command, RunHandle};
 use crate::settings::EngineSettings;
@@ -75,9 +76,23 @@ pub struct Daemon {
     defaults: PlanDefaults,
     config_snapshot: serde_json::Value,
     hook: Option<Arc<dyn PromptHook>>,
-    runs: Mutex<BTreeMap<String, Arc<RunHandle>>>,
+    /// Every run's row: listing, paging, history and the latest calibration come from here.
+    index: SharedIndex,
+    /// The runs held in memory: the ones an engine works on (it holds them) and the ones a
+    /// client is watching or asking about. A run nobody holds is dropped and read again from
+    /// its journal when next asked for, so memory and open files do not grow with the journal.
+    live: Mutex<HashMap<String, Weak<RunHandle>>>,
     notifier: std::sync::OnceLock<crate::notify::Notifier>,
 }
+
+/// The default and the largest page of `ListRuns`.
+pub const DEFAULT_PAGE_SIZE: usize = 100;
+/// The largest page of `ListRuns` (larger asks are served this many).
+pub const MAX_PAGE_SIZE: usize = trical_store::MAX_PAGE_SIZE;
+/// The most calibrations `GetUnitHistory` returns (the latest ones).
+pub const MAX_HISTORY: usize = 1000;
+/// Live-map entries above which dead ones are swept out on the next insert.
+const LIVE_SWEEP_AT: usize = 64;
 
 /// Parses a plan as a client gives it: `standard`, `extended`, or custom stops
 /// `M1:0,90,180;M2:0,90` (each mounting's angles in degrees), with `passes` passes.
@@ -149,17 +164,24 @@ fn decode_event(mut value: serde_json::Value) -> Result<pb::RunEvent, serde_json
 }
 
 impl Daemon {
-    /// The daemon over `journal`: every run found there is loaded, and one left active by a
-    /// crash is marked PAUSED (interrupted), to be resumed with `resume`. `hook` is told of
-    /// every prompt (the simulated operator).
+    /// The daemon over `journal`, tagged `bench_id` in the index: the index
+    /// (`<data_dir>/index.sqlite3`) is opened and reconciled with the journal (see
+    /// [`crate::index`]), and a run left active by a crash is marked PAUSED (interrupted), to
+    /// be resumed with `resume`. No run is kept in memory. `hook` is told of every prompt (the
+    /// simulated operator).
     pub fn open(
         journal: Journal,
+        bench_id: &str,
         hardware: Arc<Hardware>,
         settings: EngineSettings,
         defaults: PlanDefaults,
         config_snapshot: serde_json::Value,
         hook: Option<Arc<dyn PromptHook>>,
     ) -> Result<Self, ApiError> {
+        let (index, state) = RunIndex::open(&journal, bench_id).map_err(ApiError::Internal)?;
+        let reconciled = index
+            .reconcile(&journal, state, false)
+            .map_err(ApiError::Internal)?;
         let daemon = Daemon {
             journal,
             hardware,
@@ -167,22 +189,44 @@ impl Daemon {
             defaults,
             config_snapshot,
             hook,
-            runs: Mutex::new(BTreeMap::new()),
+            index: Arc::new(index),
+            live: Mutex::new(HashMap::new()),
             notifier: std::sync::OnceLock::new(),
         };
-        let ids = daemon
-            .journal
-            .run_ids()
-            .map_err(|e| ApiError::Internal(e.to_string()))?;
-        for id in ids {
-            match daemon.load_run(&id) {
-                Ok(run) => {
-                    crate::lock(&daemon.runs).insert(id, run);
-                }
-                Err(e) => tracing::error!(run = %id, error = %e, "cannot load the run; left alone"),
+        // Loading a run left active marks it paused (interrupted) and re-indexes it.
+        for id in reconciled.unfinished {
+            if let Err(e) = daemon.run(&id) {
+                tracing::error!(run = %id, error = %e, "cannot load the unfinished run; left alone");
             }
         }
         Ok(daemon)
+    }
+
+    /// Rebuilds the index of the journal under `data_dir` from every run's files
+    /// (`tricald reindex`); returns what it did.
+    pub fn reindex(journal: &Journal, bench_id: &str) -> Result<crate::index::Reconciled, String> {
+        let (index, state) = RunIndex::open(journal, bench_id)?;
+        let report = index.reconcile(journal, state, true)?;
+        index.store().close_cleanly().map_err(|e| e.to_string())?;
+        Ok(report)
+    }
+
+    /// The run index.
+    pub fn index(&self) -> &SharedIndex {
+        &self.index
+    }
+
+    /// The runs held in memory now.
+    fn live_runs(&self) -> Vec<Arc<RunHandle>> {
+        crate::lock(&self.live)
+            .values()
+            .filter_map(Weak::upgrade)
+            .collect()
+    }
+
+    /// How many runs are held in memory now (the active one and those being watched).
+    pub fn live_run_count(&self) -> usize {
+        self.live_runs().len()
     }
 
     fn load_run(&self, id: &str) -> Result<Arc<RunHandle>, String> {
@@ -209,6 +253,7 @@ impl Daemon {
             RunHandle::new(journal, meta, events, readings.items.len())
                 .map_err(|e| e.to_string())?,
         );
+        self.adopt(&run);
         if interrupted {
             tracing::warn!(run = %id, stops = readings.items.len(), "found an interrupted run: marked paused");
             run.update(|v| v.meta.interrupted = true);
@@ -251,21 +296,52 @@ impl Daemon {
 
     /// The run an engine is working on (not one whose engine is just ending).
     fn active_run(&self) -> Option<Arc<RunHandle>> {
-        crate::lock(&self.runs)
-            .values()
+        self.live_runs()
+            .into_iter()
             .find(|r| r.has_engine() && !r.state().is_terminal() && r.state() != RunState::Paused)
-            .cloned()
     }
 
-    /// A run by id.
+    /// Hooks a handle to the index and the notifier.
+    fn adopt(&self, run: &RunHandle) {
+        run.index_with(Arc::clone(&self.index));
+        if let Some(notifier) = self.notifier.get() {
+            run.notify_with(notifier.clone(), run.view().meta.unit_serial);
+        }
+    }
+
+    /// A run in memory, when it is.
+    fn live_run(&self, id: &str) -> Option<Arc<RunHandle>> {
+        crate::lock(&self.live).get(id).and_then(Weak::upgrade)
+    }
+
+    /// A run by id: the one in memory, or read from its journal (and held while the caller
+    /// holds it).
     pub fn run(&self, id: &str) -> Result<Arc<RunHandle>, ApiError> {
         if id.is_empty() {
             return Err(invalid("run_id", "is empty"));
         }
-        crate::lock(&self.runs)
-            .get(id)
-            .cloned()
-            .ok_or_else(|| ApiError::NotFound(format!("no run {id:?}")))
+        // Loading under the lock: two callers never make two handles (two event logs) of one
+        // run.
+        let mut live = crate::lock(&self.live);
+        if let Some(run) = live.get(id).and_then(Weak::upgrade) {
+            return Ok(run);
+        }
+        match self.journal.open_run(id) {
+            Err(trical_journal::JournalError::NotFound { .. }) => {
+                return Err(ApiError::NotFound(format!("no run {id:?}")))
+            }
+            Err(trical_journal::JournalError::BadId { .. }) => {
+                return Err(ApiError::NotFound(format!("no run {id:?}")))
+            }
+            Err(e) => return Err(ApiError::Internal(e.to_string())),
+            Ok(_) => {}
+        }
+        let run = self.load_run(id).map_err(ApiError::Internal)?;
+        if live.len() >= LIVE_SWEEP_AT {
+            live.retain(|_, weak| weak.strong_count() > 0);
+        }
+        live.insert(id.to_string(), Arc::downgrade(&run));
+        Ok(run)
     }
 
     /// The temperature sweep a request asks for, checked against the chamber.
@@ -316,7 +392,7 @@ impl Daemon {
 
     /// Sends every run's events that need a person to the `[notify]` hook from now on.
     pub fn set_notifier(&self, notifier: crate::notify::Notifier) {
-        for run in crate::lock(&self.runs).values() {
+        for run in self.live_runs() {
             run.notify_with(notifier.clone(), run.view().meta.unit_serial);
         }
         let _ = self.notifier.set(notifier);
@@ -412,26 +488,19 @@ impl Daemon {
             RunHandle::new(journal, meta, Vec::new(), 0)
                 .map_err(|e| ApiError::Internal(e.to_string()))?,
         );
-        if let Some(notifier) = self.notifier.get() {
-            run.notify_with(notifier.clone(), run.view().meta.unit_serial);
-        }
-        crate::lock(&self.runs).insert(id, Arc::clone(&run));
+        self.adopt(&run);
+        run.reindex();
+        crate::lock(&self.live).insert(id, Arc::downgrade(&run));
         self.spawn_engine(&run)?;
         Ok(crate::convert::run_to_pb(&run.view()))
     }
 
     /// The unit's latest completed calibration (not a check run) with a stored result.
     fn latest_calibration(&self, unit_serial: &str) -> Result<String, ApiError> {
-        let runs: Vec<_> = crate::lock(&self.runs).values().cloned().collect();
-        runs.iter()
-            .map(|r| r.view().meta)
-            .filter(|m| {
-                m.unit_serial == unit_serial
-                    && m.state == RunState::Completed
-                    && m.coefficients_from_run.is_none()
-            })
-            .max_by(|a, b| a.created_utc.cmp(&b.created_utc).then(a.id.cmp(&b.id)))
-            .map(|m| m.id)
+        self.index
+            .store()
+            .latest_calibration(unit_serial)
+            .map_err(|e| ApiError::Internal(e.to_string()))?
             .ok_or_else(|| {
                 ApiError::FailedPrecondition(format!(
                     "unit {unit_serial:?} has no completed calibration to check: calibrate it first"
@@ -484,21 +553,120 @@ impl Daemon {
         Ok(())
     }
 
-    /// Runs, newest first, filtered by unit and state.
-    pub fn list_runs(&self, unit_serial: &str, state: Option<RunState>) -> Vec<pb::Run> {
-        let mut runs: Vec<pb::Run> = crate::lock(&self.runs)
-            .values()
-            .map(|r| r.view())
-            .filter(|v| unit_serial.is_empty() || v.meta.unit_serial == unit_serial)
-            .filter(|v| state.is_none_or(|s| v.meta.state == s))
-            .map(|v| crate::convert::run_to_pb(&v))
+    /// One page of runs, newest first (see `ListRunsRequest` in the proto for the contract);
+    /// a run in memory shows its live view (current stop, prompt, ETA).
+    pub fn list_runs(
+        &self,
+        request: &pb::ListRunsRequest,
+        state: Option<RunState>,
+    ) -> Result<pb::ListRunsResponse, ApiError> {
+        let page_size = match request.page_size {
+            n if n < 0 => {
+                return Err(invalid(
+                    "page_size",
+                    format!("is {n}: give 0 (the default, {DEFAULT_PAGE_SIZE}) to {MAX_PAGE_SIZE}"),
+                ))
+            }
+            0 => DEFAULT_PAGE_SIZE,
+            n => (n as usize).min(MAX_PAGE_SIZE),
+        };
+        let after = match request.page_token.as_str() {
+            "" => None,
+            token => Some(trical_store::Cursor::from_token(token).map_err(|_| {
+                invalid(
+                    "page_token",
+                    "is not a token this server gave out: start again with an empty page_token",
+                )
+            })?),
+        };
+        let time = |field: &'static str, value: &str| -> Result<Option<String>, ApiError> {
+            match value.trim() {
+                "" => Ok(None),
+                text => crate::clock::parse_utc(text)
+                    .map(Some)
+                    .map_err(|e| invalid(field, e)),
+            }
+        };
+        let some = |text: &str| (!text.trim().is_empty()).then(|| text.trim().to_string());
+        let filter = trical_store::RunFilter {
+            unit_serial: some(&request.unit_serial),
+            state: state.map(|s| s.as_str().to_string()),
+            plan_name: some(&request.plan),
+            created_after: time("created_after", &request.created_after)?,
+            created_before: time("created_before", &request.created_before)?,
+            bench_id: None,
+        };
+        let page = self
+            .index
+            .store()
+            .list_runs(&filter, page_size, after.as_ref())
+            .map_err(|e| ApiError::Internal(e.to_string()))?;
+        let runs = page
+            .runs
+            .iter()
+            .map(|record| match self.live_run(&record.id) {
+                Some(run) => crate::convert::run_to_pb(&run.view()),
+                None => crate::index::run_from_record(record),
+            })
             .collect();
-        runs.sort_by(|a, b| b.created_utc.cmp(&a.created_utc).then(b.id.cmp(&a.id)));
-        runs
+        Ok(pb::ListRunsResponse {
+            runs,
+            next_page_token: page.next.map(|c| c.to_token()).unwrap_or_default(),
+        })
     }
 
-    /// One run.
+    /// A unit's completed calibrations with their results, oldest first (one indexed query).
+    pub fn unit_history(&self, unit_serial: &str, limit: i32) -> Result<pb::UnitHistory, ApiError> {
+        let unit = unit_serial.trim();
+        if unit.is_empty() {
+            return Err(invalid(
+                "unit_serial",
+                "is empty: give the block's serial number",
+            ));
+        }
+        let limit = match limit {
+            n if n < 0 => return Err(invalid("limit", format!("is {n}: give 0 to {MAX_HISTORY}"))),
+            0 => MAX_HISTORY,
+            n => (n as usize).min(MAX_HISTORY),
+        };
+        let entries = self
+            .index
+            .store()
+            .unit_history(unit, limit)
+            .map_err(|e| ApiError::Internal(e.to_string()))?;
+        let coefficients = |flat: &[f64]| {
+            (flat.len() == 12).then(|| pb::Coefficients {
+                u0_v: flat[..3].to_vec(),
+                k_v_per_g: flat[3..].to_vec(),
+            })
+        };
+        Ok(pb::UnitHistory {
+            unit_serial: unit.to_string(),
+            calibrations: entries
+                .iter()
+                .map(|entry| pb::Calibration {
+                    run: Some(crate::index::run_from_record(&entry.run)),
+                    solver: entry.result.solver.clone(),
+                    model: entry.result.model.clone(),
+                    coefficients: coefficients(&entry.result.coefficients),
+                    std: coefficients(&entry.result.std),
+                    gravity_pass: entry.result.gravity_pass.unwrap_or(false),
+                })
+                .collect(),
+        })
+    }
+
+    /// One run: its live view when in memory, else its index row (or its journal, when the
+    /// index has no row for it).
     pub fn get_run(&self, id: &str) -> Result<pb::Run, ApiError> {
+        if let Some(run) = self.live_run(id) {
+            return Ok(crate::convert::run_to_pb(&run.view()));
+        }
+        if !id.is_empty() {
+            if let Ok(Some(record)) = self.index.store().run(id) {
+                return Ok(crate::index::run_from_record(&record));
+            }
+        }
         Ok(crate::convert::run_to_pb(&self.run(id)?.view()))
     }
 
@@ -632,12 +800,13 @@ impl Daemon {
             &models,
         )
         .map_err(ApiError::FailedPrecondition)?;
-        run.with_journal(|j| j.write_result(&json))
+        run.store_result(&json)
             .map_err(|e| ApiError::Internal(e.to_string()))?;
         run.update(|v| v.meta.solver = kind.name().to_string());
         let meta = run.view().meta;
         run.with_journal(|j| j.write_meta(&meta))
             .map_err(|e| ApiError::Internal(e.to_string()))?;
+        run.reindex();
         run.emit(pb::run_event::Kind::ResultReady(kind.name().to_string()));
         run.flush_events();
         let _ = run.with_journal(|j| {
@@ -654,14 +823,18 @@ impl Daemon {
             .map_err(|e| ApiError::Internal(e.to_string()))
     }
 
-    /// Stops every engine at a consistent point (runs left PAUSED, interrupted) and waits.
+    /// Stops every engine at a consistent point (runs left PAUSED, interrupted), waits, and
+    /// marks the index as matching the journal.
     pub fn shutdown(&self) {
-        let runs: Vec<_> = crate::lock(&self.runs).values().cloned().collect();
+        let runs = self.live_runs();
         for run in &runs {
             run.send(Command::Shutdown);
         }
         for run in &runs {
             run.join();
+        }
+        if let Err(e) = self.index.store().close_cleanly() {
+            tracing::error!(error = %e, "cannot mark the run index clean");
         }
     }
 }

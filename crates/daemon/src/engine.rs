@@ -195,6 +195,8 @@ impl Engine {
         // Every event of the session is committed before the thread ends: a watcher that finds
         // the run ended and no engine on it finds the whole story in the history.
         run.flush_events();
+        // The session's last writes are done: a run at rest holds no descriptor.
+        run.with_journal(|j| j.close_files());
     }
 
     fn work(&mut self) -> Result<(), Halt> {
@@ -447,7 +449,7 @@ impl Engine {
         }
         .map_err(|e| Halt::Fail(format!("the readings cannot be solved: {e}")))?;
         self.run
-            .with_journal(|j| j.write_result(&result))
+            .store_result(&result)
             .map_err(|e| Halt::Fail(format!("cannot store the result: {e}")))?;
         self.run.emit(pb::run_event::Kind::ResultReady(solver));
         self.run.update(|v| v.current = None);

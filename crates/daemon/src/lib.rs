@@ -13,6 +13,7 @@
 //! | [`run`] | a run's journal, events, view and command channel |
 //! | [`events`] | per-run event log with sequence numbers, history and live watchers |
 //! | [`daemon`] | the core API: start, steer, resume runs; results; exports |
+//! | [`index`] | the run index (`trical-store`): rows from runs, reconciling with the journal |
 //! | [`results`] | solving a run's readings and the result's API form |
 //! | [`convert`] | daemon types to API messages |
 //! | [`service`] | the gRPC service over [`daemon::Daemon`] |
@@ -35,6 +36,7 @@ pub mod daemon;
 pub mod engine;
 pub mod events;
 pub mod hardware;
+pub mod index;
 pub mod live;
 pub mod notify;
 pub mod operator;

@@ -3,6 +3,7 @@
 //! ```text
 //! tricald [--config config/sim.toml] [--insecure]     serve until SIGINT/SIGTERM
 //! tricald check [--config FILE]                       open every instrument, print identities
+//! tricald reindex [--config FILE]                     rebuild the run index from the journal
 //! ```
 
 use std::path::PathBuf;
@@ -29,6 +30,46 @@ struct Cli {
 enum Command {
     /// Open every configured instrument, print its identity and one reading, and exit.
     Check,
+    /// Rebuild the run index (`<data_dir>/index.sqlite3`) from every run's journal files, and
+    /// exit. Stop the daemon first.
+    Reindex,
+}
+
+/// Raises the soft limit of open files to the hard limit and logs both: the daemon holds a
+/// few descriptors per instrument, connection and active run, never per run in its journal,
+/// but a low soft limit (1024, or less under a service manager) should not be what stops it.
+fn raise_open_files_limit() {
+    use rlimit::Resource;
+    match Resource::NOFILE.get() {
+        Ok((soft, hard)) => match rlimit::increase_nofile_limit(hard) {
+            Ok(now) => tracing::info!(soft_was = soft, hard, soft_now = now, "open files limit"),
+            Err(e) => tracing::warn!(soft, hard, error = %e, "cannot raise the open files limit"),
+        },
+        Err(e) => tracing::warn!(error = %e, "cannot read the open files limit"),
+    }
+}
+
+fn reindex(config: &Config) -> ExitCode {
+    let journal = match trical_journal::Journal::open(&config.storage.data_dir) {
+        Ok(j) => j,
+        Err(e) => {
+            eprintln!("tricald reindex: {e}");
+            return ExitCode::from(4);
+        }
+    };
+    match tricald::daemon::Daemon::reindex(&journal, &config.bench.id) {
+        Ok(report) => {
+            println!(
+                "indexed {} of {} runs ({} unreadable, left out: see the log)",
+                report.reindexed, report.runs, report.unreadable
+            );
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("tricald reindex: {e}");
+            ExitCode::from(4)
+        }
+    }
 }
 
 fn init_logging(config: &Config) {
@@ -53,6 +94,7 @@ fn main() -> ExitCode {
         }
     };
     init_logging(&config);
+    raise_open_files_limit();
     let runtime = match tokio::runtime::Runtime::new() {
         Ok(r) => r,
         Err(e) => {
@@ -62,6 +104,7 @@ fn main() -> ExitCode {
     };
     match cli.command {
         Some(Command::Check) => tricald::check::run(&config),
+        Some(Command::Reindex) => reindex(&config),
         None => runtime.block_on(serve(&config, cli.insecure)),
     }
 }

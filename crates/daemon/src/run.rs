@@ -77,6 +77,8 @@ pub struct RunHandle {
     thread: Mutex<Option<JoinHandle<()>>>,
     /// The `[notify]` hook and the run's unit, once the daemon sets them.
     notifier: std::sync::OnceLock<(crate::notify::Notifier, String)>,
+    /// The run index, kept current as the run's files change, once the daemon sets it.
+    index: std::sync::OnceLock<crate::index::SharedIndex>,
 }
 
 impl RunHandle {
@@ -110,7 +112,34 @@ impl RunHandle {
             commands: Mutex::new(None),
             thread: Mutex::new(None),
             notifier: std::sync::OnceLock::new(),
+            index: std::sync::OnceLock::new(),
         })
+    }
+
+    /// Keeps `index` current with this run from now on (once).
+    pub fn index_with(&self, index: crate::index::SharedIndex) {
+        let _ = self.index.set(index);
+    }
+
+    /// Writes this run's index row from its view (after its run.json was rewritten).
+    pub fn reindex(&self) {
+        self.reindex_view(&self.view());
+    }
+
+    fn reindex_view(&self, view: &RunView) {
+        if let Some(index) = self.index.get() {
+            let dir = self.with_journal(|j| j.dir().to_path_buf());
+            index.run_changed(view, &dir);
+        }
+    }
+
+    /// Writes `result.json` (atomically) and then the index's result row.
+    pub fn store_result(&self, result: &serde_json::Value) -> Result<(), JournalError> {
+        self.with_journal(|j| j.write_result(result))?;
+        if let Some(index) = self.index.get() {
+            index.result_stored(&self.id, result);
+        }
+        Ok(())
     }
 
     /// Runs `f` on the journal.
@@ -162,10 +191,7 @@ impl RunHandle {
     /// Sets the run's state (and its last fault, when given), journals the metadata and emits
     /// the change.
     pub fn set_state(&self, state: RunState, fault: Option<String>) {
-        let meta = {
-            let mut view = crate::lock(&self.view);
-            let previous = view.meta.state;
-            let changed = previous != state;
+        let apply = |view: &mut RunView| {
             view.meta.state = state;
             if let Some(f) = &fault {
                 view.meta.last_fault = Some(f.clone());
@@ -173,19 +199,34 @@ impl RunHandle {
             if state != RunState::AwaitingOperator {
                 view.prompt = None;
             }
-            if !changed && fault.is_none() {
+        };
+        let (next, previous) = {
+            let mut view = crate::lock(&self.view);
+            let previous = view.meta.state;
+            if previous == state && fault.is_none() {
+                apply(&mut view);
                 return;
             }
-            let durable_change = durable_class(previous) != durable_class(state) || fault.is_some();
-            durable_change.then(|| view.meta.clone())
+            let mut next = view.clone();
+            apply(&mut next);
+            (next, previous)
         };
         // run.json is rewritten (two fsyncs) only when what a restart needs changes: the
-        // RUNNING <-> AWAITING_OPERATOR swings of every manual stop are in the events alone.
-        if let Some(meta) = meta {
-            if let Err(e) = self.with_journal(|j| j.write_meta(&meta)) {
+        // RUNNING <-> AWAITING_OPERATOR swings of every manual stop are in the events (and the
+        // index) alone. Journal and index first, then the view: what a client sees of the
+        // run's state is already on disk and in the index's listing.
+        let durable_change = durable_class(previous) != durable_class(state) || fault.is_some();
+        let journalled = !durable_change || {
+            let written = self.with_journal(|j| j.write_meta(&next.meta));
+            if let Err(e) = &written {
                 tracing::error!(run = %self.id, error = %e, "cannot journal the run's state");
             }
+            written.is_ok()
+        };
+        if journalled {
+            self.reindex_view(&next);
         }
+        apply(&mut crate::lock(&self.view));
         self.emit(pb::run_event::Kind::StateChanged(
             crate::convert::state_to_pb(state) as i32,
         ));

@@ -111,6 +111,7 @@ pub async fn start(config: &Config, options: StartOptions) -> Result<RunningDaem
         Journal::open(&config.storage.data_dir).map_err(|e| ServeError::Setup(e.to_string()))?;
     let daemon = Daemon::open(
         journal,
+        &config.bench.id,
         Arc::new(hardware),
         crate::wiring::engine_settings(config),
         PlanDefaults {

@@ -86,6 +86,9 @@ struct WatchStream {
     /// The last number sent.
     last: u64,
     done: bool,
+    /// The watched run, held in memory while it is watched (so a paused run that is resumed
+    /// goes on in this same handle, whose events this stream receives).
+    _run: Arc<crate::run::RunHandle>,
 }
 
 impl WatchStream {
@@ -164,10 +167,21 @@ impl Bench for BenchService {
             Status::invalid_argument(format!("state: {} is not a RunState", body.state))
         })?;
         let state = crate::convert::state_from_pb(state);
-        let runs = self
-            .blocking(move |d| Ok(d.list_runs(&body.unit_serial, state)))
-            .await?;
-        Ok(Response::new(pb::ListRunsResponse { runs }))
+        Ok(Response::new(
+            self.blocking(move |d| d.list_runs(&body, state)).await?,
+        ))
+    }
+
+    async fn get_unit_history(
+        &self,
+        request: Request<pb::GetUnitHistoryRequest>,
+    ) -> Result<Response<pb::UnitHistory>, Status> {
+        self.tokens.check(&request, Access::Read)?;
+        let body = request.into_inner();
+        Ok(Response::new(
+            self.blocking(move |d| d.unit_history(&body.unit_serial, body.limit))
+                .await?,
+        ))
     }
 
     async fn get_run(
@@ -187,7 +201,8 @@ impl Bench for BenchService {
     ) -> Result<Response<Self::WatchRunStream>, Status> {
         self.tokens.check(&request, Access::Read)?;
         let body = request.into_inner();
-        let run = self.daemon.run(&body.run_id)?;
+        let id = body.run_id.clone();
+        let run = self.blocking(move |d| d.run(&id)).await?;
         // Ended before the watch: every event of the run is in the history.
         let ended = run.state().is_terminal() && !run.has_engine();
         let (history, live) = run.events.watch(body.after_seq);
@@ -196,6 +211,7 @@ impl Bench for BenchService {
             live: (!ended).then(|| BroadcastStream::new(live)),
             last: body.after_seq,
             done: false,
+            _run: run,
         })))
     }
 

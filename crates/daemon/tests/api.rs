@@ -130,12 +130,39 @@ async fn bad_arguments_are_refused_with_the_field_named() {
     assert_eq!(e.code(), Code::InvalidArgument);
     let e = api
         .list_runs(pb::ListRunsRequest {
-            unit_serial: String::new(),
             state: 99,
+            ..Default::default()
         })
         .await
         .unwrap_err();
     assert_eq!(e.code(), Code::InvalidArgument);
+    for (bad, field) in [
+        (
+            pb::ListRunsRequest {
+                page_size: -1,
+                ..Default::default()
+            },
+            "page_size",
+        ),
+        (
+            pb::ListRunsRequest {
+                page_token: "not-a-token".into(),
+                ..Default::default()
+            },
+            "page_token",
+        ),
+        (
+            pb::ListRunsRequest {
+                created_after: "last tuesday".into(),
+                ..Default::default()
+            },
+            "created_after",
+        ),
+    ] {
+        let e = api.list_runs(bad).await.unwrap_err();
+        assert_eq!(e.code(), Code::InvalidArgument);
+        assert!(e.message().starts_with(field), "{}", e.message());
+    }
     let e = api
         .watch_bench(pb::WatchBenchRequest { rate_hz: 500.0 })
         .await
@@ -247,11 +274,17 @@ async fn bad_arguments_are_refused_with_the_field_named() {
         .list_runs(pb::ListRunsRequest {
             unit_serial: "SN-A".into(),
             state: pb::RunState::Aborted as i32,
+            ..Default::default()
         })
         .await
         .unwrap()
         .into_inner();
-    assert_eq!(listed.runs.len(), 1);
+    let all = api
+        .list_runs(pb::ListRunsRequest::default())
+        .await
+        .unwrap()
+        .into_inner();
+    assert_eq!(listed.runs.len(), 1, "{all:?}");
     daemon.shutdown().await;
 }
 

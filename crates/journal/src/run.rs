@@ -46,50 +46,86 @@ pub struct Repair {
 }
 
 /// An append-only line file and whether its tail has been checked since it was opened.
+///
+/// The file descriptor is opened by the first append and kept until [`LineFile::close`] (or
+/// the handle's drop): reading never holds one, so a daemon that reads thousands of runs holds
+/// descriptors only for the runs it is writing.
 #[derive(Debug)]
 struct LineFile {
     path: PathBuf,
-    file: File,
+    file: Option<File>,
     /// The header a new (empty) file starts with.
     header: Option<String>,
     checked: bool,
 }
 
 impl LineFile {
+    /// A line file at `path`, created empty when absent; no descriptor is kept open.
     fn open(path: PathBuf, header: Option<String>) -> Result<Self, JournalError> {
-        let file = OpenOptions::new()
-            .append(true)
-            .create(true)
-            .open(&path)
-            .at(&path)?;
+        if !path.exists() {
+            OpenOptions::new()
+                .append(true)
+                .create(true)
+                .open(&path)
+                .at(&path)?;
+        }
         Ok(LineFile {
             path,
-            file,
+            file: None,
             header,
             checked: false,
         })
     }
 
+    /// The append descriptor, opened on first use.
+    fn writer(&mut self) -> Result<&mut File, JournalError> {
+        if self.file.is_none() {
+            let file = OpenOptions::new()
+                .append(true)
+                .create(true)
+                .open(&self.path)
+                .at(&self.path)?;
+            self.file = Some(file);
+        }
+        Ok(self.file.as_mut().expect("opened above"))
+    }
+
+    /// Closes the append descriptor (the next append opens it again and re-checks the tail).
+    fn close(&mut self) {
+        self.file = None;
+        self.checked = false;
+    }
+
+    /// Fsyncs the file's data: through the open descriptor, or through a descriptor opened
+    /// for the call (on Linux `fdatasync` flushes the file, whichever descriptor wrote it).
+    fn sync(&self) -> Result<(), JournalError> {
+        match &self.file {
+            Some(file) => file.sync_data().at(&self.path),
+            None => sync_path(&self.path),
+        }
+    }
+
     /// Cuts a torn tail and writes the header into an empty file, so appends start clean.
     fn repair(&mut self, repairs: &mut Vec<Repair>) -> Result<(), JournalError> {
         let (clean, torn) = split_torn(&read(&self.path)?);
+        let path = self.path.clone();
+        let header = self.header.clone();
+        let file = self.writer()?;
         if let Some(dropped) = torn {
-            tracing::warn!(file = %self.path.display(), dropped = %dropped,
+            tracing::warn!(file = %path.display(), dropped = %dropped,
                 "truncating a torn last line (an interrupted write) before appending");
-            self.file.set_len(clean as u64).at(&self.path)?;
+            file.set_len(clean as u64).at(&path)?;
             repairs.push(Repair {
-                path: self.path.clone(),
+                path: path.clone(),
                 dropped,
             });
         }
         if clean == 0 {
-            if let Some(header) = &self.header {
-                self.file
-                    .write_all(format!("{header}\n").as_bytes())
-                    .at(&self.path)?;
+            if let Some(header) = &header {
+                file.write_all(format!("{header}\n").as_bytes()).at(&path)?;
             }
         }
-        self.file.sync_data().at(&self.path)
+        file.sync_data().at(&path)
     }
 
     /// Appends one line (which must end in `\n`), and fsyncs it when `sync`; on failure, cuts
@@ -104,21 +140,23 @@ impl LineFile {
             self.repair(repairs)?;
             self.checked = true;
         }
-        let before = self.file.metadata().at(&self.path)?.len();
-        let written = self.file.write_all(line.as_bytes()).and_then(|()| {
-            if sync {
-                self.file.sync_data()
-            } else {
-                Ok(())
-            }
-        });
+        let path = self.path.clone();
+        let file = self.writer()?;
+        let before = file.metadata().at(&path)?.len();
+        let written =
+            file.write_all(line.as_bytes()).and_then(
+                |()| {
+                    if sync {
+                        file.sync_data()
+                    } else {
+                        Ok(())
+                    }
+                },
+            );
         if let Err(source) = written {
             // Best effort: leave no partial line behind; re-check the tail on the next append.
-            let _ = self
-                .file
-                .set_len(before)
-                .and_then(|()| self.file.sync_data());
-            self.checked = false;
+            let _ = file.set_len(before).and_then(|()| file.sync_data());
+            self.close();
             return Err(JournalError::Io {
                 path: self.path.clone(),
                 source,
@@ -141,19 +179,24 @@ impl LineFile {
 }
 
 /// Fsyncs a run's `events.jsonl` independently of its [`RunJournal`] (see
-/// [`RunJournal::events_sync`]).
-#[derive(Debug)]
+/// [`RunJournal::events_sync`]). It holds no descriptor between calls.
+#[derive(Debug, Clone)]
 pub struct EventsSync {
     path: PathBuf,
-    file: File,
 }
 
 impl EventsSync {
-    /// Fsyncs the file (`fdatasync`): every line written through the journal before the call
-    /// began is on the disk when this returns `Ok`.
+    /// Fsyncs the file (`fdatasync` through a descriptor opened for the call, which on Linux
+    /// flushes every page of the file, whichever descriptor wrote it): every line written
+    /// through the journal before the call began is on the disk when this returns `Ok`.
     pub fn sync(&self) -> Result<(), JournalError> {
-        self.file.sync_data().at(&self.path)
+        sync_path(&self.path)
     }
+}
+
+/// Opens `path` and fdatasyncs it.
+fn sync_path(path: &Path) -> Result<(), JournalError> {
+    File::open(path).and_then(|file| file.sync_data()).at(path)
 }
 
 /// An open run directory: `run.json`, `readings.csv`, `events.jsonl`, `result.json`.
@@ -284,7 +327,7 @@ impl RunJournal {
     /// Fsyncs `events.jsonl`: every line written before the call is on the disk when it
     /// returns `Ok`.
     pub fn sync_events(&self) -> Result<(), JournalError> {
-        self.events.file.sync_data().at(&self.events.path)
+        self.events.sync()
     }
 
     /// Fsyncs `readings.csv` and `events.jsonl`: lines an earlier writer (a killed process)
@@ -292,18 +335,29 @@ impl RunJournal {
     /// the disk when this returns `Ok`. Whoever shows a reopened run's lines to anyone calls it
     /// first, so nothing shown can be lost to a later power cut.
     pub fn sync_files(&self) -> Result<(), JournalError> {
-        self.readings.file.sync_data().at(&self.readings.path)?;
+        self.readings.sync()?;
         self.sync_events()
     }
 
-    /// A handle that fsyncs `events.jsonl` on its own (a duplicate of the file descriptor), so
-    /// a committer thread can wait for the disk without holding the journal while the writer
-    /// goes on writing.
+    /// A handle that fsyncs `events.jsonl` on its own, so a committer thread can wait for the
+    /// disk without holding the journal while the writer goes on writing.
     pub fn events_sync(&self) -> Result<EventsSync, JournalError> {
         Ok(EventsSync {
             path: self.events.path.clone(),
-            file: self.events.file.try_clone().at(&self.events.path)?,
         })
+    }
+
+    /// Closes the descriptors appends opened (a run whose writing session ended). The next
+    /// append opens them again; reads never need them.
+    pub fn close_files(&mut self) {
+        self.readings.close();
+        self.events.close();
+    }
+
+    /// How many file descriptors this handle holds open now (0 unless it has appended since
+    /// it was opened or last closed).
+    pub fn open_descriptors(&self) -> usize {
+        usize::from(self.readings.file.is_some()) + usize::from(self.events.file.is_some())
     }
 
     /// The recorded events. Blank lines are skipped; a bad complete line is

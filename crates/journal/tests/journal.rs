@@ -375,3 +375,48 @@ fn bad_ids_are_rejected() {
     }
     assert!(journal.run_ids().unwrap().is_empty());
 }
+
+/// The descriptors this process holds open (Linux).
+fn open_descriptors() -> usize {
+    fs::read_dir("/proc/self/fd").unwrap().count()
+}
+
+#[test]
+fn reading_runs_holds_no_descriptors_and_writing_holds_them_until_closed() {
+    let tmp = tempfile::tempdir().unwrap();
+    let journal = Journal::open(tmp.path()).unwrap();
+    let before = open_descriptors();
+    let mut held = Vec::new();
+    for i in 0..300 {
+        let id = format!("run-{i:03}");
+        drop(journal.create_run(&meta(&id)).unwrap());
+        let run = journal.open_run(&id).unwrap();
+        run.meta().unwrap();
+        run.readings().unwrap();
+        run.events().unwrap();
+        run.sync_files().unwrap();
+        let sync = run.events_sync().unwrap();
+        sync.sync().unwrap();
+        assert_eq!(run.open_descriptors(), 0);
+        held.push((run, sync));
+    }
+    // 300 open handles, read and synced, and not one descriptor more than before.
+    assert!(
+        open_descriptors() <= before + 1,
+        "{} descriptors open for 300 read handles (had {before})",
+        open_descriptors()
+    );
+
+    let (mut run, _) = held.pop().unwrap();
+    for reading in readings().iter().take(3) {
+        run.append_reading(reading).unwrap();
+    }
+    run.write_event(&json!({"seq": 1})).unwrap();
+    assert_eq!(run.open_descriptors(), 2);
+    run.close_files();
+    assert_eq!(run.open_descriptors(), 0);
+    // Appending again after a close opens them again and goes on at the end of the file.
+    run.append_reading(&readings()[3]).unwrap();
+    assert_eq!(run.readings().unwrap().items.len(), 4);
+    assert_eq!(run.open_descriptors(), 1);
+}
