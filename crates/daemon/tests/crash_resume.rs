@@ -6,12 +6,14 @@
 //! 54 stops exactly once, in plan order, and give the same coefficients as an uninterrupted run
 //! on the same seed.
 
-use std::net::TcpListener;
+mod common;
+
 use std::os::unix::process::ExitStatusExt;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, ExitStatus, Stdio};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
+
+use common::process::{daemon_toml, operate, DaemonProcess, SIM_BENCH_TOML};
 
 use tokio::time::timeout;
 use tonic::transport::Channel;
@@ -23,214 +25,6 @@ use trical_solver::{Reading, TestPlan};
 
 /// Stops recorded before the daemon is killed (at least).
 const KILL_AFTER_STOPS: u32 = 20;
-
-/// The simulated bench: deterministic readings (no noise, no angle-setting error, exact
-/// encoder), bench errors drawn from magnitudes with a fixed seed, no operator delay.
-const SIM_BENCH_TOML: &str = r#"
-time_scale = 0.0005
-seed = 7
-[block]
-noise_v = 0.0
-[bench]
-angle_setting_sigma_arcsec = 0.0
-encoder_resolution_arcsec = 0.0
-[bench.magnitudes]
-alpha1_arcsec = 5.0
-alpha2_arcsec = 5.0
-alpha3_arcsec = 90.0
-[operator]
-delay_s = 0.0
-"#;
-
-/// The daemon's config, listening on `port`, with the simulated bench of `sim-bench.toml`.
-fn daemon_toml(port: u16) -> String {
-    format!(
-        r#"
-[server]
-listen = "127.0.0.1:{port}"
-[storage]
-data_dir = "data"
-[stand]
-kind = "manual"
-stillness_window_s = 0.02
-[instruments]
-voltmeter_mode = "three-dmm"
-nplc = 1.0
-samples_per_stop = 5
-dmm_x = {{ port = "sim:dmm_x" }}
-dmm_y = {{ port = "sim:dmm_y" }}
-dmm_z = {{ port = "sim:dmm_z" }}
-readout = {{ port = "sim:readout", style = "nd28x" }}
-[plan]
-settle_s = 0.0
-[faults]
-backoff_initial_s = 0.02
-backoff_max_s = 0.2
-suspend_limit_s = 3.0
-[sim]
-config = "sim-bench.toml"
-time_scale = 0.0005
-[log]
-level = "info"
-"#
-    )
-}
-
-/// A free loopback port: bind port 0, read it, let it go.
-fn free_port() -> u16 {
-    let listener = TcpListener::bind("127.0.0.1:0").unwrap();
-    listener.local_addr().unwrap().port()
-}
-
-/// A `tricald` child process; killed (and reaped) when dropped, on every exit path.
-struct DaemonProcess {
-    child: Option<Child>,
-    addr: String,
-    log: PathBuf,
-}
-
-impl DaemonProcess {
-    /// Writes `dir/tricald.toml` (a fresh port) and `dir/sim-bench.toml`, and starts the binary
-    /// on them, its stderr going to `dir/<name>.log`.
-    fn start(dir: &Path, name: &str) -> DaemonProcess {
-        let port = free_port();
-        std::fs::write(dir.join("sim-bench.toml"), SIM_BENCH_TOML).unwrap();
-        let config = dir.join("tricald.toml");
-        std::fs::write(&config, daemon_toml(port)).unwrap();
-        let log = dir.join(format!("{name}.log"));
-        let child = Command::new(env!("CARGO_BIN_EXE_tricald"))
-            .arg("--config")
-            .arg(&config)
-            .env_remove("TRICALD_CONFIG")
-            .stdin(Stdio::null())
-            .stdout(Stdio::null())
-            .stderr(std::fs::File::create(&log).unwrap())
-            .spawn()
-            .expect("starting tricald");
-        DaemonProcess {
-            child: Some(child),
-            addr: format!("http://127.0.0.1:{port}"),
-            log,
-        }
-    }
-
-    /// The daemon's log so far, for failure messages.
-    fn log_text(&self) -> String {
-        std::fs::read_to_string(&self.log).unwrap_or_default()
-    }
-
-    /// Panics (with the log) if the process has exited.
-    fn assert_alive(&mut self) {
-        let child = self.child.as_mut().expect("the daemon was started");
-        if let Some(status) = child.try_wait().unwrap() {
-            panic!(
-                "tricald exited with {status}; its log:\n{}",
-                self.log_text()
-            );
-        }
-    }
-
-    /// Waits until the daemon answers `GetBench` and returns a client.
-    async fn connect(&mut self) -> BenchClient<Channel> {
-        let deadline = Instant::now() + Duration::from_secs(20);
-        loop {
-            self.assert_alive();
-            if let Ok(Ok(mut client)) = timeout(
-                Duration::from_secs(2),
-                BenchClient::connect(self.addr.clone()),
-            )
-            .await
-            {
-                let answered = timeout(
-                    Duration::from_secs(2),
-                    client.get_bench(pb::GetBenchRequest {}),
-                )
-                .await;
-                if let Ok(Ok(_)) = answered {
-                    return client;
-                }
-            }
-            assert!(
-                Instant::now() < deadline,
-                "tricald does not answer on {}; its log:\n{}",
-                self.addr,
-                self.log_text()
-            );
-            tokio::time::sleep(Duration::from_millis(50)).await;
-        }
-    }
-
-    /// SIGKILL and reap.
-    fn kill(&mut self) -> ExitStatus {
-        let mut child = self.child.take().expect("the daemon is running");
-        child.kill().expect("killing tricald");
-        child.wait().expect("reaping tricald")
-    }
-}
-
-impl Drop for DaemonProcess {
-    fn drop(&mut self) {
-        if let Some(mut child) = self.child.take() {
-            let _ = child.kill();
-            let _ = child.wait();
-        }
-    }
-}
-
-/// Plays the operator's answers: watches the run after `after_seq` and accepts every mount and
-/// wrong-mounting prompt that is the run's open prompt (the daemon's simulated operator has
-/// already turned the head or remounted the block). A prompt that is not open any more (one
-/// of an earlier, killed session, replayed from the journal) is not answered. Every event is
-/// pushed to `seen`; returns when the stream ends (the run ended) or fails.
-async fn operate(
-    mut client: BenchClient<Channel>,
-    run_id: String,
-    after_seq: u64,
-    seen: Arc<Mutex<Vec<pb::RunEvent>>>,
-) -> Result<(), String> {
-    let mut stream = client
-        .watch_run(pb::WatchRunRequest {
-            run_id: run_id.clone(),
-            after_seq,
-        })
-        .await
-        .map_err(|e| format!("WatchRun: {e}"))?
-        .into_inner();
-    loop {
-        let event = match stream.message().await {
-            Ok(Some(event)) => event,
-            Ok(None) => return Ok(()),
-            Err(e) => return Err(format!("the event stream failed: {e}")),
-        };
-        let prompt = match &event.kind {
-            Some(Kind::Prompt(p)) if p.kind == "mount" || p.kind == "wrong_mounting" => {
-                Some(p.clone())
-            }
-            _ => None,
-        };
-        seen.lock().unwrap().push(event);
-        let Some(prompt) = prompt else { continue };
-        let run = client
-            .get_run(pb::GetRunRequest {
-                run_id: run_id.clone(),
-            })
-            .await
-            .map_err(|e| format!("GetRun: {e}"))?
-            .into_inner();
-        if run.prompt.as_ref().map(|p| p.prompt_id.as_str()) != Some(prompt.prompt_id.as_str()) {
-            continue;
-        }
-        client
-            .respond_prompt(pb::RespondPromptRequest {
-                run_id: run_id.clone(),
-                prompt_id: prompt.prompt_id.clone(),
-                accept: true,
-                note: "mounted".into(),
-            })
-            .await
-            .map_err(|e| format!("RespondPrompt {}: {e}", prompt.prompt_id))?;
-    }
-}
 
 async fn get_run(client: &mut BenchClient<Channel>, run_id: &str) -> pb::Run {
     client
@@ -378,7 +172,7 @@ async fn kill_resume_and_compare() {
 
     // --- Daemon A: start the run, kill the process once 20 stops are recorded. ---
     let dir = tempfile::tempdir().unwrap();
-    let mut daemon_a = DaemonProcess::start(dir.path(), "daemon-a");
+    let mut daemon_a = DaemonProcess::start(dir.path(), "daemon-a", daemon_toml, SIM_BENCH_TOML, None);
     let mut api = timeout(Duration::from_secs(25), daemon_a.connect())
         .await
         .expect("daemon A answers");
@@ -462,7 +256,7 @@ async fn kill_resume_and_compare() {
     drop(run_journal);
 
     // --- Daemon B on the same data directory (a new port): PAUSED, resume, complete. ---
-    let mut daemon_b = DaemonProcess::start(dir.path(), "daemon-b");
+    let mut daemon_b = DaemonProcess::start(dir.path(), "daemon-b", daemon_toml, SIM_BENCH_TOML, None);
     let mut api = timeout(Duration::from_secs(25), daemon_b.connect())
         .await
         .expect("daemon B answers");
@@ -601,7 +395,7 @@ async fn kill_resume_and_compare() {
 
     // --- Daemon C: the same config and seed on a fresh data directory, not interrupted. ---
     let dir_c = tempfile::tempdir().unwrap();
-    let mut daemon_c = DaemonProcess::start(dir_c.path(), "daemon-c");
+    let mut daemon_c = DaemonProcess::start(dir_c.path(), "daemon-c", daemon_toml, SIM_BENCH_TOML, None);
     let mut api = timeout(Duration::from_secs(25), daemon_c.connect())
         .await
         .expect("daemon C answers");

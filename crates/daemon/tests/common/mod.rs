@@ -3,6 +3,7 @@
 //! prompts through the API.
 #![allow(dead_code)]
 
+pub mod process;
 pub mod thermal;
 
 use std::path::Path;
