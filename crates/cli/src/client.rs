@@ -100,7 +100,10 @@ impl Remote {
             None => None,
         };
         Ok(Remote {
-            client: BenchClient::with_interceptor(channel, BearerToken(token)),
+            // The daemon keeps every response under 4 MiB; the client accepts up to 16 MiB so
+            // an older or other server's larger reply still reads.
+            client: BenchClient::with_interceptor(channel, BearerToken(token))
+                .max_decoding_message_size(16 * 1024 * 1024),
             addr: args.addr.clone(),
         })
     }

@@ -61,9 +61,14 @@ async fn calibrate(api: &mut BenchClient<Channel>) -> String {
         .await
         .unwrap()
         .into_inner();
-    operate(api.clone(), run.id.clone(), 0, Arc::new(Mutex::new(Vec::new())))
-        .await
-        .unwrap();
+    operate(
+        api.clone(),
+        run.id.clone(),
+        0,
+        Arc::new(Mutex::new(Vec::new())),
+    )
+    .await
+    .unwrap();
     run.id
 }
 
@@ -175,7 +180,9 @@ async fn bench(n: usize) {
         }
     })
     .await;
-    println!("  ListRuns, first page of 100: {mean:.2} ms mean, {worst:.2} ms worst (goal < 20 ms)");
+    println!(
+        "  ListRuns, first page of 100: {mean:.2} ms mean, {worst:.2} ms worst (goal < 20 ms)"
+    );
 
     // Tokens of pages deep in the list (every 10th page).
     let mut tokens = Vec::new();

@@ -72,6 +72,8 @@ pub struct Actor<D> {
     name: String,
     kind: String,
     port: String,
+    /// `role (kind on port)`: how every error of this instrument starts.
+    label: String,
     jobs: Option<mpsc::Sender<Job<D>>>,
     status: Arc<Mutex<Status>>,
     thread: Option<JoinHandle<()>>,
@@ -91,9 +93,12 @@ impl<D: Instrument + ?Sized + 'static> Actor<Box<D>> {
     /// `dmm-34401a`) on `port`; the driver is opened on the first request.
     pub fn spawn(name: &str, kind: &str, port: &str, open: Opener<Box<D>>) -> Self {
         let (jobs, inbox) = mpsc::channel::<Job<Box<D>>>();
+        // Every log line of the driver (set-up, retries, wire traces) carries the instrument.
+        let span = tracing::info_span!("instrument", role = name, kind = kind, port = port);
         let thread = std::thread::Builder::new()
             .name(format!("instrument-{name}"))
             .spawn(move || {
+                let _entered = span.enter();
                 let mut slot = Slot { driver: None, open };
                 for job in inbox {
                     job(&mut slot);
@@ -104,6 +109,7 @@ impl<D: Instrument + ?Sized + 'static> Actor<Box<D>> {
             name: name.to_string(),
             kind: kind.to_string(),
             port: port.to_string(),
+            label: instrument_label(name, kind, port),
             jobs: Some(jobs),
             status: Arc::new(Mutex::new(Status::default())),
             thread: Some(thread),
@@ -125,6 +131,11 @@ impl<D: Instrument + ?Sized + 'static> Actor<Box<D>> {
         &self.port
     }
 
+    /// `role (kind on port)`, as its errors name it.
+    pub fn label(&self) -> &str {
+        &self.label
+    }
+
     /// A copy of its status.
     pub fn status(&self) -> Status {
         crate::lock(&self.status).clone()
@@ -138,8 +149,9 @@ impl<D: Instrument + ?Sized + 'static> Actor<Box<D>> {
     ) -> mpsc::Receiver<Result<R, Error>> {
         let (reply, answer) = mpsc::sync_channel(1);
         let status = Arc::clone(&self.status);
+        let label = self.label.clone();
         let job: Job<Box<D>> = Box::new(move |slot| {
-            let result = slot.with(f);
+            let result = slot.with(f).map_err(|e| e.named(&label));
             record(&status, slot, &result);
             let _ = reply.send(result);
         });
@@ -154,31 +166,38 @@ impl<D: Instrument + ?Sized + 'static> Actor<Box<D>> {
         &self,
         f: impl FnOnce(&mut D) -> Result<R, Error> + Send + 'static,
     ) -> Result<R, Error> {
-        wait(&self.port, self.submit(f))
+        wait(&self.label, self.submit(f))
     }
 
     /// Reconnects the instrument (driver reconnect or fresh open) and waits.
     pub fn reconnect(&self) -> Result<(), Error> {
         let (reply, answer) = mpsc::sync_channel(1);
         let status = Arc::clone(&self.status);
+        let label = self.label.clone();
         let job: Job<Box<D>> = Box::new(move |slot| {
-            let result = slot.reconnect();
+            let result = slot.reconnect().map_err(|e| e.named(&label));
             record(&status, slot, &result);
             let _ = reply.send(result);
         });
         if let Some(jobs) = &self.jobs {
             let _ = jobs.send(job);
         }
-        wait(&self.port, answer)
+        wait(&self.label, answer)
     }
 }
 
+/// How an instrument is named in every fault, log line and event: its role and driver kind
+/// first, then its port (`dmm_y (dmm-34401a on /dev/ttyUSB1)`).
+pub fn instrument_label(role: &str, kind: &str, port: &str) -> String {
+    format!("{role} ({kind} on {port})")
+}
+
 /// Waits for an answer; the drivers' own timeouts bound every request, so this only guards
-/// against a thread that died.
-pub fn wait<R>(port: &str, answer: mpsc::Receiver<Result<R, Error>>) -> Result<R, Error> {
+/// against a thread that died. `label` names the instrument in that error.
+pub fn wait<R>(label: &str, answer: mpsc::Receiver<Result<R, Error>>) -> Result<R, Error> {
     answer
         .recv_timeout(Duration::from_secs(600))
-        .unwrap_or_else(|_| Err(gone(port)))
+        .unwrap_or_else(|_| Err(gone(label)))
 }
 
 fn record<D: Instrument + ?Sized, R>(

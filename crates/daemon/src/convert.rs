@@ -73,7 +73,7 @@ pub fn run_to_pb(view: &RunView) -> pb::Run {
         }
         _ => 0.0,
     };
-    pb::Run {
+    let mut run = pb::Run {
         id: meta.id.clone(),
         unit_serial: meta.unit_serial.clone(),
         operator: meta.operator.clone(),
@@ -102,5 +102,7 @@ pub fn run_to_pb(view: &RunView) -> pb::Run {
             .map(|s| s.order.name().to_string())
             .unwrap_or_default(),
         estimated_duration_s: meta.estimated_duration_s,
-    }
+    };
+    crate::limits::trim_run(&mut run);
+    run
 }

@@ -103,7 +103,9 @@ pub fn parse_plan(text: &str, passes: u32) -> Result<TestPlan, ApiError> {
         "check" => return Err(invalid("plan", "a check plan is made by start_run")),
 
         custom => {
+            crate::limits::check_text("plan", custom, crate::limits::MAX_PLAN_TEXT_CHARS, false)?;
             let mut stops = Vec::new();
+            let mut order: Vec<Mounting> = Vec::new();
             for part in custom.split(';').filter(|p| !p.trim().is_empty()) {
                 let (name, angles) = part.split_once(':').ok_or_else(|| {
                     invalid(
@@ -116,14 +118,33 @@ pub fn parse_plan(text: &str, passes: u32) -> Result<TestPlan, ApiError> {
                         .map_err(|e: trical_solver::geometry::UnknownMounting| {
                             invalid("plan", e.to_string())
                         })?;
+                // A mounting that comes back would be merged into its first block (no
+                // remount back): refused rather than silently reordered.
+                match order.last() {
+                    Some(last) if *last == mounting => {}
+                    _ if order.contains(&mounting) => {
+                        return Err(invalid(
+                            "plan",
+                            format!(
+                                "{mounting} comes back after {} in {custom:.60?}: give each \
+                                 mounting's angles in one block (a remount back to a mounting \
+                                 is not supported)",
+                                order.last().map(|m| m.to_string()).unwrap_or_default()
+                            ),
+                        ))
+                    }
+                    _ => order.push(mounting),
+                }
                 for angle in angles.split(',') {
                     let deg: f64 = angle.trim().parse().map_err(|_| {
                         invalid(
                             "plan",
-                            format!("{angle:?} in {part:?} is not an angle in degrees"),
+                            format!("{angle:.40?} in {part:.60?} is not an angle in degrees"),
                         )
                     })?;
+                    crate::limits::check_angle(deg, part)?;
                     stops.push((mounting, deg));
+                    crate::limits::check_plan_stops(stops.len() * passes as usize)?;
                 }
             }
             TestPlan::custom(&stops, passes)
@@ -320,6 +341,7 @@ impl Daemon {
         if id.is_empty() {
             return Err(invalid("run_id", "is empty"));
         }
+        crate::limits::check_text("run_id", id, crate::limits::MAX_NAME_CHARS, false)?;
         // Loading under the lock: two callers never make two handles (two event logs) of one
         // run.
         let mut live = crate::lock(&self.live);
@@ -356,6 +378,7 @@ impl Daemon {
             }
             return Ok(None);
         }
+        crate::limits::check_set_points(request.set_points_c.len())?;
         let order: SweepOrder = request.order.parse().map_err(|e| invalid("order", e))?;
         if is_check {
             return Err(invalid(
@@ -400,6 +423,18 @@ impl Daemon {
 
     /// Starts a run.
     pub fn start_run(&self, request: &pb::StartRunRequest) -> Result<pb::Run, ApiError> {
+        use crate::limits::{check_text, MAX_NAME_CHARS, MAX_NOTE_CHARS};
+        use crate::limits::{MAX_OPERATOR_CHARS, MAX_UNIT_SERIAL_CHARS};
+        check_text(
+            "unit_serial",
+            &request.unit_serial,
+            MAX_UNIT_SERIAL_CHARS,
+            false,
+        )?;
+        check_text("operator", &request.operator, MAX_OPERATOR_CHARS, false)?;
+        check_text("notes", &request.notes, MAX_NOTE_CHARS, true)?;
+        check_text("solver", &request.solver, MAX_NAME_CHARS, false)?;
+        check_text("order", &request.order, MAX_NAME_CHARS, false)?;
         if request.unit_serial.trim().is_empty() {
             return Err(invalid(
                 "unit_serial",
@@ -601,17 +636,29 @@ impl Daemon {
             .store()
             .list_runs(&filter, page_size, after.as_ref())
             .map_err(|e| ApiError::Internal(e.to_string()))?;
-        let runs = page
-            .runs
-            .iter()
-            .map(|record| match self.live_run(&record.id) {
+        // The page is cut short where it would outgrow the transport; the token then points
+        // after the last run sent.
+        let mut runs: Vec<pb::Run> = Vec::new();
+        let mut bytes = 0;
+        let mut next = page.next;
+        for record in &page.runs {
+            let run = match self.live_run(&record.id) {
                 Some(run) => crate::convert::run_to_pb(&run.view()),
                 None => crate::index::run_from_record(record),
-            })
-            .collect();
+            };
+            bytes += prost::Message::encoded_len(&run) + 8;
+            if bytes > crate::limits::MAX_RESPONSE_BYTES && !runs.is_empty() {
+                next = runs.last().map(|last| trical_store::Cursor {
+                    created_utc: last.created_utc.clone(),
+                    id: last.id.clone(),
+                });
+                break;
+            }
+            runs.push(run);
+        }
         Ok(pb::ListRunsResponse {
             runs,
-            next_page_token: page.next.map(|c| c.to_token()).unwrap_or_default(),
+            next_page_token: next.map(|c| c.to_token()).unwrap_or_default(),
         })
     }
 
@@ -629,30 +676,46 @@ impl Daemon {
             0 => MAX_HISTORY,
             n => (n as usize).min(MAX_HISTORY),
         };
-        let entries = self
+        // One more than asked tells whether older ones were left out.
+        let mut entries = self
             .index
             .store()
-            .unit_history(unit, limit)
+            .unit_history(unit, limit + 1)
             .map_err(|e| ApiError::Internal(e.to_string()))?;
+        let mut truncated = entries.len() > limit;
+        if truncated {
+            entries.remove(0);
+        }
         let coefficients = |flat: &[f64]| {
             (flat.len() == 12).then(|| pb::Coefficients {
                 u0_v: flat[..3].to_vec(),
                 k_v_per_g: flat[3..].to_vec(),
             })
         };
+        // Newest first until the response would outgrow the transport, then oldest first.
+        let mut calibrations = Vec::new();
+        let mut bytes = 0;
+        for entry in entries.iter().rev() {
+            let calibration = pb::Calibration {
+                run: Some(crate::index::run_from_record(&entry.run)),
+                solver: entry.result.solver.clone(),
+                model: entry.result.model.clone(),
+                coefficients: coefficients(&entry.result.coefficients),
+                std: coefficients(&entry.result.std),
+                gravity_pass: entry.result.gravity_pass.unwrap_or(false),
+            };
+            bytes += prost::Message::encoded_len(&calibration) + 8;
+            if bytes > crate::limits::MAX_RESPONSE_BYTES {
+                truncated = true;
+                break;
+            }
+            calibrations.push(calibration);
+        }
+        calibrations.reverse();
         Ok(pb::UnitHistory {
             unit_serial: unit.to_string(),
-            calibrations: entries
-                .iter()
-                .map(|entry| pb::Calibration {
-                    run: Some(crate::index::run_from_record(&entry.run)),
-                    solver: entry.result.solver.clone(),
-                    model: entry.result.model.clone(),
-                    coefficients: coefficients(&entry.result.coefficients),
-                    std: coefficients(&entry.result.std),
-                    gravity_pass: entry.result.gravity_pass.unwrap_or(false),
-                })
-                .collect(),
+            calibrations,
+            truncated,
         })
     }
 
@@ -689,6 +752,8 @@ impl Daemon {
         accept: bool,
         note: &str,
     ) -> Result<pb::Run, ApiError> {
+        crate::limits::check_text("prompt_id", prompt_id, crate::limits::MAX_NAME_CHARS, false)?;
+        crate::limits::check_text("note", note, crate::limits::MAX_NOTE_CHARS, true)?;
         let run = self.run(id)?;
         let open = run.view().prompt.map(|p| p.prompt_id);
         if open.as_deref() != Some(prompt_id) {
@@ -717,6 +782,7 @@ impl Daemon {
 
     /// Aborts a run (a paused one directly).
     pub fn abort(&self, id: &str, reason: &str) -> Result<pb::Run, ApiError> {
+        crate::limits::check_text("reason", reason, crate::limits::MAX_NOTE_CHARS, true)?;
         let run = self.run(id)?;
         let reason = if reason.trim().is_empty() {
             "aborted by a client".to_string()
@@ -774,6 +840,7 @@ impl Daemon {
 
     /// Solves a run's journalled readings again with another estimator and stores that result.
     pub fn resolve(&self, id: &str, solver: &str) -> Result<pb::RunResult, ApiError> {
+        crate::limits::check_text("solver", solver, crate::limits::MAX_NAME_CHARS, false)?;
         let run = self.run(id)?;
         let kind: SolverKind = solver.parse().map_err(|e| invalid("solver", e))?;
         if run.state() != RunState::Completed {

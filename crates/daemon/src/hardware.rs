@@ -75,7 +75,7 @@ impl Hardware {
                 let mut out: [Vec<f64>; 3] = Default::default();
                 let mut first_error = None;
                 for ((slot, answer), meter) in out.iter_mut().zip(pending).zip(meters.iter()) {
-                    match wait(meter.port(), answer) {
+                    match wait(meter.label(), answer) {
                         Ok(values) => *slot = values,
                         Err(e) => {
                             first_error.get_or_insert(e);

@@ -273,6 +273,7 @@ pub fn run_from_record(record: &RunRecord) -> pb::Run {
     ) {
         run.state = crate::convert::state_to_pb(state) as i32;
     }
+    crate::limits::trim_run(&mut run);
     run
 }
 

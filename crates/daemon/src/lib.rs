@@ -18,6 +18,7 @@
 //! | [`convert`] | daemon types to API messages |
 //! | [`service`] | the gRPC service over [`daemon::Daemon`] |
 //! | [`auth`] | bearer tokens and roles |
+//! | [`limits`] | the limits on every client input, and trimming of old over-long text |
 //! | [`live`] | `WatchBench` samples |
 //! | [`operator`] | prompt hooks: the simulated operator's hands |
 //! | [`check`] | `tricald check` |
@@ -37,6 +38,7 @@ pub mod engine;
 pub mod events;
 pub mod hardware;
 pub mod index;
+pub mod limits;
 pub mod live;
 pub mod notify;
 pub mod operator;

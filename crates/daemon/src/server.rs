@@ -161,7 +161,13 @@ pub async fn start(config: &Config, options: StartOptions) -> Result<RunningDaem
     let router = builder
         .add_service(health_service)
         .add_service(reflection)
-        .add_service(BenchServer::new(service));
+        .add_service(
+            // On purpose: requests are small (the largest is a StartRun with a custom plan), and
+            // every response is kept under the clients' usual 4 MiB (pages are cut short).
+            BenchServer::new(service)
+                .max_decoding_message_size(crate::limits::MAX_REQUEST_BYTES)
+                .max_encoding_message_size(4 * 1024 * 1024),
+        );
     // TCP_NODELAY on every connection: a prompt's answer and the events after it are small
     // writes that Nagle's algorithm would hold back by tens of milliseconds.
     let incoming = tokio_stream::StreamExt::map(

@@ -172,7 +172,8 @@ async fn kill_resume_and_compare() {
 
     // --- Daemon A: start the run, kill the process once 20 stops are recorded. ---
     let dir = tempfile::tempdir().unwrap();
-    let mut daemon_a = DaemonProcess::start(dir.path(), "daemon-a", daemon_toml, SIM_BENCH_TOML, None);
+    let mut daemon_a =
+        DaemonProcess::start(dir.path(), "daemon-a", daemon_toml, SIM_BENCH_TOML, None);
     let mut api = timeout(Duration::from_secs(25), daemon_a.connect())
         .await
         .expect("daemon A answers");
@@ -256,7 +257,8 @@ async fn kill_resume_and_compare() {
     drop(run_journal);
 
     // --- Daemon B on the same data directory (a new port): PAUSED, resume, complete. ---
-    let mut daemon_b = DaemonProcess::start(dir.path(), "daemon-b", daemon_toml, SIM_BENCH_TOML, None);
+    let mut daemon_b =
+        DaemonProcess::start(dir.path(), "daemon-b", daemon_toml, SIM_BENCH_TOML, None);
     let mut api = timeout(Duration::from_secs(25), daemon_b.connect())
         .await
         .expect("daemon B answers");
@@ -395,7 +397,8 @@ async fn kill_resume_and_compare() {
 
     // --- Daemon C: the same config and seed on a fresh data directory, not interrupted. ---
     let dir_c = tempfile::tempdir().unwrap();
-    let mut daemon_c = DaemonProcess::start(dir_c.path(), "daemon-c", daemon_toml, SIM_BENCH_TOML, None);
+    let mut daemon_c =
+        DaemonProcess::start(dir_c.path(), "daemon-c", daemon_toml, SIM_BENCH_TOML, None);
     let mut api = timeout(Duration::from_secs(25), daemon_c.connect())
         .await
         .expect("daemon C answers");

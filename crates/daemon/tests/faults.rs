@@ -7,7 +7,9 @@ mod common;
 
 use std::time::Duration;
 
-use common::{bench, client, config, config_text, daemon, operate, wait_for_state, Stand};
+use common::{
+    bench, client, config, config_text, daemon, neutral_ports, operate, wait_for_state, Stand,
+};
 use trical_proto::v1 as pb;
 use trical_sim::{Fault, Role};
 use trical_solver::Mounting;
@@ -52,7 +54,14 @@ async fn wait_for_stops(
 async fn a_vanished_voltmeter_suspends_the_run_which_resumes_by_itself() {
     let dir = tempfile::tempdir().unwrap();
     let bench = bench(dir.path(), Stand::Manual);
-    let daemon = daemon(&config(dir.path(), &config_text(Stand::Manual, "")), &bench).await;
+    let daemon = daemon(
+        &config(
+            dir.path(),
+            &neutral_ports(dir.path(), &config_text(Stand::Manual, "")),
+        ),
+        &bench,
+    )
+    .await;
     let mut api = client(&daemon).await;
     let run = api.start_run(start_request()).await.unwrap().into_inner();
     let operator = tokio::spawn(operate(
@@ -71,7 +80,8 @@ async fn a_vanished_voltmeter_suspends_the_run_which_resumes_by_itself() {
     )
     .await;
     assert!(
-        suspended.last_fault.contains("dmm_y"),
+        suspended.last_fault.starts_with("dmm_y (dmm-34401a on ")
+            && suspended.last_fault.contains("ttyUSB1"),
         "{}",
         suspended.last_fault
     );
@@ -125,7 +135,14 @@ async fn a_vanished_voltmeter_suspends_the_run_which_resumes_by_itself() {
 async fn a_voltmeter_that_never_returns_fails_the_run_after_the_limit() {
     let dir = tempfile::tempdir().unwrap();
     let bench = bench(dir.path(), Stand::Manual);
-    let daemon = daemon(&config(dir.path(), &config_text(Stand::Manual, "")), &bench).await;
+    let daemon = daemon(
+        &config(
+            dir.path(),
+            &neutral_ports(dir.path(), &config_text(Stand::Manual, "")),
+        ),
+        &bench,
+    )
+    .await;
     let mut api = client(&daemon).await;
     let run = api.start_run(start_request()).await.unwrap().into_inner();
     let operator = tokio::spawn(operate(
@@ -148,7 +165,12 @@ async fn a_voltmeter_that_never_returns_fails_the_run_after_the_limit() {
         "{}",
         failed.last_fault
     );
-    assert!(failed.last_fault.contains("dmm_x"), "{}", failed.last_fault);
+    assert!(
+        failed.last_fault.contains("dmm_x (dmm-34401a on ")
+            && failed.last_fault.contains("ttyUSB0"),
+        "{}",
+        failed.last_fault
+    );
     let _ = tokio::time::timeout(Duration::from_secs(10), operator).await;
     // What was recorded stays on disk.
     let readings = std::fs::read(
@@ -170,7 +192,14 @@ async fn a_voltmeter_that_never_returns_fails_the_run_after_the_limit() {
 async fn a_wrongly_mounted_block_is_caught_by_the_gravity_signature() {
     let dir = tempfile::tempdir().unwrap();
     let bench = bench(dir.path(), Stand::Manual);
-    let daemon = daemon(&config(dir.path(), &config_text(Stand::Manual, "")), &bench).await;
+    let daemon = daemon(
+        &config(
+            dir.path(),
+            &neutral_ports(dir.path(), &config_text(Stand::Manual, "")),
+        ),
+        &bench,
+    )
+    .await;
     let mut api = client(&daemon).await;
     // The block is really in M2 whatever the operator is asked.
     bench
@@ -260,7 +289,14 @@ async fn a_wrongly_mounted_block_is_caught_by_the_gravity_signature() {
 async fn a_jittering_encoder_fails_the_run_after_bounded_remeasures() {
     let dir = tempfile::tempdir().unwrap();
     let bench = bench(dir.path(), Stand::Manual);
-    let daemon = daemon(&config(dir.path(), &config_text(Stand::Manual, "")), &bench).await;
+    let daemon = daemon(
+        &config(
+            dir.path(),
+            &neutral_ports(dir.path(), &config_text(Stand::Manual, "")),
+        ),
+        &bench,
+    )
+    .await;
     let mut api = client(&daemon).await;
     // +-20" of jitter: within the 30" angle tolerance, never still to 5".
     bench

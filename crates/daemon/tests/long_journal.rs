@@ -69,8 +69,18 @@ fn copy_runs(data: &Path, source: &str) {
         let mut meta = meta.clone();
         meta["id"] = id.clone().into();
         meta["unit_serial"] = format!("SN-{}", i % 10).into();
-        meta["created_utc"] = format!("2025-01-{:02}T{:02}:{:02}:00Z", 1 + i / 1440, (i / 60) % 24, i % 60).into();
-        std::fs::write(dir.join("run.json"), serde_json::to_vec_pretty(&meta).unwrap()).unwrap();
+        meta["created_utc"] = format!(
+            "2025-01-{:02}T{:02}:{:02}:00Z",
+            1 + i / 1440,
+            (i / 60) % 24,
+            i % 60
+        )
+        .into();
+        std::fs::write(
+            dir.join("run.json"),
+            serde_json::to_vec_pretty(&meta).unwrap(),
+        )
+        .unwrap();
     }
 }
 
@@ -144,12 +154,17 @@ async fn scenario() {
     assert_eq!(runs.len(), COPIES + 1, "every run is listed");
     assert_eq!(pages, 11);
     let mut ids: Vec<_> = runs.iter().map(|r| r.id.clone()).collect();
-    assert_eq!(ids[0], source.id, "newest first: the real run is the newest");
+    assert_eq!(
+        ids[0], source.id,
+        "newest first: the real run is the newest"
+    );
     assert_eq!(ids[1], format!("copy-{:04}", COPIES - 1));
     ids.sort();
     ids.dedup();
     assert_eq!(ids.len(), COPIES + 1, "no run twice across pages");
-    assert!(runs.iter().all(|r| r.state() == pb::RunState::Completed && r.stops_done == 54));
+    assert!(runs
+        .iter()
+        .all(|r| r.state() == pb::RunState::Completed && r.stops_done == 54));
 
     // A unit's history in one call: 100 copies of SN-3.
     let history = api
@@ -170,7 +185,10 @@ async fn scenario() {
     let coefficients = history.calibrations[0].coefficients.clone().unwrap();
     assert_eq!(coefficients.u0_v.len(), 3);
     assert_eq!(coefficients.k_v_per_g.len(), 9);
-    assert!((coefficients.k_v_per_g[0] - 1.0).abs() < 0.5, "{coefficients:?}");
+    assert!(
+        (coefficients.k_v_per_g[0] - 1.0).abs() < 0.5,
+        "{coefficients:?}"
+    );
 
     // Old runs are read from their journal when asked for, and let go.
     for i in [0, 499, 999] {
@@ -182,7 +200,10 @@ async fn scenario() {
             .await
             .unwrap()
             .into_inner();
-        assert_eq!(result.run_id, source.id, "the copy's result.json names its source");
+        assert_eq!(
+            result.run_id, source.id,
+            "the copy's result.json names its source"
+        );
     }
     let held = daemon.open_descriptors();
     assert!(
@@ -208,7 +229,10 @@ async fn scenario() {
     drop(api);
     assert!(daemon.terminate().success());
     let log = daemon.log_text();
-    assert!(log.contains("reindexed=1001"), "the first start indexed every run:\n{log}");
+    assert!(
+        log.contains("reindexed=1001"),
+        "the first start indexed every run:\n{log}"
+    );
 
     // Restarted cleanly: nothing to re-read; every run still listed.
     let mut again = DaemonProcess::start(
@@ -224,7 +248,10 @@ async fn scenario() {
     drop(api);
     assert!(again.terminate().success());
     let log = again.log_text();
-    assert!(log.contains("reindexed=0"), "a clean restart re-reads nothing:\n{log}");
+    assert!(
+        log.contains("reindexed=0"),
+        "a clean restart re-reads nothing:\n{log}"
+    );
 }
 
 /// Every event of a run, as a new watcher gets it.

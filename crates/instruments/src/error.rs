@@ -215,7 +215,33 @@ impl fmt::Display for EchoField {
 }
 
 impl Error {
-    /// The port the error happened on.
+    /// The error with its port named as the instrument it belongs to: `label` replaces the
+    /// port text (the daemon passes `dmm_y (dmm-34401a on /dev/ttyUSB1)`), so every message
+    /// starts with the instrument's role and kind, then its port.
+    pub fn named(mut self, label: &str) -> Error {
+        *self.port_mut() = label.to_string();
+        self
+    }
+
+    fn port_mut(&mut self) -> &mut String {
+        match self {
+            Error::Open { port, .. }
+            | Error::Disconnected { port, .. }
+            | Error::Timeout { port, .. }
+            | Error::Garbled { port, .. }
+            | Error::Instrument { port, .. }
+            | Error::Overload { port, .. }
+            | Error::Fault { port, .. }
+            | Error::WrongIdentity { port, .. }
+            | Error::Config { port, .. }
+            | Error::ModbusException { port, .. }
+            | Error::Crc { port, .. }
+            | Error::WrongEcho { port, .. }
+            | Error::ShortFrame { port, .. } => port,
+        }
+    }
+
+    /// The port the error happened on (or the instrument's label, once [`Error::named`]).
     pub fn port(&self) -> &str {
         match self {
             Error::Open { port, .. }

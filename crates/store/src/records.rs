@@ -226,8 +226,15 @@ pub(crate) fn list_runs(
             sql.push_str(&format!(" AND {sql_part} ?{}", values.len()));
         }
     };
+    // A unit's rows are few: with a unit, the unit's index is the one to use (unary `+` keeps
+    // SQLite from choosing the state's, which matches most rows).
+    let state_column = if filter.unit_serial.is_some() {
+        "+state ="
+    } else {
+        "state ="
+    };
     condition("unit_serial =", &filter.unit_serial);
-    condition("state =", &filter.state);
+    condition(state_column, &filter.state);
     condition("plan_name =", &filter.plan_name);
     condition("created_utc >=", &filter.created_after);
     condition("created_utc <", &filter.created_before);
@@ -277,7 +284,7 @@ pub(crate) fn unit_history(
         "SELECT {columns}, results.solver, results.model, results.coefficients_json,
                 results.std_json, results.gravity_pass
          FROM runs JOIN results ON results.run_id = runs.id
-         WHERE runs.unit_serial = ?1 AND runs.state = 'completed' AND runs.is_check = 0
+         WHERE runs.unit_serial = ?1 AND +runs.state = 'completed' AND +runs.is_check = 0
          ORDER BY runs.created_utc DESC, runs.id DESC LIMIT ?2"
     ))?;
     let mut entries = select

@@ -78,6 +78,40 @@ time_scale = 0.0005
     )
 }
 
+/// `text` with each simulated instrument's port given as a real bench names its ports
+/// (`<dir>/dev/ttyUSB0`, ...: symbolic links to the bench's role links, made here), not after
+/// its role, so a message that names the instrument must do so by itself.
+pub fn neutral_ports(dir: &Path, text: &str) -> String {
+    let dev = dir.join("dev");
+    std::fs::create_dir_all(&dev).unwrap();
+    let mut text = text.to_string();
+    for (i, role) in ["dmm_x", "dmm_y", "dmm_z", "readout", "stage"]
+        .iter()
+        .enumerate()
+    {
+        let link = dev.join(format!("ttyUSB{i}"));
+        if !link.exists() {
+            std::os::unix::fs::symlink(dir.join("links").join(role), &link).unwrap();
+        }
+        text = text.replace(
+            &format!("\"sim:{role}\""),
+            &format!("\"{}\"", link.display()),
+        );
+    }
+    // No `sim:` port is left, so no `[sim]` either: the test hands the daemon its bench.
+    let mut in_sim = false;
+    text.lines()
+        .filter(|line| {
+            let header = line.trim_start().starts_with('[');
+            if header {
+                in_sim = line.trim() == "[sim]";
+            }
+            !in_sim
+        })
+        .map(|line| format!("{line}\n"))
+        .collect()
+}
+
 /// Loads a config written into `dir` (with the sim config file its `[sim]` names).
 pub fn config(dir: &Path, text: &str) -> Config {
     std::fs::write(

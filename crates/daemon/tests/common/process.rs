@@ -255,7 +255,6 @@ pub async fn operate(
     }
 }
 
-
 impl DaemonProcess {
     /// The child's process id.
     pub fn pid(&self) -> u32 {
