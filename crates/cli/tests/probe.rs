@@ -138,7 +138,7 @@ fn probe_dmm_text_with_explicit_settings() {
 
 #[test]
 fn probe_nd28x_json_has_no_identity() {
-    let peer = Peer::start(|line| (line == "\u{2}").then_some("-   90.0000 D\r\n"));
+    let peer = Peer::start(|line| (line == "\u{2}").then_some("-   90.0000    \r\n"));
     let out = trical()
         .args([
             "probe",
@@ -234,4 +234,53 @@ fn probe_rejects_unknown_kinds_and_framings() {
         .assert()
         .code(2)
         .stderr(predicate::str::contains("invalid framing"));
+}
+
+/// `trical probe` on a readout that sends exactly the manual's reply (ND 281 B, "Measured value
+/// output": sign, 10-character value, blank, unit blank for degrees, sorting, series, CR LF),
+/// with and without the status characters; and an ND 1100 with its factory-default CR-only
+/// lines (ND 1100, "Print formats").
+#[test]
+fn probe_reads_the_manuals_readout_replies() {
+    for (kind, reply, framing, angle) in [
+        ("readout-nd28x", "+   45.0001    \r\n", "7E2", 45.0001),
+        ("readout-nd28x", "+   45.0001  =A\r\n", "7E2", 45.0001),
+        ("readout-nd28x", "+  123.5000  >G\r\n", "7E2", 123.5),
+        ("readout-nd1100", "A    45.30.00     \r", "8N2", 45.5),
+        ("readout-nd1100", "<1  123.30.00     \r\n", "8N2", 123.5),
+    ] {
+        let peer = Peer::start(move |line| (line == "\u{2}").then_some(reply));
+        let out = trical()
+            .args(["probe", kind, "--port", &peer.path, "--flow", "none"])
+            .args(["--framing", framing, "--count", "2", "--json"])
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{kind} {reply:?}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let json: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        assert_eq!(
+            json["readings"],
+            serde_json::json!([angle, angle]),
+            "{reply:?}"
+        );
+    }
+    // The old letter-unit reply is not an ND 28x's: refused, with the bytes shown.
+    let peer = Peer::start(|line| (line == "\u{2}").then_some("+   45.0001 D\r\n"));
+    trical()
+        .args([
+            "probe",
+            "readout-nd28x",
+            "--port",
+            &peer.path,
+            "--flow",
+            "none",
+        ])
+        .assert()
+        .code(5)
+        .stderr(predicate::str::contains(
+            "(hex 2B 20 20 20 34 35 2E 30 30 30 31 20 44)",
+        ));
 }

@@ -61,13 +61,13 @@ pub enum Error {
         timeout_ms: u64,
     },
     /// A reply that does not follow the protocol.
-    #[error("{port}: garbled reply to {command}: \"{reply}\" ({reason})")]
+    #[error("{port}: garbled reply to {command}: {reply} ({reason})")]
     Garbled {
         /// The port's path.
         port: String,
         /// The command that was answered.
         command: String,
-        /// The reply's bytes, printable-escaped (see [`escape_bytes`]).
+        /// The reply's bytes as text and hex (see [`quoted_bytes`]; binary frames: hex only).
         reply: String,
         /// What is wrong with it.
         reason: String,
@@ -324,7 +324,7 @@ impl ReplyError {
             ReplyError::Garbled(reason) => Error::Garbled {
                 port,
                 command,
-                reply: escape_bytes(reply),
+                reply: quoted_bytes(reply),
                 reason,
             },
             ReplyError::Overload { index } => Error::Overload {
@@ -373,6 +373,20 @@ pub fn hex_bytes(bytes: &[u8]) -> String {
 
 /// Printable ASCII rendering of raw bytes: printable characters as they are, `\r`, `\n`,
 /// `\t`, `\\` and `\"` escaped, everything else as `\xNN`.
+/// Bytes as a technician reads them: the printable-escaped text in quotes, then every byte in
+/// hex (`"+ 45.0\r" (hex 2B 20 34 35 2E 30 0D)`); at most 64 bytes shown in hex.
+pub fn quoted_bytes(bytes: &[u8]) -> String {
+    let shown = &bytes[..bytes.len().min(64)];
+    let more = if bytes.len() > shown.len() {
+        format!(" ... {} bytes in all", bytes.len())
+    } else {
+        String::new()
+    };
+    let hex: Vec<String> = shown.iter().map(|b| format!("{b:02X}")).collect();
+    format!("\"{}\" (hex {}{more})", escape_bytes(bytes), hex.join(" "))
+}
+
+/// Bytes as printable text: `\r`, `\n`, `\t`, `\\`, `\"` and `\xNN` for the rest.
 pub fn escape_bytes(bytes: &[u8]) -> String {
     let mut out = String::with_capacity(bytes.len());
     for &b in bytes {

@@ -103,12 +103,14 @@ pub use serialport;
 
 pub use ascii_chamber::{AsciiChamber, AsciiChamberOptions, CommandTemplate, ReplyPattern};
 pub use dmm34401a::{Dmm34401a, Dmm34401aOptions, DMM_34401A_MODELS};
-pub use error::{escape_bytes, hex_bytes, EchoField, Error, InstrumentCode, ReplyError, Result};
+pub use error::{
+    escape_bytes, hex_bytes, quoted_bytes, EchoField, Error, InstrumentCode, ReplyError, Result,
+};
 pub use kind::{AnyInstrument, InstrumentKind};
 pub use modbus_master::ModbusMaster;
 pub use modbus_rtu::RtuFault;
 pub use nd28x::{NdReadout, NdReadoutOptions};
-pub use nd_reply::{normalize_deg, NdStyle};
+pub use nd_reply::{normalize_deg, NdReading, NdStyle, Series, Sorting};
 pub use scanner34970a::{Scanner34970a, Scanner34970aOptions, SCANNER_34970A_MODELS};
 pub use scpi::{AutoZero, Identity};
 pub use settings::{

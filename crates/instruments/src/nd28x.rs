@@ -1,9 +1,12 @@
 //! Driver of a Heidenhain ND 28x (or ND 1100 style) angle readout on the dividing head's
 //! encoder.
 //!
-//! The request is the single byte STX (`0x02`); the reply is one line parsed by
-//! [`crate::nd_reply`]. The readout has no set-up and no identity: a reconnect only reopens
-//! the port.
+//! The request is the single byte STX (`0x02`, Ctrl-B: "STX calls the value", ND 281 B
+//! operating instructions, "Measured value output"); the reply is one line parsed by
+//! [`crate::nd_reply`]: CR LF ends the ND 28x's, CR (factory default) or CR LF the ND 1100's,
+//! so the default read terminator is LF for the ND 28x and CR for the ND 1100 (a CR LF line
+//! read up to its CR leaves an LF, which the next request discards). The readout is not set
+//! up and reports no identity over this protocol: a reconnect only reopens the port.
 //!
 //! ```no_run
 //! use trical_instruments::{AngleReadout, NdReadout, NdReadoutOptions, NdStyle};
@@ -20,7 +23,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::error::Result;
-use crate::nd_reply::{parse_nd_reply, NdStyle};
+use crate::nd_reply::{parse_nd_line, NdReading, NdStyle};
 use crate::settings::{FlowControl, Framing, LineFraming, PortSettings};
 use crate::traits::{AngleReadout, Instrument};
 use crate::transport::Transport;
@@ -32,19 +35,34 @@ pub const ND_REQUEST: u8 = 0x02;
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct NdReadoutOptions {
-    /// The reply's value format. Default ND 28x (decimal degrees).
+    /// The reply's format. Default ND 28x.
     pub style: NdStyle,
     /// Line framing; only the read terminator matters (the request is a bare STX). Default:
-    /// replies end in CR LF.
-    pub line: LineFraming,
+    /// the style's ([`NdReadoutOptions::line_framing`]).
+    pub line: Option<LineFraming>,
 }
 
 impl Default for NdReadoutOptions {
     fn default() -> Self {
         NdReadoutOptions {
             style: NdStyle::Nd28x,
-            line: LineFraming::crlf(),
+            line: None,
         }
+    }
+}
+
+impl NdReadoutOptions {
+    /// The line framing in use: the configured one, else the style's manual default (ND 28x:
+    /// replies end in CR LF, read up to LF; ND 1100: CR by factory default, read up to CR,
+    /// which also reads CR LF lines).
+    pub fn line_framing(&self) -> LineFraming {
+        self.line.clone().unwrap_or_else(|| match self.style {
+            NdStyle::Nd28x => LineFraming::crlf(),
+            NdStyle::Nd1100 => LineFraming {
+                write_terminator: "\r".into(),
+                read_terminator: "\r".into(),
+            },
+        })
     }
 }
 
@@ -68,13 +86,29 @@ impl NdReadout {
 
     /// Opens the port at `path`. Nothing is sent until the first reading.
     pub fn open(path: &str, settings: PortSettings, options: NdReadoutOptions) -> Result<Self> {
-        let transport = Transport::open(path, settings, options.line.clone())?;
+        let transport = Transport::open(path, settings, options.line_framing())?;
         Ok(NdReadout { transport, options })
     }
 
     /// The reply style.
     pub fn style(&self) -> NdStyle {
         self.options.style
+    }
+
+    /// One reading with the status characters the readout sent with it (the ND 28x's sorting
+    /// status and measurement series), which are logged at debug level.
+    pub fn read_reading(&mut self) -> Result<NdReading> {
+        const LABEL: &str = "STX (angle request)";
+        self.transport.discard_input()?;
+        self.transport.write_bytes(&[ND_REQUEST], LABEL)?;
+        let reply = self.transport.read_line(LABEL)?;
+        let reading = parse_nd_line(&reply, self.options.style)
+            .map_err(|e| e.at(self.transport.path(), LABEL, &reply))?;
+        if reading.sorting.is_some() || reading.series.is_some() {
+            tracing::debug!(port = %self.transport.path(), sorting = ?reading.sorting,
+                series = ?reading.series, "readout status characters");
+        }
+        Ok(reading)
     }
 }
 
@@ -95,11 +129,6 @@ impl Instrument for NdReadout {
 
 impl AngleReadout for NdReadout {
     fn read_deg(&mut self) -> Result<f64> {
-        const LABEL: &str = "STX (angle request)";
-        self.transport.discard_input()?;
-        self.transport.write_bytes(&[ND_REQUEST], LABEL)?;
-        let reply = self.transport.read_line(LABEL)?;
-        parse_nd_reply(&reply, self.options.style)
-            .map_err(|e| e.at(self.transport.path(), LABEL, &reply))
+        self.read_reading().map(|r| r.angle_deg)
     }
 }

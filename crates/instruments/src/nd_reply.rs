@@ -1,12 +1,25 @@
-//! Pure parsers of the Heidenhain ND angle-readout replies, and angle normalisation.
+//! Pure parsers of the Heidenhain angle-readout replies, and angle normalisation. Two readings
+//! of two manuals (the emulators of `trical-sim` are the other reading; the byte fixtures in
+//! `tests/fixtures/instruments/` join them):
 //!
-//! A reply is a sign (`+`, `-`, or a blank for plus), a right-aligned value field with
-//! leading zeros sent as blanks (10 characters on the ND 28x), a blank, a unit letter, then
-//! CR LF, e.g. `+   45.0001 D\r\n`. A `?` in the unit position means the readout reports a
-//! fault. The ND 28x style field is a decimal number of degrees (`   45.0001`); the ND 1100
-//! style field is degrees, minutes and seconds `DDD.MM.SS`, optionally with a fraction of a
-//! second (`45.00.01` = 45° 0′ 1″, `45.00.01.5`). Field widths of 1 to 16 characters are
-//! accepted. Angles are normalised to `[0, 360)` degrees.
+//! **ND 28x** (HEIDENHAIN ND 281 B operating instructions, "Measured value output", data
+//! format of the reply to STX / Ctrl-B): the algebraic sign; the numerical value with its
+//! decimal point, 10 characters in all, leading zeros sent as blanks; a blank; the unit (a
+//! blank for mm and degrees, `"` for inch, `?` for a fault); the sorting status (`<`, `>`,
+//! `=`, `?` when P18 > P19, or a blank); the series of measurements (`S` MIN, `A` ACTL, `G`
+//! MAX, `D` DIFF, or a blank); CR LF. For example `+   45.0001    \r\n` or
+//! `-  123.5000  =A\r\n`. The value may be decimal degrees (`45.0001`) or, with an angle
+//! display in degrees, minutes and seconds, `45.00.01` (`45.00.01.5`). Other value widths (1
+//! to [`MAX_FIELD_CHARS`]) are accepted; every other byte in the fixed positions is an error.
+//!
+//! **ND 1100** (HEIDENHAIN ND 1100 operating instructions, chapter 3 "Communications",
+//! "Print formats"): label characters to be ignored (the axis label, e.g. `A`, `<1`, `X`, when
+//! "Print axis labels" includes them), a blank for a positive sign or `-`, the value with
+//! leading digits that may be blanks (factory default DMS, `ddd.mm.ss`; decimal degrees when
+//! so set), trailing blanks (and the unit when "Print axis units" includes it), and the line
+//! terminator: CR only by factory default, CR LF selectable. For example `A    45.00.01     \r`.
+//!
+//! Angles are normalised to `[0, 360)` degrees.
 
 use serde::{Deserialize, Serialize};
 
@@ -19,10 +32,49 @@ pub const MAX_FIELD_CHARS: usize = 16;
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum NdStyle {
-    /// ND 28x: decimal degrees, e.g. `+   45.0001 D`.
+    /// ND 28x measured-value output, e.g. `+   45.0001    \r\n`.
     Nd28x,
-    /// ND 1100: degrees, minutes, seconds, e.g. `+  45.00.01 D`.
+    /// ND 1100 print format, e.g. `A    45.00.01     \r`.
     Nd1100,
+}
+
+/// The ND 28x sorting status sent with a value (the ND 281 B's sorting mode).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Sorting {
+    /// `<`: below the lower sorting limit.
+    Below,
+    /// `=`: within the limits.
+    Within,
+    /// `>`: above the upper limit.
+    Above,
+    /// `?`: the limits are inverted (parameter P18 > P19).
+    LimitsInverted,
+}
+
+/// The ND 28x measurement series a value belongs to.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Series {
+    /// `S`: the minimum of the series.
+    Min,
+    /// `A`: the actual value.
+    Actual,
+    /// `G`: the maximum.
+    Max,
+    /// `D`: the difference (max - min).
+    Diff,
+}
+
+/// One reply of a readout: the angle and the status characters sent with it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct NdReading {
+    /// The angle, degrees in `[0, 360)`.
+    pub angle_deg: f64,
+    /// The sorting status, when one was sent (ND 28x).
+    pub sorting: Option<Sorting>,
+    /// The measurement series, when one was sent (ND 28x).
+    pub series: Option<Series>,
 }
 
 /// Normalises an angle in degrees to `[0, 360)` (never `-0` nor `360`).
@@ -35,41 +87,100 @@ pub fn normalize_deg(angle_deg: f64) -> f64 {
     }
 }
 
-/// Parses an ND 28x style reply (decimal degrees), normalised to `[0, 360)`.
+/// Parses an ND 28x reply into degrees in `[0, 360)`.
 pub fn parse_nd28x_reply(reply: &[u8]) -> Result<f64, ReplyError> {
     parse_nd_reply(reply, NdStyle::Nd28x)
 }
 
-/// Parses an ND 1100 style reply (degrees.minutes.seconds), normalised to `[0, 360)`.
+/// Parses an ND 1100 reply into degrees in `[0, 360)`.
 pub fn parse_nd1100_reply(reply: &[u8]) -> Result<f64, ReplyError> {
     parse_nd_reply(reply, NdStyle::Nd1100)
 }
 
-/// Parses a readout reply of the given style into degrees in `[0, 360)`. The trailing CR LF
-/// is optional (a transport has usually removed it).
+/// Parses a readout reply of the given style into degrees in `[0, 360)`.
 pub fn parse_nd_reply(reply: &[u8], style: NdStyle) -> Result<f64, ReplyError> {
-    let line = reply.strip_suffix(b"\n").unwrap_or(reply);
-    let line = line.strip_suffix(b"\r").unwrap_or(line);
+    parse_nd_line(reply, style).map(|r| r.angle_deg)
+}
+
+/// Parses a readout reply of the given style. The line terminator (CR LF, CR or LF, whichever
+/// the transport left) is optional, at either end.
+pub fn parse_nd_line(reply: &[u8], style: NdStyle) -> Result<NdReading, ReplyError> {
+    let mut line = reply;
+    while let [b'\r' | b'\n', rest @ ..] = line {
+        line = rest;
+    }
+    while let [rest @ .., b'\r' | b'\n'] = line {
+        line = rest;
+    }
     if let Some(bad) = line.iter().find(|b| !(0x20..=0x7e).contains(*b)) {
         return Err(ReplyError::garbled(format!("unexpected byte 0x{bad:02X}")));
     }
-    let [sign, field @ .., blank, unit] = line else {
-        return Err(ReplyError::garbled("too short for <sign><value> <unit>"));
+    match style {
+        NdStyle::Nd28x => parse_nd28x_line(line),
+        NdStyle::Nd1100 => parse_nd1100_line(line),
+    }
+}
+
+/// `<sign><value> <unit><sorting><series>`.
+fn parse_nd28x_line(line: &[u8]) -> Result<NdReading, ReplyError> {
+    let [sign, field @ .., blank, unit, sorting, series] = line else {
+        return Err(ReplyError::garbled(
+            "too short for <sign><value> <unit><sorting><series>",
+        ));
     };
     if *blank != b' ' {
-        return Err(ReplyError::garbled("no blank before the unit character"));
-    }
-    if *unit == b'?' {
-        return Err(ReplyError::Fault(
-            "the readout reports a fault ('?' unit)".into(),
-        ));
-    }
-    if !unit.is_ascii_alphabetic() {
         return Err(ReplyError::garbled(format!(
-            "unit {:?} is not a letter",
-            char::from(*unit)
+            "{:?} where the blank before the unit belongs (the reply has {} characters before \
+             CR LF; the ND 28x sends sign, 10-character value, blank, unit, sorting, series)",
+            char::from(*blank),
+            line.len()
         )));
     }
+    match unit {
+        b' ' => {}
+        b'?' => {
+            return Err(ReplyError::Fault(
+                "the readout reports a fault ('?' in the unit position)".into(),
+            ))
+        }
+        b'"' => {
+            return Err(ReplyError::garbled(
+                "the readout shows inches ('\"' unit), not an angle: set it to degrees",
+            ))
+        }
+        other => {
+            return Err(ReplyError::garbled(format!(
+            "unit {:?} is none of the manual's (blank for mm and degrees, '\"' inch, '?' fault)",
+            char::from(*other)
+        )))
+        }
+    }
+    let sorting = match sorting {
+        b' ' => None,
+        b'<' => Some(Sorting::Below),
+        b'=' => Some(Sorting::Within),
+        b'>' => Some(Sorting::Above),
+        b'?' => Some(Sorting::LimitsInverted),
+        other => {
+            return Err(ReplyError::garbled(format!(
+                "sorting status {:?} is none of '<', '=', '>', '?' or a blank",
+                char::from(*other)
+            )))
+        }
+    };
+    let series = match series {
+        b' ' => None,
+        b'S' => Some(Series::Min),
+        b'A' => Some(Series::Actual),
+        b'G' => Some(Series::Max),
+        b'D' => Some(Series::Diff),
+        other => {
+            return Err(ReplyError::garbled(format!(
+                "measurement series {:?} is none of 'S', 'A', 'G', 'D' or a blank",
+                char::from(*other)
+            )))
+        }
+    };
     let sign = match sign {
         b'+' | b' ' => 1.0,
         b'-' => -1.0,
@@ -80,13 +191,65 @@ pub fn parse_nd_reply(reply: &[u8], style: NdStyle) -> Result<f64, ReplyError> {
             )))
         }
     };
+    let magnitude_deg = value_deg(field)?;
+    Ok(NdReading {
+        angle_deg: normalize_deg(sign * magnitude_deg),
+        sorting,
+        series,
+    })
+}
+
+/// `[label] [-]<value>[ unit]`, trailing blanks allowed.
+fn parse_nd1100_line(line: &[u8]) -> Result<NdReading, ReplyError> {
+    let end = line.iter().rposition(|b| *b != b' ').map_or(0, |i| i + 1);
+    let line = &line[..end];
+    // The value is the last run of digits and points; after it, at most a unit.
+    let is_value = |b: &u8| b.is_ascii_digit() || *b == b'.';
+    let Some(value_end) = line.iter().rposition(is_value).map(|i| i + 1) else {
+        return Err(ReplyError::garbled("no value (digits) in the line"));
+    };
+    let unit = &line[value_end..];
+    let unit_ok = match unit {
+        [] => true,
+        [b' ', rest @ ..] => rest.iter().all(u8::is_ascii_graphic),
+        _ => false,
+    };
+    if !unit_ok {
+        return Err(ReplyError::garbled(format!(
+            "{:?} after the value is not a blank and a unit",
+            String::from_utf8_lossy(unit)
+        )));
+    }
+    let value_start = line[..value_end]
+        .iter()
+        .rposition(|b| !is_value(b))
+        .map_or(0, |i| i + 1);
+    let digits = &line[value_start..value_end];
+    // Before the value: leading digits sent as blanks, the sign position, then the label.
+    let before = &line[..value_start];
+    let sign_at = before.iter().rposition(|b| *b != b' ');
+    let sign = match sign_at.map(|i| before[i]) {
+        Some(b'-') => -1.0,
+        _ => 1.0,
+    };
+    let magnitude_deg = value_deg(digits)?;
+    Ok(NdReading {
+        angle_deg: normalize_deg(sign * magnitude_deg),
+        sorting: None,
+        series: None,
+    })
+}
+
+/// A value field: leading blanks (leading zeros sent as blanks), then decimal degrees (one
+/// point) or degrees.minutes.seconds (two points, optionally a third before a fraction of a
+/// second).
+fn value_deg(field: &[u8]) -> Result<f64, ReplyError> {
     if field.is_empty() || field.len() > MAX_FIELD_CHARS {
         return Err(ReplyError::garbled(format!(
             "value field of {} characters (1 to {MAX_FIELD_CHARS} expected)",
             field.len()
         )));
     }
-    // Leading zeros are sent as blanks: trim them; no blank may remain.
     let start = field.iter().position(|&b| b != b' ').unwrap_or(field.len());
     let digits = &field[start..];
     if digits.is_empty() || digits.contains(&b' ') {
@@ -94,11 +257,10 @@ pub fn parse_nd_reply(reply: &[u8], style: NdStyle) -> Result<f64, ReplyError> {
             "the value field is blank or has inner blanks",
         ));
     }
-    let magnitude_deg = match style {
-        NdStyle::Nd28x => decimal_deg(digits)?,
-        NdStyle::Nd1100 => dms_deg(digits)?,
-    };
-    Ok(normalize_deg(sign * magnitude_deg))
+    match digits.iter().filter(|&&b| b == b'.').count() {
+        2 | 3 => dms_deg(digits),
+        _ => decimal_deg(digits),
+    }
 }
 
 /// `45.0001`, `.5`, `360.` : digits with exactly one decimal point.
@@ -164,78 +326,110 @@ mod tests {
         (a - b).abs() < 1e-9
     }
 
+    fn nd28x(reply: &[u8]) -> NdReading {
+        parse_nd_line(reply, NdStyle::Nd28x).unwrap()
+    }
+
     #[test]
-    fn parses_nd28x_replies() {
-        assert!(close(
-            parse_nd28x_reply(b"+   45.0001 D\r\n").unwrap(),
-            45.0001
-        ));
-        assert!(close(parse_nd28x_reply(b"+   45.0001 D").unwrap(), 45.0001));
-        assert!(close(parse_nd28x_reply(b"+    0.0000 D\r\n").unwrap(), 0.0));
-        assert!(close(parse_nd28x_reply(b"+      .5000 D").unwrap(), 0.5));
-        assert!(close(parse_nd28x_reply(b"-   45.0000 D").unwrap(), 315.0));
-        assert!(close(parse_nd28x_reply(b"+  405.2500 D").unwrap(), 45.25));
-        assert!(close(parse_nd28x_reply(b"+  360.0000 D").unwrap(), 0.0));
-        assert!(close(parse_nd28x_reply(b"    90.0000 W").unwrap(), 90.0));
+    fn nd28x_replies_with_and_without_status_characters() {
+        let r = nd28x(b"+   45.0001    \r\n");
+        assert!(close(r.angle_deg, 45.0001));
+        assert_eq!((r.sorting, r.series), (None, None));
+        let r = nd28x(b"-   45.0000  =A\r\n");
+        assert!(close(r.angle_deg, 315.0));
         assert_eq!(
-            parse_nd28x_reply(b"-    0.0000 D").unwrap().to_bits(),
+            (r.sorting, r.series),
+            (Some(Sorting::Within), Some(Series::Actual))
+        );
+        assert_eq!(nd28x(b"+   10.0000  <S").sorting, Some(Sorting::Below));
+        assert_eq!(nd28x(b"+   10.0000  >G").series, Some(Series::Max));
+        assert_eq!(
+            nd28x(b"+   10.0000  ?D").sorting,
+            Some(Sorting::LimitsInverted)
+        );
+        assert_eq!(nd28x(b"+   10.0000   D").series, Some(Series::Diff));
+        assert!(close(nd28x(b"+      .5000    ").angle_deg, 0.5));
+        assert!(close(nd28x(b"+  405.2500    ").angle_deg, 45.25));
+        assert!(close(
+            nd28x(b"+  45.00.01    ").angle_deg,
+            45.0 + 1.0 / 3600.0
+        ));
+        assert_eq!(
+            nd28x(b"-    0.0000    ").angle_deg.to_bits(),
             0.0f64.to_bits()
         );
     }
 
     #[test]
-    fn parses_nd1100_replies() {
-        let expected = 45.0 + 1.0 / 3600.0;
-        assert!(close(
-            parse_nd1100_reply(b"+ 45.00.01 D").unwrap(),
-            expected
+    fn nd28x_unit_fault_inch_and_the_old_letter_unit() {
+        assert!(matches!(
+            parse_nd28x_reply(b"+   45.0001 ?  \r\n"),
+            Err(ReplyError::Fault(_))
         ));
-        assert!(close(
-            parse_nd1100_reply(b"+  45.00.01 D\r\n").unwrap(),
-            expected
-        ));
-        assert!(close(
-            parse_nd1100_reply(b"+359.59.59 D").unwrap(),
-            360.0 - 1.0 / 3600.0
-        ));
-        assert!(close(parse_nd1100_reply(b"-  0.30.00 D").unwrap(), 359.5));
-        assert!(close(
-            parse_nd1100_reply(b"+ 10.20.30.5 D").unwrap(),
-            10.0 + 20.0 / 60.0 + 30.5 / 3600.0
+        let inch = parse_nd28x_reply(b"+   45.0001 \"  ").unwrap_err();
+        assert!(inch.to_string().contains("inches"), "{inch}");
+        // A letter where the manual has the unit: not an ND 28x reply.
+        assert!(matches!(
+            parse_nd28x_reply(b"+   45.0001 D\r\n"),
+            Err(ReplyError::Garbled(_))
         ));
     }
 
     #[test]
-    fn a_question_mark_unit_is_a_fault() {
-        assert!(matches!(
-            parse_nd28x_reply(b"+   45.0001 ?\r\n"),
-            Err(ReplyError::Fault(_))
+    fn nd1100_print_formats() {
+        let expected = 45.0 + 1.0 / 3600.0;
+        for reply in [
+            &b"<1   45.00.01     \r"[..],
+            b"A    45.00.01     \r\n",
+            b"     45.00.01     \r",
+            b"   45.00.01\r",
+            b"X   45.00.01 DMS\r",
+        ] {
+            assert!(
+                close(parse_nd1100_reply(reply).unwrap(), expected),
+                "{reply:?}"
+            );
+        }
+        assert!(close(
+            parse_nd1100_reply(b"A  -  5.23.00     \r").unwrap(),
+            360.0 - (5.0 + 23.0 / 60.0)
         ));
-        assert!(matches!(
-            parse_nd1100_reply(b"+ --.--.-- ?"),
-            Err(ReplyError::Fault(_))
+        assert!(close(
+            parse_nd1100_reply(b"A  -5.23.00\r").unwrap(),
+            360.0 - (5.0 + 23.0 / 60.0)
+        ));
+        assert!(close(
+            parse_nd1100_reply(b"r   123.4567\r").unwrap(),
+            123.4567
+        ));
+        assert!(close(
+            parse_nd1100_reply(b"A   10.20.30.5 \r").unwrap(),
+            10.0 + 20.0 / 60.0 + 30.5 / 3600.0
+        ));
+        // A CR-only line read up to CR leaves the next line's start: tolerated at either end.
+        assert!(close(
+            parse_nd1100_reply(b"\nA    45.00.01     ").unwrap(),
+            expected
         ));
     }
 
     #[test]
     fn rejects_garbage() {
-        let garbage: [&[u8]; 16] = [
+        let garbage: [&[u8]; 14] = [
             b"",
             b"\r\n",
             b"+ D",
             b"+45.0001D",
-            b"*   45.0001 D",
-            b"+   45.0001 1",
-            b"+   45.00x1 D",
-            b"+   45 0001 D",
-            b"+   45.0.01 D",
-            b"+      45   D",
-            b"+           D",
-            b"+   45.0001 D\x00",
-            b"+ 45.0001\xff D",
-            b"+0000000000000000045.0 D",
-            b"+   -45.000 D",
-            b"+   ... D",
+            b"*   45.0001    ",
+            b"+   45.0001 1  ",
+            b"+   45.00x1    ",
+            b"+   45 0001    ",
+            b"+      45      ",
+            b"+              ",
+            b"+   45.0001    \x00",
+            b"+ 45.0001\xff    ",
+            b"+   45.0001  X ",
+            b"+   45.0001  =Q",
         ];
         for reply in garbage {
             assert!(
@@ -244,13 +438,12 @@ mod tests {
             );
         }
         for reply in [
-            &b"+ 45.60.00 D"[..],
-            b"+ 45.00.60 D",
-            b"+ 45.0.01 D",
-            b"+ 45.00 D",
-            b"+ 45.0001 D",
-            b"+ 45.00.01.1234567 D",
-            b"+12345.00.00 D",
+            &b"A 45.60.00\r"[..],
+            b"A 45.00.60\r",
+            b"A 45.0.01.\r",
+            b"A  \r",
+            b"A 45.00.01.1234567\r",
+            b"A 45.00.01 X Y\r",
         ] {
             assert!(
                 matches!(parse_nd1100_reply(reply), Err(ReplyError::Garbled(_))),

@@ -21,7 +21,7 @@ use std::time::{Duration, Instant};
 
 use serialport::{ClearBuffer, SerialPort};
 
-use crate::error::{escape_bytes, hex_bytes, Error, Result};
+use crate::error::{escape_bytes, hex_bytes, quoted_bytes, Error, Result};
 use crate::settings::{DataBits, FlowControl, LineFraming, Parity, PortSettings, StopBits};
 
 /// The longest reply line accepted, in bytes; a longer run of bytes without terminator is a
@@ -205,7 +205,7 @@ impl Transport {
                 return Err(Error::Garbled {
                     port: self.path.clone(),
                     command: command.to_owned(),
-                    reply: escape_bytes(&bytes[..MAX_LINE_BYTES.min(bytes.len())]),
+                    reply: quoted_bytes(&bytes[..MAX_LINE_BYTES.min(bytes.len())]),
                     reason: format!("more than {MAX_LINE_BYTES} bytes without a line terminator"),
                 });
             }
@@ -469,7 +469,7 @@ impl Transport {
             Error::Garbled {
                 port: self.path.clone(),
                 command: command.to_owned(),
-                reply: escape_bytes(&bytes),
+                reply: quoted_bytes(&bytes),
                 reason: format!("no line terminator within {timeout_ms} ms"),
             }
         }

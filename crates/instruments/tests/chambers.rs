@@ -400,7 +400,7 @@ fn ascii_chamber_checks_acknowledgements_and_patterns() {
     };
     let error = AsciiChamber::open(&peer.path, fast(plain()), options).unwrap_err();
     assert!(
-        matches!(&error, Error::Garbled { reply, .. } if reply == "E#!"),
+        matches!(&error, Error::Garbled { reply, .. } if reply == "\"E#!\" (hex 45 23 21)"),
         "{error}"
     );
 

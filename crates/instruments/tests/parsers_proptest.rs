@@ -2,7 +2,9 @@
 //! (generated) parses to the value it encodes.
 
 use proptest::prelude::*;
-use trical_instruments::nd_reply::{parse_nd1100_reply, parse_nd28x_reply, parse_nd_reply};
+use trical_instruments::nd_reply::{
+    parse_nd1100_reply, parse_nd28x_reply, parse_nd_line, parse_nd_reply,
+};
 use trical_instruments::scpi::{
     format_scan_list, parse_error_entry, parse_identity, parse_readings_v,
 };
@@ -117,21 +119,58 @@ proptest! {
     }
 
     #[test]
-    fn nd28x_replies_parse(negative in any::<bool>(), ten_thousandths in 0u64..1_000_000_000, unit in "[A-Z]", crlf in any::<bool>()) {
+    fn nd28x_replies_parse(
+        negative in any::<bool>(),
+        ten_thousandths in 0u64..1_000_000_000,
+        sorting in "[ <=>?]",
+        series in "[ SAGD]",
+        crlf in any::<bool>(),
+    ) {
         let magnitude = ten_thousandths as f64 / 1e4;
         let field = format!("{magnitude:>10.4}");
         prop_assume!(field.len() == 10);
-        let reply = format!("{}{field} {unit}{}", if negative { '-' } else { '+' }, if crlf { "\r\n" } else { "" });
-        let got = parse_nd28x_reply(reply.as_bytes()).unwrap();
+        // Sign, 10-character value, blank, unit (blank: degrees), sorting, series, CR LF.
+        let reply = format!(
+            "{}{field}  {sorting}{series}{}",
+            if negative { '-' } else { '+' },
+            if crlf { "\r\n" } else { "" }
+        );
+        let reading = parse_nd_line(reply.as_bytes(), NdStyle::Nd28x).unwrap();
         let want = normalize_deg(if negative { -magnitude } else { magnitude });
-        prop_assert!((0.0..360.0).contains(&got));
-        prop_assert!(angle_distance_deg(got, want) < 1e-7, "{:?}: {} vs {}", reply, got, want);
+        prop_assert!((0.0..360.0).contains(&reading.angle_deg));
+        prop_assert!(angle_distance_deg(reading.angle_deg, want) < 1e-7, "{:?}: {} vs {}", reply, reading.angle_deg, want);
+        prop_assert_eq!(reading.sorting.is_some(), sorting != " ");
+        prop_assert_eq!(reading.series.is_some(), series != " ");
     }
 
     #[test]
-    fn nd1100_replies_parse(negative in any::<bool>(), d in 0u32..1000, m in 0u32..60, s in 0u32..60) {
-        let field = format!("{:>10}", format!("{d}.{m:02}.{s:02}"));
-        let reply = format!("{}{field} D\r\n", if negative { '-' } else { '+' });
+    fn nd28x_other_status_bytes_are_errors(
+        unit in "[!-~]",
+        sorting in "[!-~]",
+        series in "[!-~]",
+    ) {
+        let reply = format!("+   45.0000 {unit}{sorting}{series}\r\n");
+        let ok_unit = unit == "?" || unit == "\"";
+        prop_assume!(!ok_unit);
+        // A printable unit other than blank, '"' or '?' is never accepted.
+        prop_assert!(matches!(parse_nd28x_reply(reply.as_bytes()), Err(ReplyError::Garbled(_))));
+    }
+
+    #[test]
+    fn nd1100_replies_parse(
+        negative in any::<bool>(),
+        d in 0u32..1000,
+        m in 0u32..60,
+        s in 0u32..60,
+        label in "[A-Z<0-9]{0,2}",
+        crlf in any::<bool>(),
+    ) {
+        // Label (2, ignored), blank, sign position, ddd.mm.ss, trailing blanks, CR or CR LF.
+        let reply = format!(
+            "{label:<2} {}{d:>3}.{m:02}.{s:02}     {}",
+            if negative { '-' } else { ' ' },
+            if crlf { "\r\n" } else { "\r" }
+        );
         let magnitude = f64::from(d) + f64::from(m) / 60.0 + f64::from(s) / 3600.0;
         let want = normalize_deg(if negative { -magnitude } else { magnitude });
         let got = parse_nd1100_reply(reply.as_bytes()).unwrap();
@@ -140,9 +179,9 @@ proptest! {
     }
 
     #[test]
-    fn nd_faults_are_faults(field in "[ 0-9.\\-]{1,10}", style in prop_oneof![Just(NdStyle::Nd28x), Just(NdStyle::Nd1100)]) {
-        let reply = format!("+{field} ?\r\n");
-        prop_assert!(matches!(parse_nd_reply(reply.as_bytes(), style), Err(ReplyError::Fault(_))));
+    fn nd28x_faults_are_faults(field in "[ 0-9.\\-]{10}", sorting in "[ <=>?]", series in "[ SAGD]") {
+        let reply = format!("+{field} ?{sorting}{series}\r\n");
+        prop_assert!(matches!(parse_nd28x_reply(reply.as_bytes()), Err(ReplyError::Fault(_))));
     }
 
     #[test]

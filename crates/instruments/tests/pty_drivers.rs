@@ -99,7 +99,7 @@ fn transport_reports_a_partial_line_as_garbled() {
     let mut transport = Transport::open(&peer.path, settings, LineFraming::newline()).unwrap();
     match transport.query("READ?").unwrap_err() {
         Error::Garbled { reply, reason, .. } => {
-            assert_eq!(reply, "+1.0\\x00\\xFF");
+            assert_eq!(reply, "\"+1.0\\x00\\xFF\" (hex 2B 31 2E 30 00 FF)");
             assert!(reason.contains("no line terminator"), "{reason}");
         }
         other => panic!("{other:?}"),
@@ -352,7 +352,10 @@ fn dmm_garbage_is_garbled_and_the_next_read_recovers() {
             port,
             ..
         } => {
-            assert_eq!(reply, "\\x13\\xFE#garbage!");
+            assert_eq!(
+                reply,
+                "\"\\x13\\xFE#garbage!\" (hex 13 FE 23 67 61 72 62 61 67 65 21)"
+            );
             assert_eq!(command, "READ?");
             assert_eq!(port, peer.path);
         }
@@ -524,9 +527,9 @@ fn open_readout(peer: &Peer, style: NdStyle) -> NdReadout {
 #[test]
 fn nd28x_request_is_one_stx_byte() {
     let replies = Arc::new(std::sync::Mutex::new(vec![
-        b"+   45.0001 D\r\n".to_vec(),
-        b"-   90.0000 D\r\n".to_vec(),
-        b"+  400.5000 D\r\n".to_vec(),
+        b"+   45.0001    \r\n".to_vec(),
+        b"-   90.0000    \r\n".to_vec(),
+        b"+  400.5000    \r\n".to_vec(),
     ]));
     let peer = Peer::start(move |line| {
         assert_eq!(line, "\u{2}");
@@ -542,14 +545,15 @@ fn nd28x_request_is_one_stx_byte() {
 
 #[test]
 fn nd1100_reads_degrees_minutes_seconds() {
-    let peer = Peer::start(|_| Some(b"+  45.00.01 D\r\n".to_vec()));
+    // The ND 1100's factory default: label, DMS, CR only.
+    let peer = Peer::start(|_| Some(b"A    45.00.01     \r".to_vec()));
     let mut head = open_readout(&peer, NdStyle::Nd1100);
     assert!((head.read_deg().unwrap() - (45.0 + 1.0 / 3600.0)).abs() < 1e-9);
 }
 
 #[test]
 fn nd_fault_garbage_and_timeout() {
-    let peer = Peer::start(|_| Some(b"+   45.0001 ?\r\n".to_vec()));
+    let peer = Peer::start(|_| Some(b"+   45.0001 ?  \r\n".to_vec()));
     let error = open_readout(&peer, NdStyle::Nd28x).read_deg().unwrap_err();
     assert!(
         matches!(&error, Error::Fault { port, .. } if *port == peer.path),
@@ -559,7 +563,8 @@ fn nd_fault_garbage_and_timeout() {
     let peer = Peer::start(|_| Some(b"+ 45,0001 D\r\n".to_vec()));
     let error = open_readout(&peer, NdStyle::Nd28x).read_deg().unwrap_err();
     assert!(
-        matches!(&error, Error::Garbled { reply, .. } if reply == "+ 45,0001 D"),
+        matches!(&error, Error::Garbled { reply, .. }
+            if reply == "\"+ 45,0001 D\" (hex 2B 20 34 35 2C 30 30 30 31 20 44)"),
         "{error:?}"
     );
 
@@ -578,7 +583,7 @@ fn nd_fault_garbage_and_timeout() {
 
 #[test]
 fn nd_reconnect_reopens() {
-    let peer = Peer::start(|_| Some(b"+   10.0000 D\r\n".to_vec()));
+    let peer = Peer::start(|_| Some(b"+   10.0000    \r\n".to_vec()));
     let mut head = open_readout(&peer, NdStyle::Nd28x);
     head.reconnect().unwrap();
     assert!((head.read_deg().unwrap() - 10.0).abs() < 1e-9);
@@ -835,7 +840,7 @@ fn any_instrument_by_kind_name() {
     assert_eq!(instrument.instrument().identity(), Some(HP_34401A));
     assert_eq!(instrument.read().unwrap(), [4.0]);
 
-    let peer = Peer::start(|_| Some(b"+   12.0000 D\r\n".to_vec()));
+    let peer = Peer::start(|_| Some(b"+   12.0000    \r\n".to_vec()));
     let kind = InstrumentKind::ReadoutNd28x;
     let mut instrument = kind
         .open(&peer.path, fast(kind.default_settings()))

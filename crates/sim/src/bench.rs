@@ -153,9 +153,17 @@ impl RunningBench {
             )),
             Voltmeters::None => {}
         }
+        let first = |text: &str| text.chars().next().unwrap_or(' ');
         let display = match instruments.readout {
-            ReadoutKind::Nd28x => Some(Display::Decimal(instruments.readout_decimals)),
-            ReadoutKind::Nd1100 => Some(Display::Dms),
+            ReadoutKind::Nd28x => Some(Display::Nd28x {
+                decimals: instruments.readout_decimals,
+                sorting: first(&instruments.readout_sorting),
+                series: first(&instruments.readout_series),
+            }),
+            ReadoutKind::Nd1100 => Some(Display::Nd1100 {
+                label: instruments.readout_label.clone(),
+                crlf: instruments.readout_line_end == "crlf",
+            }),
             ReadoutKind::None => None,
         };
         if let Some(display) = display {

@@ -242,6 +242,17 @@ pub struct InstrumentsConfig {
     pub readout: ReadoutKind,
     /// Decimal places of the ND 28x display (1..=6; 4 = 0.0001 deg).
     pub readout_decimals: u8,
+    /// What the ND 28x sends in its sorting-status position: `" "` (sorting off, the
+    /// default), `"<"`, `"="`, `">"` or `"?"`.
+    pub readout_sorting: String,
+    /// What the ND 28x sends in its measurement-series position: `" "` (no series, the
+    /// default), `"S"`, `"A"`, `"G"` or `"D"`.
+    pub readout_series: String,
+    /// The ND 1100's axis label (up to 2 characters, e.g. `"A"`); empty: labels suppressed.
+    /// Default `"A"`.
+    pub readout_label: String,
+    /// The ND 1100's line terminator: `"cr"` (the factory default) or `"crlf"`.
+    pub readout_line_end: String,
     /// An SMC100 stage driving the shaft; absent: a manual dividing head.
     pub stage: Option<StageConfig>,
     /// A thermal chamber around the block, with a Watlow F4 controller on Modbus RTU (role
@@ -256,6 +267,10 @@ impl Default for InstrumentsConfig {
             scanner_channels: [101, 102, 103],
             readout: ReadoutKind::Nd28x,
             readout_decimals: 4,
+            readout_sorting: " ".to_string(),
+            readout_series: " ".to_string(),
+            readout_label: "A".to_string(),
+            readout_line_end: "cr".to_string(),
             stage: None,
             chamber: None,
         }
@@ -502,6 +517,32 @@ impl SimConfig {
         {
             return bad(format!(
                 "instruments.scanner_channels must be three distinct channels in 101..=399, got {ch:?}"
+            ));
+        }
+        if !matches!(i.readout_sorting.as_str(), " " | "<" | "=" | ">" | "?") {
+            return bad(format!(
+                "instruments.readout_sorting must be one of \" \", \"<\", \"=\", \">\", \"?\", got {:?}",
+                i.readout_sorting
+            ));
+        }
+        if !matches!(i.readout_series.as_str(), " " | "S" | "A" | "G" | "D") {
+            return bad(format!(
+                "instruments.readout_series must be one of \" \", \"S\", \"A\", \"G\", \"D\", got {:?}",
+                i.readout_series
+            ));
+        }
+        if i.readout_label.chars().count() > 2
+            || !i.readout_label.chars().all(|c| c.is_ascii_graphic())
+        {
+            return bad(format!(
+                "instruments.readout_label must be up to 2 printable characters, got {:?}",
+                i.readout_label
+            ));
+        }
+        if !matches!(i.readout_line_end.as_str(), "cr" | "crlf") {
+            return bad(format!(
+                "instruments.readout_line_end must be \"cr\" or \"crlf\", got {:?}",
+                i.readout_line_end
             ));
         }
         if !(1..=6).contains(&i.readout_decimals) {

@@ -62,8 +62,8 @@ fn emulators() -> Vec<Box<dyn Emulator>> {
     vec![
         Box::new(Dmm34401a::new(Role::DmmX, 0, shared.clone())),
         Box::new(Scanner34970a::new([101, 102, 103], shared.clone())),
-        Box::new(Readout::new(Display::Decimal(4), shared.clone())),
-        Box::new(Readout::new(Display::Dms, shared.clone())),
+        Box::new(Readout::new(Display::nd28x(), shared.clone())),
+        Box::new(Readout::new(Display::nd1100(), shared.clone())),
         Box::new(Smc100::new(1, shared)),
     ]
 }
@@ -78,7 +78,8 @@ proptest! {
             emulator.reset_input();
             emulator.on_bytes(&bytes, &mut replies);
             for reply in &replies {
-                prop_assert!(reply.ends_with(b"\r\n"));
+                // Every emulator ends its lines in CR LF, but the ND 1100's factory default is CR.
+                prop_assert!(reply.ends_with(b"\r\n") || reply.ends_with(b"     \r"));
             }
         }
     }

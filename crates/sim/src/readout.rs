@@ -1,11 +1,20 @@
-//! The Heidenhain encoder readouts: ND 28x (decimal degrees) and ND 1100 (degrees, minutes,
-//! seconds). On the single byte STX (0x02) the readout sends one frame; every other byte is
-//! ignored.
+//! The Heidenhain encoder readouts, from their manuals (the drivers in `trical-instruments`
+//! are the other, independent reading; the byte fixtures in `tests/fixtures/instruments/`
+//! join the two). On the single byte STX (0x02, Ctrl-B) the readout sends one line; every
+//! other byte is ignored.
 //!
-//! Frame: sign, a 10-character value right-aligned with leading zeros sent as blanks, a blank,
-//! the unit character `D` (or `?` while the encoder reports a fault), CR LF:
-//! - ND 28x, 4 decimals (0.0001 deg = 0.36"): `+   45.0001 D\r\n`;
-//! - ND 1100, `DDD.MM.SS` in the same 10-character field: `+  45.00.01 D\r\n`.
+//! - **ND 28x** (ND 281 B operating instructions, "Measured value output", data format): the
+//!   sign, the value with its decimal point in 10 characters (leading zeros sent as blanks), a
+//!   blank, the unit (a blank for mm and degrees; `?` while the encoder reports a fault), the
+//!   sorting status and the measurement series (each a blank unless configured), CR LF:
+//!   `+   45.0001    \r\n`, with sorting `=` and series `A`: `+   45.0001  =A\r\n`.
+//! - **ND 1100** (ND 1100 operating instructions, "Print formats", angle format DMS, the
+//!   factory default): the axis label in 2 characters (to be ignored by a reader; blanks when
+//!   labels are suppressed), a blank, the sign position (a blank for positive), degrees in 3
+//!   characters (leading digits as blanks), `.`, minutes, `.`, seconds, 5 trailing blanks and
+//!   the terminator, CR by factory default or CR LF: `A    45.00.01     \r`. The manual gives no
+//!   fault output; while the encoder reports a fault this emulator sends dashes where the
+//!   digits belong (`A    ---.--.--     \r`), which carries no value.
 //!
 //! Angles are the encoder's reading in [0, 360), quantised to the configured encoder resolution
 //! before display; a value that rounds to 360 is shown as 0.
@@ -18,47 +27,88 @@ use crate::world::Shared;
 /// The byte that asks the readout for a frame.
 pub const STX: u8 = 0x02;
 
-/// How the readout shows the angle.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// How the readout shows the angle and what it sends around it.
+#[derive(Debug, Clone, PartialEq, Eq)]
 pub(crate) enum Display {
-    /// Decimal degrees with this many decimals.
-    Decimal(u8),
-    /// Degrees, minutes, whole seconds.
-    Dms,
+    /// ND 28x: decimal degrees with this many decimals, and the sorting and series characters.
+    Nd28x {
+        /// Decimal places.
+        decimals: u8,
+        /// The sorting-status character (`' '` when sorting is off).
+        sorting: char,
+        /// The measurement-series character (`' '` without a series).
+        series: char,
+    },
+    /// ND 1100: degrees, minutes, whole seconds, with its label and terminator.
+    Nd1100 {
+        /// The axis label (at most 2 characters; empty when suppressed).
+        label: String,
+        /// CR LF instead of CR.
+        crlf: bool,
+    },
+}
+
+impl Display {
+    /// The ND 28x with 4 decimals and no status characters.
+    #[cfg(test)]
+    pub(crate) fn nd28x() -> Display {
+        Display::Nd28x {
+            decimals: 4,
+            sorting: ' ',
+            series: ' ',
+        }
+    }
+
+    /// The ND 1100 as it leaves the factory, labelled `A`.
+    #[cfg(test)]
+    pub(crate) fn nd1100() -> Display {
+        Display::Nd1100 {
+            label: "A".to_string(),
+            crlf: false,
+        }
+    }
 }
 
 /// Formats one frame for `angle_deg` (any finite value; normalised to [0, 360)).
-pub(crate) fn frame(angle_deg: f64, display: Display, fault: bool) -> String {
-    let unit = if fault { '?' } else { 'D' };
+pub(crate) fn frame(angle_deg: f64, display: &Display, fault: bool) -> String {
     let angle = trical_solver::units::normalize_deg(if angle_deg.is_finite() {
         angle_deg
     } else {
         0.0
     });
-    let value = match display {
-        Display::Decimal(decimals) => {
-            let decimals = usize::from(decimals.clamp(1, 6));
-            let text = format!("{angle:.decimals$}");
-            if text.parse::<f64>().is_ok_and(|v| v >= 360.0) {
-                format!("{:.decimals$}", 0.0)
-            } else {
-                text
+    match display {
+        Display::Nd28x {
+            decimals,
+            sorting,
+            series,
+        } => {
+            let decimals = usize::from((*decimals).clamp(1, 6));
+            let mut value = format!("{angle:.decimals$}");
+            if value.parse::<f64>().is_ok_and(|v| v >= 360.0) {
+                value = format!("{:.decimals$}", 0.0);
             }
+            let unit = if fault { '?' } else { ' ' };
+            format!("+{value:>10} {unit}{sorting}{series}\r\n")
         }
-        Display::Dms => {
+        Display::Nd1100 { label, crlf } => {
             let mut total_arcsec = (angle * 3600.0).round() as u64;
             if total_arcsec >= 360 * 3600 {
                 total_arcsec = 0;
             }
-            format!(
-                "{}.{:02}.{:02}",
-                total_arcsec / 3600,
-                (total_arcsec % 3600) / 60,
-                total_arcsec % 60
-            )
+            let value = if fault {
+                "---.--.--".to_string()
+            } else {
+                format!(
+                    "{:>3}.{:02}.{:02}",
+                    total_arcsec / 3600,
+                    (total_arcsec % 3600) / 60,
+                    total_arcsec % 60
+                )
+            };
+            let end = if *crlf { "\r\n" } else { "\r" };
+            format!("{label:<2}  {value}     {end}")
         }
-    };
-    format!("+{value:>10} {unit}\r\n")
+    }
 }
 
 /// The readout emulator.
@@ -79,7 +129,7 @@ impl Emulator for Readout {
         for _ in bytes.iter().filter(|b| **b == STX) {
             let now = self.shared.now_s();
             let (angle_deg, fault) = self.shared.world().encoder_reading(now);
-            out.send(frame(angle_deg, self.display, fault).as_bytes());
+            out.send(frame(angle_deg, &self.display, fault).as_bytes());
         }
     }
 
@@ -91,42 +141,42 @@ mod tests {
     use super::*;
 
     #[test]
-    fn decimal_frames() {
-        assert_eq!(
-            frame(45.0001, Display::Decimal(4), false),
-            "+   45.0001 D\r\n"
-        );
-        assert_eq!(frame(0.0, Display::Decimal(4), false), "+    0.0000 D\r\n");
-        assert_eq!(
-            frame(359.99999, Display::Decimal(4), false),
-            "+    0.0000 D\r\n"
-        );
-        assert_eq!(
-            frame(359.9999, Display::Decimal(4), true),
-            "+  359.9999 ?\r\n"
-        );
-        assert_eq!(
-            frame(-90.0, Display::Decimal(4), false),
-            "+  270.0000 D\r\n"
-        );
-        assert_eq!(frame(12.5, Display::Decimal(6), false), "+ 12.500000 D\r\n");
-        assert_eq!(
-            frame(f64::NAN, Display::Decimal(4), false),
-            "+    0.0000 D\r\n"
-        );
-        assert_eq!(frame(45.0, Display::Decimal(4), false).len(), 15);
+    fn nd28x_frames() {
+        let d = Display::nd28x();
+        assert_eq!(frame(45.0001, &d, false), "+   45.0001    \r\n");
+        assert_eq!(frame(0.0, &d, false), "+    0.0000    \r\n");
+        assert_eq!(frame(359.99999, &d, false), "+    0.0000    \r\n");
+        assert_eq!(frame(359.9999, &d, true), "+  359.9999 ?  \r\n");
+        assert_eq!(frame(-90.0, &d, false), "+  270.0000    \r\n");
+        assert_eq!(frame(f64::NAN, &d, false), "+    0.0000    \r\n");
+        let six = Display::Nd28x {
+            decimals: 6,
+            sorting: '=',
+            series: 'A',
+        };
+        assert_eq!(frame(12.5, &six, false), "+ 12.500000  =A\r\n");
+        assert_eq!(frame(45.0, &d, false).len(), 17);
     }
 
     #[test]
-    fn dms_frames() {
+    fn nd1100_frames() {
+        let d = Display::nd1100();
         assert_eq!(
-            frame(45.0 + 1.0 / 3600.0, Display::Dms, false),
-            "+  45.00.01 D\r\n"
+            frame(45.0 + 1.0 / 3600.0, &d, false),
+            "A    45.00.01     \r"
         );
         assert_eq!(
-            frame(359.0 + 59.0 / 60.0 + 59.6 / 3600.0, Display::Dms, false),
-            "+   0.00.00 D\r\n"
+            frame(359.0 + 59.0 / 60.0 + 59.6 / 3600.0, &d, false),
+            "A     0.00.00     \r"
         );
-        assert_eq!(frame(123.5, Display::Dms, true), "+ 123.30.00 ?\r\n");
+        assert_eq!(frame(123.5, &d, true), "A   ---.--.--     \r");
+        let crlf_unlabelled = Display::Nd1100 {
+            label: String::new(),
+            crlf: true,
+        };
+        assert_eq!(
+            frame(123.5, &crlf_unlabelled, false),
+            "    123.30.00     \r\n"
+        );
     }
 }

@@ -17,27 +17,27 @@ fn frame(client: &mut Client) -> String {
 fn nd28x_frame_is_exact() {
     let bench = SimBench::start(SimConfig::for_tests(0.001)).unwrap();
     let mut readout = Client::open(&bench.port(Role::Readout).unwrap());
-    assert_eq!(frame(&mut readout), "+    0.0000 D\r\n");
+    assert_eq!(frame(&mut readout), "+    0.0000    \r\n");
     bench.turn_head_to(45.0001).unwrap();
-    assert_eq!(frame(&mut readout), "+   45.0001 D\r\n");
+    assert_eq!(frame(&mut readout), "+   45.0001    \r\n");
     bench.turn_head_to(-90.0).unwrap();
-    assert_eq!(frame(&mut readout), "+  270.0000 D\r\n");
+    assert_eq!(frame(&mut readout), "+  270.0000    \r\n");
     // Other bytes are ignored; two STX give two frames.
     readout.send(b"hello\r\n");
     readout.expect_silence(Duration::from_millis(100));
     readout.send(&[0x02, 0x02]);
     assert_eq!(
         readout.read_line(Duration::from_secs(1)).unwrap(),
-        b"+  270.0000 D\r\n"
+        b"+  270.0000    \r\n"
     );
     assert_eq!(
         readout.read_line(Duration::from_secs(1)).unwrap(),
-        b"+  270.0000 D\r\n"
+        b"+  270.0000    \r\n"
     );
     bench.inject(Fault::EncoderError { active: true }).unwrap();
-    assert_eq!(frame(&mut readout), "+  270.0000 ?\r\n");
+    assert_eq!(frame(&mut readout), "+  270.0000 ?  \r\n");
     bench.inject(Fault::EncoderError { active: false }).unwrap();
-    assert_eq!(frame(&mut readout), "+  270.0000 D\r\n");
+    assert_eq!(frame(&mut readout), "+  270.0000    \r\n");
 }
 
 #[test]
@@ -59,10 +59,16 @@ fn nd1100_shows_degrees_minutes_seconds() {
     config.instruments.readout = ReadoutKind::Nd1100;
     let bench = SimBench::start(config).unwrap();
     let mut readout = Client::open(&bench.port(Role::Readout).unwrap());
+    // The factory default: label A, DMS, CR only (no LF).
+    let mut cr_frame = |expected: &str| {
+        readout.send(&[0x02]);
+        let got = readout.read_bytes(expected.len(), Duration::from_secs(2));
+        assert_eq!(String::from_utf8_lossy(&got), expected);
+    };
     bench.turn_head_to(45.0 + 1.0 / 3600.0).unwrap();
-    assert_eq!(frame(&mut readout), "+  45.00.01 D\r\n");
+    cr_frame("A    45.00.01     \r");
     bench.turn_head_to(359.5).unwrap();
-    assert_eq!(frame(&mut readout), "+ 359.30.00 D\r\n");
+    cr_frame("A   359.30.00     \r");
 }
 
 #[test]
@@ -87,7 +93,7 @@ fn encoder_jitter_wanders_within_its_amplitude() {
             amplitude_arcsec: 0.0,
         })
         .unwrap();
-    assert_eq!(frame(&mut readout), "+   90.0000 D\r\n");
+    assert_eq!(frame(&mut readout), "+   90.0000    \r\n");
 }
 
 #[test]
@@ -100,8 +106,8 @@ fn the_operator_turns_the_head_after_the_delay() {
     let mut readout = Client::open(&bench.port(Role::Readout).unwrap());
     bench.announce_target(90.0).unwrap();
     assert_eq!(bench.truth().pending_target_deg, Some(90.0));
-    assert_eq!(frame(&mut readout), "+    0.0000 D\r\n");
+    assert_eq!(frame(&mut readout), "+    0.0000    \r\n");
     std::thread::sleep(Duration::from_millis(150));
-    assert_eq!(frame(&mut readout), "+   90.0000 D\r\n");
+    assert_eq!(frame(&mut readout), "+   90.0000    \r\n");
     assert_eq!(bench.truth().pending_target_deg, None);
 }
