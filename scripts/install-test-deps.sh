@@ -1,7 +1,10 @@
 #!/usr/bin/env bash
 # Installs what the test suite needs beyond Rust, when it is missing. Safe to run again.
 #   - Debian's chromium: the certificate is rendered in headless Chromium
-#     (crates/report/tests/chromium.rs).
+#     (crates/report/tests/chromium.rs);
+#   - Debian's postgresql (the server binaries initdb, pg_ctl, postgres): the lab's shared
+#     history is tested against a real server, a throwaway cluster each test starts
+#     (crates/testkit); no service is enabled or started here.
 # Runs apt-get as root (directly, or through sudo).
 set -euo pipefail
 
@@ -15,9 +18,12 @@ as_root() {
 
 missing=()
 command -v chromium >/dev/null 2>&1 || missing+=(chromium)
+if ! ls /usr/lib/postgresql/*/bin/initdb >/dev/null 2>&1 && ! command -v initdb >/dev/null 2>&1; then
+  missing+=(postgresql)
+fi
 
 if [ "${#missing[@]}" -eq 0 ]; then
-  echo "== test dependencies present (chromium)"
+  echo "== test dependencies present (chromium, postgresql)"
   exit 0
 fi
 echo "== installing Debian packages for the tests: ${missing[*]}"

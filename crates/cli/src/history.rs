@@ -31,6 +31,8 @@ pub struct Args {
 pub struct Calibration {
     /// The run.
     pub run_id: String,
+    /// The bench that ran it.
+    pub bench_id: String,
     /// When it was made.
     pub created_utc: String,
     /// The estimator of its result.
@@ -67,6 +69,27 @@ pub struct History {
     pub calibrations: Vec<Calibration>,
     /// Every coefficient's change between consecutive calibrations.
     pub changes: Vec<Change>,
+    /// The unit's check runs, oldest first.
+    pub checks: Vec<Check>,
+    /// Where the history comes from (the lab's database, or this bench).
+    pub source: String,
+}
+
+/// A check run of the unit: its coefficients against gravity.
+#[derive(Debug, Clone, Serialize)]
+pub struct Check {
+    /// The check run.
+    pub run_id: String,
+    /// Its bench.
+    pub bench_id: String,
+    /// When it was made.
+    pub created_utc: String,
+    /// Its state (`completed`, ...).
+    pub state: String,
+    /// The calibration it checked.
+    pub checked_run: String,
+    /// That calibration's bench.
+    pub checked_bench: String,
 }
 
 /// Runs `trical history`.
@@ -88,10 +111,24 @@ pub async fn run(args: Args) -> Result<(), CliError> {
         )));
     }
     let calibrations: Vec<Calibration> = history.calibrations.iter().map(calibration).collect();
+    let checks = history
+        .checks
+        .iter()
+        .map(|r| Check {
+            run_id: r.id.clone(),
+            bench_id: r.bench_id.clone(),
+            created_utc: r.created_utc.clone(),
+            state: crate::names::state_name(r.state),
+            checked_run: r.coefficients_from_run.clone(),
+            checked_bench: r.coefficients_from_bench.clone(),
+        })
+        .collect();
     let history = History {
         unit_serial: args.unit,
         changes: changes(&calibrations),
         calibrations,
+        checks,
+        source: history.source,
     };
     if args.json {
         print_json_line(&history);
@@ -111,6 +148,7 @@ fn calibration(entry: &pb::Calibration) -> Calibration {
     };
     Calibration {
         run_id: run.id.clone(),
+        bench_id: run.bench_id.clone(),
         created_utc: run.created_utc.clone(),
         solver: entry.solver.clone(),
         values: flat(&entry.coefficients),
@@ -145,12 +183,32 @@ pub fn changes(calibrations: &[Calibration]) -> Vec<Change> {
 
 fn print_history(history: &History) {
     println!(
-        "unit {}: {} calibrations",
+        "unit {}: {} calibrations, {} check runs ({})",
         history.unit_serial,
-        history.calibrations.len()
+        history.calibrations.len(),
+        history.checks.len(),
+        history.source
     );
     for (n, c) in history.calibrations.iter().enumerate() {
-        println!("  #{} {}  {}  {}", n + 1, c.created_utc, c.run_id, c.solver);
+        println!(
+            "  #{} {}  {}  {}  bench {}",
+            n + 1,
+            c.created_utc,
+            c.run_id,
+            c.solver,
+            c.bench_id
+        );
+    }
+    for check in &history.checks {
+        println!(
+            "  check {}  {}  bench {}  {}, of {} (bench {})",
+            check.created_utc,
+            check.run_id,
+            check.bench_id,
+            check.state,
+            check.checked_run,
+            check.checked_bench
+        );
     }
     println!(
         "\n  {:<6} {:<4} {}",
@@ -203,6 +261,7 @@ mod tests {
         values[0] = u0x;
         Calibration {
             run_id: id.into(),
+            bench_id: "local".into(),
             created_utc: String::new(),
             solver: "least-squares".into(),
             values,

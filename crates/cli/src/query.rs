@@ -38,6 +38,9 @@ pub struct RunsArgs {
     /// Show at most this many runs, newest first (0: all of them).
     #[arg(long, default_value_t = 50)]
     pub limit: usize,
+    /// The runs of every bench sharing the lab's database (the daemon's `[store] url`).
+    #[arg(long)]
+    pub all_benches: bool,
     /// Print JSON.
     #[arg(long)]
     pub json: bool,
@@ -58,6 +61,8 @@ pub struct RunQuery {
     pub since: Option<String>,
     /// At most this many (0: all).
     pub limit: usize,
+    /// Every bench of the lab's database.
+    pub all_benches: bool,
 }
 
 /// Arguments of `trical export`.
@@ -137,6 +142,7 @@ pub async fn list_runs(remote: &mut Remote, query: &RunQuery) -> Result<Vec<pb::
                 plan: query.plan.clone().unwrap_or_default(),
                 created_after: query.since.clone().unwrap_or_default(),
                 created_before: String::new(),
+                all_benches: query.all_benches,
             })
             .await
             .map_err(|s| remote.error(s))?
@@ -164,6 +170,7 @@ pub async fn runs(args: RunsArgs) -> Result<(), CliError> {
         plan: args.plan,
         since: args.since,
         limit: args.limit,
+        all_benches: args.all_benches,
     };
     let runs = list_runs(&mut remote, &query).await?;
     if args.json {
@@ -175,12 +182,13 @@ pub async fn runs(args: RunsArgs) -> Result<(), CliError> {
         return Ok(());
     }
     println!(
-        "{:<34} {:<12} {:<9} {:<15} {:<18} {:>9}  created",
-        "run", "unit", "plan", "solver", "state", "stops"
+        "{:<12} {:<34} {:<12} {:<9} {:<15} {:<18} {:>9}  created",
+        "bench", "run", "unit", "plan", "solver", "state", "stops"
     );
     for r in &runs {
         println!(
-            "{:<34} {:<12} {:<9} {:<15} {:<18} {:>4}/{:<4}  {}",
+            "{:<12} {:<34} {:<12} {:<9} {:<15} {:<18} {:>4}/{:<4}  {}",
+            r.bench_id,
             r.id,
             r.unit_serial,
             r.plan,

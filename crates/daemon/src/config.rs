@@ -28,6 +28,11 @@
 //! [storage]
 //! data_dir = "data"         # relative to this file; holds runs/ and index.sqlite3
 //!
+//! [store]                   # optional: the lab's shared history on PostgreSQL
+//! url = "postgres://trical@db.lab:5432/trical"   # PostgreSQL's connection options
+//! password_env = "TRICAL_PG_PASSWORD"            # the password from this variable, if any
+//! connect_timeout_s = 3.0
+//!
 //! [site]                    # g_mps2, or latitude_deg (+ height_m); neither: 9.80665
 //! latitude_deg = 50.45
 //! height_m = 180.0
@@ -187,6 +192,8 @@ pub struct Config {
     pub bench: BenchConfig,
     /// `[storage]`.
     pub storage: StorageConfig,
+    /// `[store]`: the lab's shared database, when any.
+    pub store: Option<StoreConfig>,
     /// `[site]`.
     pub site: SiteConfig,
     /// `[stand]`.
@@ -336,7 +343,14 @@ impl fmt::Debug for ApiToken {
 /// A secret string: `Debug` prints `<redacted>`; no `Serialize`.
 #[derive(Clone, PartialEq, Eq, Deserialize)]
 #[serde(transparent)]
-struct Secret(String);
+pub struct Secret(String);
+
+impl Secret {
+    /// The secret itself, for the one place that uses it.
+    pub fn expose(&self) -> &str {
+        &self.0
+    }
+}
 
 impl fmt::Debug for Secret {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
@@ -367,6 +381,29 @@ impl Default for BenchConfig {
             id: default_bench_id(),
         }
     }
+}
+
+/// `[store]`: the lab's shared history on PostgreSQL (see [`crate::fleet`]).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct StoreConfig {
+    /// `postgres://user@host:port/database` (or PostgreSQL's key=value options); no password
+    /// in it (use `password_env`).
+    pub url: String,
+    /// The environment variable holding the password, if the server wants one.
+    pub password_env: Option<String>,
+    /// The password read from it (never serialised, never shown).
+    #[serde(skip)]
+    pub password: Option<Secret>,
+    /// How long a connection attempt may take, seconds. Default 3.
+    pub connect_timeout_s: f64,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawStore {
+    url: String,
+    password_env: Option<String>,
+    connect_timeout_s: Option<f64>,
 }
 
 /// `[storage]`: where runs are kept.
@@ -1018,6 +1055,7 @@ struct RawConfig {
     bench: BenchConfig,
     #[serde(default)]
     storage: RawStorage,
+    store: Option<RawStore>,
     #[serde(default)]
     site: RawSite,
     #[serde(default)]
@@ -1179,6 +1217,10 @@ fn build(
     };
     let site = build_site(src, raw.site)?;
     check_bench(src, &raw.bench)?;
+    let store = match raw.store {
+        Some(store) => Some(build_store(src, store, env)?),
+        None => None,
+    };
     check_stand(src, &raw.stand)?;
     let sim = match raw.sim {
         Some(raw_sim) => Some(build_sim(src, &dir, raw_sim)?),
@@ -1195,6 +1237,7 @@ fn build(
         server,
         bench: raw.bench,
         storage,
+        store,
         site,
         stand: raw.stand,
         instruments,
@@ -1374,6 +1417,57 @@ fn build_site(src: &Source<'_>, raw: RawSite) -> Result<SiteConfig, ConfigError>
         ));
     }
     Ok(site)
+}
+
+fn build_store(
+    src: &Source<'_>,
+    raw: RawStore,
+    env: &dyn Fn(&str) -> Option<String>,
+) -> Result<StoreConfig, ConfigError> {
+    let url = raw.url.trim().to_string();
+    let is_url = url.starts_with("postgres://") || url.starts_with("postgresql://");
+    let is_options = url.contains("host=") || url.contains("dbname=");
+    if !(is_url || is_options) {
+        return Err(src.invalid(
+            "store.url",
+            "[store] url must be postgres://user@host:port/database (or PostgreSQL's \
+             key=value options)"
+                .to_string(),
+        ));
+    }
+    if let Some(scheme_end) = url.find("://") {
+        let authority = url[scheme_end + 3..].split('/').next().unwrap_or("");
+        if authority.contains('@') && authority.split('@').next().unwrap_or("").contains(':') {
+            return Err(src.invalid(
+                "store.url",
+                "[store] url holds a password: give it in an environment variable named by \
+                 password_env"
+                    .to_string(),
+            ));
+        }
+    }
+    let password = match &raw.password_env {
+        None => None,
+        Some(name) => Some(Secret(env(name).ok_or_else(|| {
+            src.invalid(
+                "store.password_env",
+                format!("[store] password_env = {name:?}: the variable is not set"),
+            )
+        })?)),
+    };
+    let connect_timeout_s = raw.connect_timeout_s.unwrap_or(3.0);
+    if !(connect_timeout_s.is_finite() && connect_timeout_s > 0.0 && connect_timeout_s <= 60.0) {
+        return Err(src.invalid(
+            "store.connect_timeout_s",
+            format!("[store] connect_timeout_s = {connect_timeout_s}: give 0 to 60 seconds"),
+        ));
+    }
+    Ok(StoreConfig {
+        url,
+        password_env: raw.password_env,
+        password,
+        connect_timeout_s,
+    })
 }
 
 fn check_bench(src: &Source<'_>, bench: &BenchConfig) -> Result<(), ConfigError> {

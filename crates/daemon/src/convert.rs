@@ -91,6 +91,8 @@ pub fn run_to_pb(view: &RunView) -> pb::Run {
         instruments: meta.instruments.clone().into_iter().collect(),
         daemon_version: meta.daemon_version.clone(),
         coefficients_from_run: meta.coefficients_from_run.clone().unwrap_or_default(),
+        coefficients_from_bench: meta.coefficients_from_bench.clone().unwrap_or_default(),
+        bench_id: String::new(),
         set_points_c: meta
             .sweep
             .as_ref()

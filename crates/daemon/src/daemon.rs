@@ -37,6 +37,9 @@ pub enum ApiError {
     /// Storage failed.
     #[error("{0}")]
     Internal(String),
+    /// A service the call needs (the lab's shared database) cannot be reached now.
+    #[error("{0}")]
+    Unavailable(String),
 }
 
 fn invalid(field: &'static str, message: impl Into<String>) -> ApiError {
@@ -83,6 +86,8 @@ pub struct Daemon {
     /// its journal when next asked for, so memory and open files do not grow with the journal.
     live: Mutex<HashMap<String, Weak<RunHandle>>>,
     notifier: std::sync::OnceLock<crate::notify::Notifier>,
+    /// The lab's shared database, when `[store] url` gives one.
+    fleet: std::sync::OnceLock<Arc<crate::fleet::Fleet>>,
 }
 
 /// The default and the largest page of `ListRuns`.
@@ -91,6 +96,8 @@ pub const DEFAULT_PAGE_SIZE: usize = 100;
 pub const MAX_PAGE_SIZE: usize = trical_store::MAX_PAGE_SIZE;
 /// The most calibrations `GetUnitHistory` returns (the latest ones).
 pub const MAX_HISTORY: usize = 1000;
+/// The most check runs `GetUnitHistory` returns (the latest ones).
+pub const MAX_CHECKS: usize = 100;
 /// Live-map entries above which dead ones are swept out on the next insert.
 const LIVE_SWEEP_AT: usize = 64;
 
@@ -213,6 +220,7 @@ impl Daemon {
             index: Arc::new(index),
             live: Mutex::new(HashMap::new()),
             notifier: std::sync::OnceLock::new(),
+            fleet: std::sync::OnceLock::new(),
         };
         // Loading a run left active marks it paused (interrupted) and re-indexes it.
         for id in reconciled.unfinished {
@@ -235,6 +243,18 @@ impl Daemon {
     /// The run index.
     pub fn index(&self) -> &SharedIndex {
         &self.index
+    }
+
+    /// Shares this bench's runs with the lab's database at `url` from now on (what is queued
+    /// in the outbox goes first), and reads the lab's history from it.
+    pub fn share_with(&self, url: &str, password: Option<String>, timeout: std::time::Duration) {
+        let fleet = crate::fleet::Fleet::start(url, password, timeout, Arc::clone(&self.index));
+        let _ = self.fleet.set(fleet);
+    }
+
+    /// The lab's shared database, when configured.
+    pub fn fleet(&self) -> Option<&Arc<crate::fleet::Fleet>> {
+        self.fleet.get()
     }
 
     /// The runs held in memory now.
@@ -320,6 +340,13 @@ impl Daemon {
         self.live_runs()
             .into_iter()
             .find(|r| r.has_engine() && !r.state().is_terminal() && r.state() != RunState::Paused)
+    }
+
+    /// A run's API message from its live view, with this daemon's bench.
+    fn run_pb(&self, run: &RunHandle) -> pb::Run {
+        let mut message = crate::convert::run_to_pb(&run.view());
+        message.bench_id = self.index.bench_id().to_string();
+        message
     }
 
     /// Hooks a handle to the index and the notifier.
@@ -499,7 +526,12 @@ impl Daemon {
                 .collect(),
             config: self.config_snapshot.clone(),
             last_fault: None,
-            coefficients_from_run: check_source,
+            coefficients_from_run: check_source.as_ref().map(|c| c.run.id.clone()),
+            coefficients_from_bench: check_source.as_ref().map(|c| c.run.bench_id.clone()),
+            checked_coefficients: check_source
+                .as_ref()
+                .map(|c| c.result.coefficients.clone())
+                .filter(|c| c.len() == 12),
             interrupted: false,
             sweep,
             estimated_duration_s: 0.0,
@@ -527,15 +559,37 @@ impl Daemon {
         run.reindex();
         crate::lock(&self.live).insert(id, Arc::downgrade(&run));
         self.spawn_engine(&run)?;
-        Ok(crate::convert::run_to_pb(&run.view()))
+        Ok(self.run_pb(&run))
     }
 
-    /// The unit's latest completed calibration (not a check run) with a stored result.
-    fn latest_calibration(&self, unit_serial: &str) -> Result<String, ApiError> {
-        self.index
+    /// The unit's latest completed calibration (not a check run) with a stored result: of
+    /// every bench sharing the lab's database when there is one (and it answers), and of this
+    /// bench (whose newest may not have reached the database yet); the newer of the two.
+    fn latest_calibration(
+        &self,
+        unit_serial: &str,
+    ) -> Result<trical_store::HistoryEntry, ApiError> {
+        let local = self
+            .index
             .store()
             .latest_calibration(unit_serial)
-            .map_err(|e| ApiError::Internal(e.to_string()))?
+            .map_err(|e| ApiError::Internal(e.to_string()))?;
+        let shared = match self.fleet.get() {
+            Some(fleet) => match fleet.query(|db| db.latest_calibration(unit_serial)) {
+                Ok(found) => found,
+                Err(e) => {
+                    tracing::warn!(unit = %unit_serial, error = %e,
+                        "the lab database is unreachable: checking against this bench's latest calibration");
+                    None
+                }
+            },
+            None => None,
+        };
+        let key = |e: &trical_store::HistoryEntry| (e.run.created_utc.clone(), e.run.id.clone());
+        [local, shared]
+            .into_iter()
+            .flatten()
+            .max_by_key(key)
             .ok_or_else(|| {
                 ApiError::FailedPrecondition(format!(
                     "unit {unit_serial:?} has no completed calibration to check: calibrate it first"
@@ -543,15 +597,27 @@ impl Daemon {
             })
     }
 
-    /// The checked calibration of a check run.
+    /// The checked calibration of a check run: the coefficients recorded in its run.json at
+    /// the start (or, for a run made before they were, its source run's result here).
     fn check_source(&self, run: &RunHandle) -> Result<Option<CheckSource>, ApiError> {
-        let Some(source_id) = run.view().meta.coefficients_from_run else {
+        let meta = run.view().meta;
+        let Some(source_id) = meta.coefficients_from_run else {
             return Ok(None);
         };
-        let result = self.result_json(&source_id)?;
-        let coefficients = crate::results::coefficients_of(&result).ok_or_else(|| {
-            ApiError::Internal(format!("run {source_id}'s result has no coefficients"))
-        })?;
+        let coefficients = match meta.checked_coefficients.as_deref() {
+            Some(&[u0x, u0y, u0z, kxx, kxy, kxz, kyx, kyy, kyz, kzx, kzy, kzz]) => {
+                trical_solver::Coefficients::new(
+                    [u0x, u0y, u0z],
+                    [[kxx, kxy, kxz], [kyx, kyy, kyz], [kzx, kzy, kzz]],
+                )
+            }
+            _ => {
+                let result = self.result_json(&source_id)?;
+                crate::results::coefficients_of(&result).ok_or_else(|| {
+                    ApiError::Internal(format!("run {source_id}'s result has no coefficients"))
+                })?
+            }
+        };
         Ok(Some(CheckSource {
             run_id: source_id,
             coefficients,
@@ -631,19 +697,31 @@ impl Daemon {
             created_before: time("created_before", &request.created_before)?,
             bench_id: None,
         };
-        let page = self
-            .index
-            .store()
-            .list_runs(&filter, page_size, after.as_ref())
-            .map_err(|e| ApiError::Internal(e.to_string()))?;
+        let page = if request.all_benches {
+            let Some(fleet) = self.fleet.get() else {
+                return Err(ApiError::FailedPrecondition(
+                    "all_benches: this daemon shares no lab database ([store] url in its config)"
+                        .to_string(),
+                ));
+            };
+            fleet
+                .query(|db| db.list_runs(&filter, page_size, after.as_ref()))
+                .map_err(|e| ApiError::Unavailable(format!("the lab database: {e}")))?
+        } else {
+            self.index
+                .store()
+                .list_runs(&filter, page_size, after.as_ref())
+                .map_err(|e| ApiError::Internal(e.to_string()))?
+        };
         // The page is cut short where it would outgrow the transport; the token then points
         // after the last run sent.
         let mut runs: Vec<pb::Run> = Vec::new();
         let mut bytes = 0;
         let mut next = page.next;
         for record in &page.runs {
-            let run = match self.live_run(&record.id) {
-                Some(run) => crate::convert::run_to_pb(&run.view()),
+            let mine = record.bench_id == self.index.bench_id();
+            let run = match self.live_run(&record.id).filter(|_| mine) {
+                Some(run) => self.run_pb(&run),
                 None => crate::index::run_from_record(record),
             };
             bytes += prost::Message::encoded_len(&run) + 8;
@@ -676,12 +754,31 @@ impl Daemon {
             0 => MAX_HISTORY,
             n => (n as usize).min(MAX_HISTORY),
         };
-        // One more than asked tells whether older ones were left out.
-        let mut entries = self
-            .index
-            .store()
-            .unit_history(unit, limit + 1)
-            .map_err(|e| ApiError::Internal(e.to_string()))?;
+        // The lab's database when there is one and it answers, else this bench's index. One
+        // more than asked tells whether older ones were left out.
+        let local = || -> Result<_, ApiError> {
+            let store = self.index.store();
+            let internal = |e: trical_store::StoreError| ApiError::Internal(e.to_string());
+            Ok((
+                store.unit_history(unit, limit + 1).map_err(internal)?,
+                store.unit_checks(unit, MAX_CHECKS).map_err(internal)?,
+            ))
+        };
+        let ((mut entries, checks), source) = match self.fleet.get() {
+            None => (local()?, "this bench".to_string()),
+            Some(fleet) => match fleet.query(|db| {
+                Ok((
+                    db.unit_history(unit, limit + 1)?,
+                    db.unit_checks(unit, MAX_CHECKS)?,
+                ))
+            }) {
+                Ok(found) => (found, "lab database".to_string()),
+                Err(e) => (
+                    local()?,
+                    format!("this bench only: the lab database is unreachable: {e}"),
+                ),
+            },
+        };
         let mut truncated = entries.len() > limit;
         if truncated {
             entries.remove(0);
@@ -716,6 +813,8 @@ impl Daemon {
             unit_serial: unit.to_string(),
             calibrations,
             truncated,
+            source,
+            checks: checks.iter().map(crate::index::run_from_record).collect(),
         })
     }
 
@@ -723,14 +822,15 @@ impl Daemon {
     /// index has no row for it).
     pub fn get_run(&self, id: &str) -> Result<pb::Run, ApiError> {
         if let Some(run) = self.live_run(id) {
-            return Ok(crate::convert::run_to_pb(&run.view()));
+            return Ok(self.run_pb(&run));
         }
         if !id.is_empty() {
-            if let Ok(Some(record)) = self.index.store().run(id) {
+            if let Ok(Some(record)) = self.index.store().run(Some(self.index.bench_id()), id) {
                 return Ok(crate::index::run_from_record(&record));
             }
         }
-        Ok(crate::convert::run_to_pb(&self.run(id)?.view()))
+        let run = self.run(id)?;
+        Ok(self.run_pb(&run))
     }
 
     fn command(&self, id: &str, command: Command) -> Result<pb::Run, ApiError> {
@@ -741,7 +841,7 @@ impl Daemon {
                 run.state()
             )));
         }
-        Ok(crate::convert::run_to_pb(&run.view()))
+        Ok(self.run_pb(&run))
     }
 
     /// Answers the open prompt of a run.
@@ -792,7 +892,7 @@ impl Daemon {
         if run.send(Command::Abort {
             reason: reason.clone(),
         }) {
-            return Ok(crate::convert::run_to_pb(&run.view()));
+            return Ok(self.run_pb(&run));
         }
         if run.state().is_terminal() {
             return Err(ApiError::FailedPrecondition(format!(
@@ -802,7 +902,7 @@ impl Daemon {
         }
         run.set_state(RunState::Aborted, Some(reason));
         run.flush_events();
-        Ok(crate::convert::run_to_pb(&run.view()))
+        Ok(self.run_pb(&run))
     }
 
     /// Resumes a paused run at its first unrecorded stop.
@@ -823,7 +923,7 @@ impl Daemon {
         // A paused run's engine thread is ending or gone.
         run.join();
         self.spawn_engine(&run)?;
-        Ok(crate::convert::run_to_pb(&run.view()))
+        Ok(self.run_pb(&run))
     }
 
     /// The stored result of a run.
@@ -902,6 +1002,9 @@ impl Daemon {
         }
         if let Err(e) = self.index.store().close_cleanly() {
             tracing::error!(error = %e, "cannot mark the run index clean");
+        }
+        if let Some(fleet) = self.fleet.get() {
+            fleet.stop();
         }
     }
 }

@@ -27,6 +27,8 @@ use crate::run::RunView;
 pub struct RunIndex {
     index: Index,
     bench_id: String,
+    /// Raised on every change (wakes the replay to the lab's shared database).
+    changes: Arc<crate::fleet::Signal>,
 }
 
 /// What [`RunIndex::reconcile`] did.
@@ -54,6 +56,7 @@ impl RunIndex {
             RunIndex {
                 index,
                 bench_id: bench_id.to_string(),
+                changes: Arc::default(),
             },
             state,
         ))
@@ -69,21 +72,28 @@ impl RunIndex {
         &self.bench_id
     }
 
+    /// The signal raised on every change.
+    pub fn changes(&self) -> Arc<crate::fleet::Signal> {
+        Arc::clone(&self.changes)
+    }
+
     /// Writes a run's row from its view (after its `run.json` was rewritten).
     pub fn run_changed(&self, view: &RunView, dir: &Path) {
         let record = self.record_of(view, &stamp_of(dir));
         if let Err(e) = self.index.upsert_run(&record) {
             tracing::error!(run = %view.meta.id, error = %e, "cannot update the run index");
         }
+        self.changes.raise();
     }
 
     /// Writes a run's result row (after its `result.json` was written).
     pub fn result_stored(&self, run_id: &str, result: &serde_json::Value) {
-        if let Some(record) = result_record_of(run_id, result) {
+        if let Some(record) = result_record_of(&self.bench_id, run_id, result) {
             if let Err(e) = self.index.upsert_result(&record) {
                 tracing::error!(run = %run_id, error = %e, "cannot index the run's result");
             }
         }
+        self.changes.raise();
     }
 
     /// The row of a run at rest.
@@ -94,6 +104,7 @@ impl RunIndex {
         summary.current = None;
         summary.prompt = None;
         summary.eta_s = 0.0;
+        summary.bench_id = self.bench_id.clone();
         RunRecord {
             id: meta.id.clone(),
             bench_id: self.bench_id.clone(),
@@ -131,7 +142,7 @@ impl RunIndex {
             session: None,
         };
         let record = self.record_of(&view, &stamp_of(run.dir()));
-        let result = result.and_then(|json| result_record_of(&view.meta.id, &json));
+        let result = result.and_then(|json| result_record_of(&self.bench_id, &view.meta.id, &json));
         Ok((record, result))
     }
 
@@ -145,10 +156,13 @@ impl RunIndex {
     ) -> Result<Reconciled, String> {
         let started = Instant::now();
         let on_disk = journal.run_ids().map_err(|e| e.to_string())?;
-        if rebuild {
+        let mut indexed = self.index.stamps().map_err(|e| e.to_string())?;
+        // Rows of another bench id (the config's [bench] id changed): rebuilt as this bench's.
+        let renamed = indexed.iter().any(|row| row.bench_id != self.bench_id);
+        if rebuild || renamed {
             self.index.clear().map_err(|e| e.to_string())?;
+            indexed.clear();
         }
-        let indexed = self.index.stamps().map_err(|e| e.to_string())?;
         let known: std::collections::HashMap<&str, &trical_store::StampedRun> =
             indexed.iter().map(|s| (s.id.as_str(), s)).collect();
         let check_stamps = state != OpenState::Clean;
@@ -159,7 +173,9 @@ impl RunIndex {
         let disk: std::collections::HashSet<&str> = on_disk.iter().map(String::as_str).collect();
         for row in &indexed {
             if !disk.contains(row.id.as_str()) {
-                self.index.remove_run(&row.id).map_err(|e| e.to_string())?;
+                self.index
+                    .remove_run(&row.bench_id, &row.id)
+                    .map_err(|e| e.to_string())?;
                 report.removed += 1;
             }
         }
@@ -234,8 +250,12 @@ pub fn stamp_of(dir: &Path) -> String {
     )
 }
 
-/// The index's part of a stored `result.json`.
-pub fn result_record_of(run_id: &str, json: &serde_json::Value) -> Option<ResultRecord> {
+/// The index's part of a stored `result.json` of run `run_id` of bench `bench_id`.
+pub fn result_record_of(
+    bench_id: &str,
+    run_id: &str,
+    json: &serde_json::Value,
+) -> Option<ResultRecord> {
     let result = crate::results::result_to_pb(json);
     let flat = |c: &Option<pb::Coefficients>| -> Vec<f64> {
         c.as_ref()
@@ -248,6 +268,7 @@ pub fn result_record_of(run_id: &str, json: &serde_json::Value) -> Option<Result
         return None;
     }
     Some(ResultRecord {
+        bench_id: bench_id.to_string(),
         run_id: run_id.to_string(),
         solver: result.solver.clone(),
         model: json["model"].as_str().unwrap_or("linear").to_string(),
@@ -268,6 +289,7 @@ pub fn run_from_record(record: &RunRecord) -> pb::Run {
     run.created_utc = record.created_utc.clone();
     run.plan = record.plan_name.clone();
     run.solver = record.solver.clone();
+    run.bench_id = record.bench_id.clone();
     if let Ok(state) = serde_json::from_value::<trical_journal::RunState>(
         serde_json::Value::String(record.state.clone()),
     ) {

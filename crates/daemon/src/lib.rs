@@ -13,6 +13,7 @@
 //! | [`run`] | a run's journal, events, view and command channel |
 //! | [`events`] | per-run event log with sequence numbers, history and live watchers |
 //! | [`daemon`] | the core API: start, steer, resume runs; results; exports |
+//! | [`fleet`] | the lab's shared PostgreSQL history: outbox replay, cross-bench reads |
 //! | [`index`] | the run index (`trical-store`): rows from runs, reconciling with the journal |
 //! | [`results`] | solving a run's readings and the result's API form |
 //! | [`convert`] | daemon types to API messages |
@@ -36,6 +37,7 @@ pub mod convert;
 pub mod daemon;
 pub mod engine;
 pub mod events;
+pub mod fleet;
 pub mod hardware;
 pub mod index;
 pub mod limits;

@@ -125,6 +125,13 @@ pub async fn start(config: &Config, options: StartOptions) -> Result<RunningDaem
     if let Some(notifier) = crate::notify::Notifier::start(&config.notify) {
         daemon.set_notifier(notifier);
     }
+    if let Some(store) = &config.store {
+        daemon.share_with(
+            &store.url,
+            store.password.as_ref().map(|p| p.expose().to_string()),
+            std::time::Duration::from_secs_f64(store.connect_timeout_s),
+        );
+    }
     let daemon = Arc::new(daemon);
     let service = BenchService::new(Arc::clone(&daemon), crate::wiring::tokens(config));
 

@@ -33,6 +33,7 @@ impl From<ApiError> for Status {
             }
             ApiError::FailedPrecondition(m) => Status::failed_precondition(m),
             ApiError::Internal(m) => Status::internal(m),
+            ApiError::Unavailable(m) => Status::unavailable(m),
         }
     }
 }

@@ -122,6 +122,14 @@ pub struct RunMeta {
     /// For a check run: the run whose coefficients are being checked.
     #[serde(default)]
     pub coefficients_from_run: Option<String>,
+    /// For a check run: the bench that ran the checked calibration (this one, or another of
+    /// the lab's when they share a database).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub coefficients_from_bench: Option<String>,
+    /// For a check run: the checked coefficients as they were when the run started
+    /// (U0x..U0z in V, Kxx..Kzz in V/g), so the check needs nothing but its own files.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub checked_coefficients: Option<Vec<f64>>,
     /// The daemon stopped (crash, restart) while the run was active.
     #[serde(default)]
     pub interrupted: bool,

@@ -24,6 +24,8 @@ fn meta(id: &str) -> RunMeta {
         config: json!({"bench": {"stage": "sim"}}),
         last_fault: None,
         coefficients_from_run: None,
+        coefficients_from_bench: None,
+        checked_coefficients: None,
         interrupted: false,
         sweep: None,
         estimated_duration_s: 0.0,

@@ -1,18 +1,18 @@
 //! [`StoreError`]: what can go wrong with the index, naming the database file.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 /// An index failure.
 #[derive(Debug, thiserror::Error)]
 pub enum StoreError {
-    /// SQLite refused or failed a statement.
-    #[error("{path}: {source}", path = path.display())]
-    Sqlite {
-        /// The database file.
-        path: PathBuf,
-        /// SQLite's error.
+    /// The database refused or failed a statement, or could not be reached.
+    #[error("{place}: {source}")]
+    Db {
+        /// The database file, or its URL without the password.
+        place: String,
+        /// The database's error.
         #[source]
-        source: rusqlite::Error,
+        source: crate::db::DbError,
     },
     /// The database was written by a newer trical (a schema version this one does not know).
     #[error(
@@ -34,9 +34,9 @@ pub enum StoreError {
 }
 
 impl StoreError {
-    pub(crate) fn sqlite(path: &Path, source: rusqlite::Error) -> StoreError {
-        StoreError::Sqlite {
-            path: path.to_path_buf(),
+    pub(crate) fn db(place: &str, source: crate::db::DbError) -> StoreError {
+        StoreError::Db {
+            place: place.to_string(),
             source,
         }
     }

@@ -18,6 +18,7 @@
 #![warn(missing_docs)]
 
 mod cursor;
+pub mod db;
 mod error;
 pub mod migrations;
 mod records;
@@ -25,9 +26,9 @@ mod records;
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 
-use rusqlite::{params, Connection, OptionalExtension};
-
 pub use cursor::Cursor;
+use db::{Conn, Value};
+pub use db::{DbError, Dialect};
 pub use error::StoreError;
 pub use records::{HistoryEntry, Page, ResultRecord, RunFilter, RunRecord, StampedRun};
 
@@ -37,16 +38,17 @@ pub const INDEX_FILE: &str = "index.sqlite3";
 /// The largest page [`Index::list_runs`] returns, whatever is asked.
 pub const MAX_PAGE_SIZE: usize = 1000;
 
-/// The run index (one SQLite connection behind a mutex; every call is one short statement or
-/// transaction).
+/// A store of runs: the embedded index (SQLite) or a lab's shared database (PostgreSQL), with
+/// the same calls and the same statements. One connection behind a mutex; every call is one
+/// short statement or transaction.
 #[derive(Debug)]
 pub struct Index {
-    path: PathBuf,
-    conn: Mutex<Connection>,
+    place: String,
+    conn: Mutex<Conn>,
     was_clean: bool,
 }
 
-/// How the index was found when it was opened.
+/// How the store was found when it was opened.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum OpenState {
     /// It did not exist (or had no schema): every run must be indexed.
@@ -57,51 +59,95 @@ pub enum OpenState {
     Unclean,
 }
 
+/// A PostgreSQL URL with its password left out, for messages.
+fn redacted(url: &str) -> String {
+    match (url.find("://"), url.rfind('@')) {
+        (Some(scheme), Some(at)) if at > scheme => {
+            let user_part = &url[scheme + 3..at];
+            let user = user_part.split(':').next().unwrap_or("");
+            format!("{}{user}@{}", &url[..scheme + 3], &url[at + 1..])
+        }
+        _ => url.to_string(),
+    }
+}
+
 impl Index {
-    /// Opens (creating and migrating as needed) the index at `path`, and marks it open, so a
-    /// crash before [`Index::close_cleanly`] shows as [`OpenState::Unclean`] next time.
+    /// Opens (creating and migrating as needed) the embedded index at `path`, and marks it
+    /// open, so a crash before [`Index::close_cleanly`] shows as [`OpenState::Unclean`] next
+    /// time.
     pub fn open(path: &Path) -> Result<(Index, OpenState), StoreError> {
-        let conn = Connection::open(path).map_err(|e| StoreError::sqlite(path, e))?;
-        let at = |e| StoreError::sqlite(path, e);
-        conn.pragma_update(None, "journal_mode", "WAL")
+        let place = path.display().to_string();
+        let sqlite =
+            rusqlite::Connection::open(path).map_err(|e| StoreError::db(&place, e.into()))?;
+        let at = |e: rusqlite::Error| StoreError::db(&place, e.into());
+        sqlite
+            .pragma_update(None, "journal_mode", "WAL")
             .map_err(at)?;
-        conn.pragma_update(None, "synchronous", "NORMAL")
+        sqlite
+            .pragma_update(None, "synchronous", "NORMAL")
             .map_err(at)?;
-        conn.pragma_update(None, "foreign_keys", "ON").map_err(at)?;
-        conn.busy_timeout(std::time::Duration::from_secs(5))
+        sqlite
+            .pragma_update(None, "foreign_keys", "ON")
             .map_err(at)?;
-        let created = migrations::migrate(&conn).map_err(|e| match e {
-            migrations::MigrateError::Sqlite(e) => StoreError::sqlite(path, e),
+        sqlite
+            .busy_timeout(std::time::Duration::from_secs(5))
+            .map_err(at)?;
+        Index::start(place, Conn::Sqlite(sqlite))
+    }
+
+    /// Connects to a lab's shared PostgreSQL database at `url` (`postgres://user@host:port/db`,
+    /// with PostgreSQL's connection options; the password from `password` when given), within
+    /// `timeout`, and migrates its schema. TLS is not offered: use a loopback or otherwise
+    /// trusted network, or a local socket (`host=/run/postgresql`).
+    pub fn connect_postgres(
+        url: &str,
+        password: Option<&str>,
+        timeout: std::time::Duration,
+    ) -> Result<Index, StoreError> {
+        let place = redacted(url);
+        let mut config: postgres::Config = url
+            .parse()
+            .map_err(|e: postgres::Error| StoreError::db(&place, e.into()))?;
+        if let Some(password) = password {
+            config.password(password);
+        }
+        config.connect_timeout(timeout);
+        let client = config
+            .connect(postgres::NoTls)
+            .map_err(|e| StoreError::db(&place, e.into()))?;
+        Index::start(place, Conn::Postgres(client)).map(|(index, _)| index)
+    }
+
+    fn start(place: String, mut conn: Conn) -> Result<(Index, OpenState), StoreError> {
+        let created = migrations::migrate(&mut conn).map_err(|e| match e {
+            migrations::MigrateError::Db(e) => StoreError::db(&place, e),
             migrations::MigrateError::TooNew { found, known } => StoreError::TooNew {
-                path: path.to_path_buf(),
+                path: PathBuf::from(&place),
                 found,
                 known,
             },
         })?;
-        let clean: Option<String> = conn
-            .query_row(
-                "SELECT value FROM store_meta WHERE key = 'clean'",
-                [],
-                |row| row.get(0),
-            )
-            .optional()
-            .map_err(at)?;
+        let clean = conn
+            .query("SELECT value FROM store_meta WHERE key = 'clean'", &[])
+            .map_err(|e| StoreError::db(&place, e))?;
         let state = if created {
             OpenState::Created
-        } else if clean.as_deref() == Some("1") {
+        } else if clean.first().map(|r| r[0].text()).as_deref() == Some("1") {
             OpenState::Clean
         } else {
             OpenState::Unclean
         };
-        conn.execute(
-            "INSERT INTO store_meta (key, value) VALUES ('clean', '0')
-             ON CONFLICT (key) DO UPDATE SET value = excluded.value",
-            [],
-        )
-        .map_err(at)?;
+        if conn.dialect() == Dialect::Sqlite {
+            conn.execute(
+                "INSERT INTO store_meta (key, value) VALUES ('clean', '0')
+                 ON CONFLICT (key) DO UPDATE SET value = excluded.value",
+                &[],
+            )
+            .map_err(|e| StoreError::db(&place, e))?;
+        }
         Ok((
             Index {
-                path: path.to_path_buf(),
+                place,
                 conn: Mutex::new(conn),
                 was_clean: state == OpenState::Clean,
             },
@@ -109,9 +155,9 @@ impl Index {
         ))
     }
 
-    /// The database file.
-    pub fn path(&self) -> &Path {
-        &self.path
+    /// Where the store is (the file, or the database URL without its password).
+    pub fn place(&self) -> &str {
+        &self.place
     }
 
     /// Whether the index was closed cleanly before this open.
@@ -119,21 +165,40 @@ impl Index {
         self.was_clean
     }
 
-    fn conn(&self) -> std::sync::MutexGuard<'_, Connection> {
+    fn conn(&self) -> std::sync::MutexGuard<'_, Conn> {
         self.conn
             .lock()
             .unwrap_or_else(std::sync::PoisonError::into_inner)
     }
 
-    fn err(&self, e: rusqlite::Error) -> StoreError {
-        StoreError::sqlite(&self.path, e)
+    fn err(&self, e: DbError) -> StoreError {
+        StoreError::db(&self.place, e)
+    }
+
+    /// Runs `f` in a transaction (rolled back on error).
+    fn transaction<R>(
+        &self,
+        f: impl FnOnce(&mut Conn) -> Result<R, DbError>,
+    ) -> Result<R, StoreError> {
+        let mut conn = self.conn();
+        conn.batch("BEGIN").map_err(|e| self.err(e))?;
+        match f(&mut conn) {
+            Ok(r) => {
+                conn.batch("COMMIT").map_err(|e| self.err(e))?;
+                Ok(r)
+            }
+            Err(e) => {
+                let _ = conn.batch("ROLLBACK");
+                Err(self.err(e))
+            }
+        }
     }
 
     /// Records that the rows match the journal (the daemon stops with every run's state
     /// written): the next open is [`OpenState::Clean`].
     pub fn close_cleanly(&self) -> Result<(), StoreError> {
         self.conn()
-            .execute("UPDATE store_meta SET value = '1' WHERE key = 'clean'", [])
+            .execute("UPDATE store_meta SET value = '1' WHERE key = 'clean'", &[])
             .map(drop)
             .map_err(|e| self.err(e))
     }
@@ -141,62 +206,83 @@ impl Index {
     /// Removes every row (before a rebuild from the journal).
     pub fn clear(&self) -> Result<(), StoreError> {
         self.conn()
-            .execute_batch("DELETE FROM results; DELETE FROM instruments; DELETE FROM runs;")
+            .batch("DELETE FROM results; DELETE FROM instruments; DELETE FROM runs;")
             .map_err(|e| self.err(e))
     }
 
-    /// Inserts or replaces a run's row and its instruments (one transaction).
-    pub fn upsert_run(&self, run: &RunRecord) -> Result<(), StoreError> {
-        let mut conn = self.conn();
-        let tx = conn.transaction().map_err(|e| self.err(e))?;
-        records::upsert_run(&tx, run).map_err(|e| self.err(e))?;
-        tx.commit().map_err(|e| self.err(e))
+    /// Queues a run for the shared database (the embedded index's outbox).
+    fn enqueue(conn: &mut Conn, run_id: &str) -> Result<(), DbError> {
+        if conn.dialect() == Dialect::Sqlite {
+            conn.execute("INSERT INTO outbox (run_id) VALUES (?1)", &[run_id.into()])?;
+        }
+        Ok(())
     }
 
-    /// Inserts or replaces many runs (and their results) in one transaction (a rebuild).
+    /// Inserts or replaces a run's row and its instruments, and queues it in the outbox (one
+    /// transaction).
+    pub fn upsert_run(&self, run: &RunRecord) -> Result<(), StoreError> {
+        self.transaction(|conn| {
+            records::upsert_run(conn, run)?;
+            Index::enqueue(conn, &run.id)
+        })
+    }
+
+    /// Inserts or replaces many runs (and their results) in one transaction (a rebuild, or a
+    /// replay into the shared database), queueing each in the outbox.
     pub fn upsert_many(
         &self,
         runs: &[(RunRecord, Option<ResultRecord>)],
     ) -> Result<(), StoreError> {
-        let mut conn = self.conn();
-        let tx = conn.transaction().map_err(|e| self.err(e))?;
-        for (run, result) in runs {
-            records::upsert_run(&tx, run).map_err(|e| self.err(e))?;
-            match result {
-                Some(result) => records::upsert_result(&tx, result),
-                None => tx
-                    .execute("DELETE FROM results WHERE run_id = ?1", params![run.id])
-                    .map(drop),
+        self.transaction(|conn| {
+            for (run, result) in runs {
+                records::upsert_run(conn, run)?;
+                match result {
+                    Some(result) => records::upsert_result(conn, result)?,
+                    None => {
+                        conn.execute(
+                            "DELETE FROM results WHERE bench_id = ?1 AND run_id = ?2",
+                            &[(&run.bench_id).into(), (&run.id).into()],
+                        )?;
+                    }
+                }
+                Index::enqueue(conn, &run.id)?;
             }
-            .map_err(|e| self.err(e))?;
-        }
-        tx.commit().map_err(|e| self.err(e))
+            Ok(())
+        })
     }
 
-    /// Inserts or replaces a run's result (the run's row must exist).
+    /// Inserts or replaces a run's result (the run's row must exist), queueing the run.
     pub fn upsert_result(&self, result: &ResultRecord) -> Result<(), StoreError> {
-        let conn = self.conn();
-        records::upsert_result(&conn, result).map_err(|e| self.err(e))
+        self.transaction(|conn| {
+            records::upsert_result(conn, result)?;
+            Index::enqueue(conn, &result.run_id)
+        })
     }
 
     /// Removes a run (its directory is gone from the journal).
-    pub fn remove_run(&self, id: &str) -> Result<(), StoreError> {
+    pub fn remove_run(&self, bench_id: &str, id: &str) -> Result<(), StoreError> {
         self.conn()
-            .execute("DELETE FROM runs WHERE id = ?1", params![id])
+            .execute(
+                "DELETE FROM runs WHERE bench_id = ?1 AND id = ?2",
+                &[bench_id.into(), id.into()],
+            )
             .map(drop)
             .map_err(|e| self.err(e))
     }
 
-    /// One run's row.
-    pub fn run(&self, id: &str) -> Result<Option<RunRecord>, StoreError> {
-        let conn = self.conn();
-        records::run_by_id(&conn, id).map_err(|e| self.err(e))
+    /// One run's row (of `bench_id`, or of any bench).
+    pub fn run(&self, bench_id: Option<&str>, id: &str) -> Result<Option<RunRecord>, StoreError> {
+        records::run_by_id(&mut self.conn(), bench_id, id).map_err(|e| self.err(e))
     }
 
-    /// Every run's id, state and journal stamp (for reconciling with the journal).
+    /// One run's result row.
+    pub fn result(&self, bench_id: &str, run_id: &str) -> Result<Option<ResultRecord>, StoreError> {
+        records::result_of(&mut self.conn(), bench_id, run_id).map_err(|e| self.err(e))
+    }
+
+    /// Every run's id, bench, state and journal stamp (for reconciling with the journal).
     pub fn stamps(&self) -> Result<Vec<StampedRun>, StoreError> {
-        let conn = self.conn();
-        records::stamps(&conn).map_err(|e| self.err(e))
+        records::stamps(&mut self.conn()).map_err(|e| self.err(e))
     }
 
     /// A page of runs matching `filter`, newest first (`created_utc`, then `id`, descending),
@@ -209,34 +295,71 @@ impl Index {
         after: Option<&Cursor>,
     ) -> Result<Page, StoreError> {
         let limit = limit.clamp(1, MAX_PAGE_SIZE);
-        let conn = self.conn();
-        records::list_runs(&conn, filter, limit, after).map_err(|e| self.err(e))
+        records::list_runs(&mut self.conn(), filter, limit, after).map_err(|e| self.err(e))
     }
 
     /// The unit's completed calibrations (not check runs) that have a result, oldest first:
-    /// the last `limit` of them.
+    /// the last `limit` of them, on every bench the store holds.
     pub fn unit_history(
         &self,
         unit_serial: &str,
         limit: usize,
     ) -> Result<Vec<HistoryEntry>, StoreError> {
-        let conn = self.conn();
-        records::unit_history(&conn, unit_serial, limit).map_err(|e| self.err(e))
+        records::unit_history(&mut self.conn(), unit_serial, limit).map_err(|e| self.err(e))
     }
 
-    /// The id of the unit's latest completed calibration (not a check run) with a result.
-    pub fn latest_calibration(&self, unit_serial: &str) -> Result<Option<String>, StoreError> {
-        Ok(self
-            .unit_history(unit_serial, 1)?
-            .pop()
-            .map(|entry| entry.run.id))
+    /// The unit's check runs, oldest first: the last `limit` of them.
+    pub fn unit_checks(
+        &self,
+        unit_serial: &str,
+        limit: usize,
+    ) -> Result<Vec<RunRecord>, StoreError> {
+        records::unit_checks(&mut self.conn(), unit_serial, limit).map_err(|e| self.err(e))
     }
 
-    /// How many runs the index holds.
+    /// The unit's latest completed calibration (not a check run) with a result.
+    pub fn latest_calibration(
+        &self,
+        unit_serial: &str,
+    ) -> Result<Option<HistoryEntry>, StoreError> {
+        Ok(self.unit_history(unit_serial, 1)?.pop())
+    }
+
+    /// How many runs the store holds.
     pub fn run_count(&self) -> Result<usize, StoreError> {
+        let rows = self
+            .conn()
+            .query("SELECT COUNT(*) FROM runs", &[])
+            .map_err(|e| self.err(e))?;
+        Ok(rows.first().map_or(0, |r| r[0].int()) as usize)
+    }
+
+    /// The oldest `limit` entries of the outbox (the embedded index only): `(seq, run_id)`.
+    pub fn outbox(&self, limit: usize) -> Result<Vec<(i64, String)>, StoreError> {
+        let rows = self
+            .conn()
+            .query(
+                "SELECT seq, run_id FROM outbox ORDER BY seq LIMIT ?1",
+                &[Value::Int(limit as i64)],
+            )
+            .map_err(|e| self.err(e))?;
+        Ok(rows.iter().map(|r| (r[0].int(), r[1].text())).collect())
+    }
+
+    /// Removes the outbox entries up to `seq` (sent).
+    pub fn outbox_done(&self, seq: i64) -> Result<(), StoreError> {
         self.conn()
-            .query_row("SELECT COUNT(*) FROM runs", [], |row| row.get::<_, i64>(0))
-            .map(|n| n as usize)
+            .execute("DELETE FROM outbox WHERE seq <= ?1", &[Value::Int(seq)])
+            .map(drop)
             .map_err(|e| self.err(e))
+    }
+
+    /// How many runs wait in the outbox.
+    pub fn outbox_len(&self) -> Result<usize, StoreError> {
+        let rows = self
+            .conn()
+            .query("SELECT COUNT(*) FROM outbox", &[])
+            .map_err(|e| self.err(e))?;
+        Ok(rows.first().map_or(0, |r| r[0].int()) as usize)
     }
 }

@@ -1,15 +1,14 @@
-//! The rows of the index and the statements that read and write them.
+//! The rows of the store and the statements that read and write them, written once for both
+//! databases (see [`crate::db`]).
 
-use rusqlite::types::Value;
-use rusqlite::{params, params_from_iter, Connection, OptionalExtension, Row};
-
+use crate::db::{Conn, DbError, Dialect, Value};
 use crate::Cursor;
 
-/// A run as the index holds it. `summary` is what the daemon shows of a run at rest (its API
+/// A run as the store holds it. `summary` is what the daemon shows of a run at rest (its API
 /// message as JSON), so a listing needs no file of the run.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RunRecord {
-    /// The run id (its journal directory).
+    /// The run id (its journal directory on its bench).
     pub id: String,
     /// The bench (`[bench] id`) that ran it.
     pub bench_id: String,
@@ -37,9 +36,11 @@ pub struct RunRecord {
     pub stamp: String,
 }
 
-/// A run's stored result, as far as the index keeps it.
+/// A run's stored result, as far as the store keeps it.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ResultRecord {
+    /// The bench of the run.
+    pub bench_id: String,
     /// The run.
     pub run_id: String,
     /// The estimator.
@@ -63,11 +64,13 @@ pub struct HistoryEntry {
     pub result: ResultRecord,
 }
 
-/// A run's id, state and stamp, for reconciling the index with the journal.
+/// A run's id, bench, state and stamp, for reconciling the index with the journal.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct StampedRun {
     /// The run id.
     pub id: String,
+    /// Its bench.
+    pub bench_id: String,
     /// Its indexed state.
     pub state: String,
     /// Its indexed stamp.
@@ -100,161 +103,209 @@ pub struct Page {
     pub next: Option<Cursor>,
 }
 
-const RUN_COLUMNS: &str = "id, bench_id, unit_serial, state, plan_name, solver, is_check, \
-    created_utc, stops_done, stops_total, summary_json, stamp";
+const RUN_COLUMNS: &str = "runs.id, runs.bench_id, runs.unit_serial, runs.state, runs.plan_name, \
+    runs.solver, runs.is_check, runs.created_utc, runs.stops_done, runs.stops_total, \
+    runs.summary_json, runs.stamp";
 
-fn run_from_row(row: &Row<'_>) -> rusqlite::Result<RunRecord> {
-    let summary: String = row.get(10)?;
-    Ok(RunRecord {
-        id: row.get(0)?,
-        bench_id: row.get(1)?,
-        unit_serial: row.get(2)?,
-        state: row.get(3)?,
-        plan_name: row.get(4)?,
-        solver: row.get(5)?,
-        is_check: row.get(6)?,
-        created_utc: row.get(7)?,
-        stops_done: row.get(8)?,
-        stops_total: row.get(9)?,
+fn run_from_row(row: &[Value]) -> RunRecord {
+    RunRecord {
+        id: row[0].text(),
+        bench_id: row[1].text(),
+        unit_serial: row[2].text(),
+        state: row[3].text(),
+        plan_name: row[4].text(),
+        solver: row[5].text(),
+        is_check: row[6].int() != 0,
+        created_utc: row[7].text(),
+        stops_done: row[8].int().clamp(0, i64::from(u32::MAX)) as u32,
+        stops_total: row[9].int().clamp(0, i64::from(u32::MAX)) as u32,
         instruments: Vec::new(),
-        summary: serde_json::from_str(&summary).unwrap_or(serde_json::Value::Null),
-        stamp: row.get(11)?,
-    })
+        summary: serde_json::from_str(&row[10].text()).unwrap_or(serde_json::Value::Null),
+        stamp: row[11].text(),
+    }
 }
 
-pub(crate) fn upsert_run(conn: &Connection, run: &RunRecord) -> rusqlite::Result<()> {
+fn floats_json(values: &[f64]) -> Value {
+    Value::Text(serde_json::to_string(values).unwrap_or_else(|_| "[]".to_string()))
+}
+
+fn floats(value: &Value) -> Vec<f64> {
+    serde_json::from_str(&value.text()).unwrap_or_default()
+}
+
+pub(crate) fn upsert_run(conn: &mut Conn, run: &RunRecord) -> Result<(), DbError> {
     conn.execute(
-        &format!(
-            "INSERT INTO runs ({RUN_COLUMNS}) VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12)
-             ON CONFLICT (id) DO UPDATE SET bench_id = excluded.bench_id,
-               unit_serial = excluded.unit_serial, state = excluded.state,
-               plan_name = excluded.plan_name, solver = excluded.solver,
-               is_check = excluded.is_check, created_utc = excluded.created_utc,
-               stops_done = excluded.stops_done, stops_total = excluded.stops_total,
-               summary_json = excluded.summary_json, stamp = excluded.stamp"
-        ),
-        params![
-            run.id,
-            run.bench_id,
-            run.unit_serial,
-            run.state,
-            run.plan_name,
-            run.solver,
-            run.is_check,
-            run.created_utc,
-            run.stops_done,
-            run.stops_total,
-            run.summary.to_string(),
-            run.stamp
+        "INSERT INTO runs (bench_id, id, unit_serial, state, plan_name, solver, is_check,
+           created_utc, stops_done, stops_total, summary_json, stamp)
+         VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12)
+         ON CONFLICT (bench_id, id) DO UPDATE SET unit_serial = excluded.unit_serial,
+           state = excluded.state, plan_name = excluded.plan_name, solver = excluded.solver,
+           is_check = excluded.is_check, created_utc = excluded.created_utc,
+           stops_done = excluded.stops_done, stops_total = excluded.stops_total,
+           summary_json = excluded.summary_json, stamp = excluded.stamp",
+        &[
+            (&run.bench_id).into(),
+            (&run.id).into(),
+            (&run.unit_serial).into(),
+            (&run.state).into(),
+            (&run.plan_name).into(),
+            (&run.solver).into(),
+            run.is_check.into(),
+            (&run.created_utc).into(),
+            run.stops_done.into(),
+            run.stops_total.into(),
+            run.summary.to_string().into(),
+            (&run.stamp).into(),
         ],
     )?;
-    conn.execute("DELETE FROM instruments WHERE run_id = ?1", params![run.id])?;
-    let mut insert = conn
-        .prepare_cached("INSERT INTO instruments (run_id, role, identity) VALUES (?1, ?2, ?3)")?;
+    conn.execute(
+        "DELETE FROM instruments WHERE bench_id = ?1 AND run_id = ?2",
+        &[(&run.bench_id).into(), (&run.id).into()],
+    )?;
     for (role, identity) in &run.instruments {
-        insert.execute(params![run.id, role, identity])?;
+        conn.execute(
+            "INSERT INTO instruments (bench_id, run_id, role, identity) VALUES (?1, ?2, ?3, ?4)",
+            &[
+                (&run.bench_id).into(),
+                (&run.id).into(),
+                role.into(),
+                identity.into(),
+            ],
+        )?;
     }
     Ok(())
 }
 
-pub(crate) fn upsert_result(conn: &Connection, result: &ResultRecord) -> rusqlite::Result<()> {
-    let json = |v: &[f64]| serde_json::to_string(v).unwrap_or_else(|_| "[]".to_string());
+pub(crate) fn upsert_result(conn: &mut Conn, result: &ResultRecord) -> Result<(), DbError> {
     conn.execute(
-        "INSERT INTO results (run_id, solver, model, coefficients_json, std_json, gravity_pass)
-         VALUES (?1, ?2, ?3, ?4, ?5, ?6)
-         ON CONFLICT (run_id) DO UPDATE SET solver = excluded.solver, model = excluded.model,
-           coefficients_json = excluded.coefficients_json, std_json = excluded.std_json,
-           gravity_pass = excluded.gravity_pass",
-        params![
-            result.run_id,
-            result.solver,
-            result.model,
-            json(&result.coefficients),
-            json(&result.std),
-            result.gravity_pass
+        "INSERT INTO results (bench_id, run_id, solver, model, coefficients_json, std_json,
+           gravity_pass)
+         VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7)
+         ON CONFLICT (bench_id, run_id) DO UPDATE SET solver = excluded.solver,
+           model = excluded.model, coefficients_json = excluded.coefficients_json,
+           std_json = excluded.std_json, gravity_pass = excluded.gravity_pass",
+        &[
+            (&result.bench_id).into(),
+            (&result.run_id).into(),
+            (&result.solver).into(),
+            (&result.model).into(),
+            floats_json(&result.coefficients),
+            floats_json(&result.std),
+            result.gravity_pass.into(),
         ],
     )
     .map(drop)
 }
 
-fn instruments_of(conn: &Connection, run: &mut RunRecord) -> rusqlite::Result<()> {
-    let mut select = conn
-        .prepare_cached("SELECT role, identity FROM instruments WHERE run_id = ?1 ORDER BY role")?;
-    run.instruments = select
-        .query_map(params![run.id], |row| Ok((row.get(0)?, row.get(1)?)))?
-        .collect::<rusqlite::Result<_>>()?;
+fn instruments_of(conn: &mut Conn, run: &mut RunRecord) -> Result<(), DbError> {
+    let rows = conn.query(
+        "SELECT role, identity FROM instruments WHERE bench_id = ?1 AND run_id = ?2 ORDER BY role",
+        &[(&run.bench_id).into(), (&run.id).into()],
+    )?;
+    run.instruments = rows.iter().map(|r| (r[0].text(), r[1].text())).collect();
     Ok(())
 }
 
-pub(crate) fn run_by_id(conn: &Connection, id: &str) -> rusqlite::Result<Option<RunRecord>> {
-    let mut run = conn
-        .query_row(
-            &format!("SELECT {RUN_COLUMNS} FROM runs WHERE id = ?1"),
-            params![id],
-            run_from_row,
-        )
-        .optional()?;
+pub(crate) fn run_by_id(
+    conn: &mut Conn,
+    bench_id: Option<&str>,
+    id: &str,
+) -> Result<Option<RunRecord>, DbError> {
+    let rows = match bench_id {
+        Some(bench) => conn.query(
+            &format!("SELECT {RUN_COLUMNS} FROM runs WHERE id = ?1 AND bench_id = ?2"),
+            &[id.into(), bench.into()],
+        )?,
+        None => conn.query(
+            &format!("SELECT {RUN_COLUMNS} FROM runs WHERE id = ?1 ORDER BY bench_id LIMIT 1"),
+            &[id.into()],
+        )?,
+    };
+    let mut run = rows.first().map(|r| run_from_row(r));
     if let Some(run) = &mut run {
         instruments_of(conn, run)?;
     }
     Ok(run)
 }
 
-pub(crate) fn stamps(conn: &Connection) -> rusqlite::Result<Vec<StampedRun>> {
-    let mut select = conn.prepare("SELECT id, state, stamp FROM runs ORDER BY id")?;
-    let rows = select.query_map([], |row| {
-        Ok(StampedRun {
-            id: row.get(0)?,
-            state: row.get(1)?,
-            stamp: row.get(2)?,
+pub(crate) fn result_of(
+    conn: &mut Conn,
+    bench_id: &str,
+    run_id: &str,
+) -> Result<Option<ResultRecord>, DbError> {
+    let rows = conn.query(
+        "SELECT solver, model, coefficients_json, std_json, gravity_pass FROM results
+         WHERE bench_id = ?1 AND run_id = ?2",
+        &[bench_id.into(), run_id.into()],
+    )?;
+    Ok(rows.first().map(|r| ResultRecord {
+        bench_id: bench_id.to_string(),
+        run_id: run_id.to_string(),
+        solver: r[0].text(),
+        model: r[1].text(),
+        coefficients: floats(&r[2]),
+        std: floats(&r[3]),
+        gravity_pass: r[4].opt_int().map(|v| v != 0),
+    }))
+}
+
+pub(crate) fn stamps(conn: &mut Conn) -> Result<Vec<StampedRun>, DbError> {
+    let rows = conn.query(
+        "SELECT id, bench_id, state, stamp FROM runs ORDER BY id",
+        &[],
+    )?;
+    Ok(rows
+        .iter()
+        .map(|r| StampedRun {
+            id: r[0].text(),
+            bench_id: r[1].text(),
+            state: r[2].text(),
+            stamp: r[3].text(),
         })
-    })?;
-    rows.collect()
+        .collect())
 }
 
 pub(crate) fn list_runs(
-    conn: &Connection,
+    conn: &mut Conn,
     filter: &RunFilter,
     limit: usize,
     after: Option<&Cursor>,
-) -> rusqlite::Result<crate::Page> {
+) -> Result<crate::Page, DbError> {
     let mut sql = format!("SELECT {RUN_COLUMNS} FROM runs WHERE 1 = 1");
     let mut values: Vec<Value> = Vec::new();
-    let mut condition = |sql_part: &str, value: &Option<String>| {
+    // With a unit, SQLite is kept from choosing the state's index (most rows match it) by a
+    // unary `+`; PostgreSQL plans from statistics.
+    let hint = if filter.unit_serial.is_some() && conn.dialect() == Dialect::Sqlite {
+        "+"
+    } else {
+        ""
+    };
+    let mut condition = |sql_part: String, value: &Option<String>| {
         if let Some(value) = value {
             values.push(Value::Text(value.clone()));
             sql.push_str(&format!(" AND {sql_part} ?{}", values.len()));
         }
     };
-    // A unit's rows are few: with a unit, the unit's index is the one to use (unary `+` keeps
-    // SQLite from choosing the state's, which matches most rows).
-    let state_column = if filter.unit_serial.is_some() {
-        "+state ="
-    } else {
-        "state ="
-    };
-    condition("unit_serial =", &filter.unit_serial);
-    condition(state_column, &filter.state);
-    condition("plan_name =", &filter.plan_name);
-    condition("created_utc >=", &filter.created_after);
-    condition("created_utc <", &filter.created_before);
-    condition("bench_id =", &filter.bench_id);
+    condition("runs.unit_serial =".into(), &filter.unit_serial);
+    condition(format!("{hint}runs.state ="), &filter.state);
+    condition("runs.plan_name =".into(), &filter.plan_name);
+    condition("runs.created_utc >=".into(), &filter.created_after);
+    condition("runs.created_utc <".into(), &filter.created_before);
+    condition("runs.bench_id =".into(), &filter.bench_id);
     if let Some(cursor) = after {
         values.push(Value::Text(cursor.created_utc.clone()));
         values.push(Value::Text(cursor.id.clone()));
         let (c, i) = (values.len() - 1, values.len());
         sql.push_str(&format!(
-            " AND (created_utc < ?{c} OR (created_utc = ?{c} AND id < ?{i}))"
+            " AND (runs.created_utc < ?{c} OR (runs.created_utc = ?{c} AND runs.id < ?{i}))"
         ));
     }
     sql.push_str(&format!(
-        " ORDER BY created_utc DESC, id DESC LIMIT {}",
+        " ORDER BY runs.created_utc DESC, runs.id DESC LIMIT {}",
         limit + 1
     ));
-    let mut select = conn.prepare_cached(&sql)?;
-    let mut runs = select
-        .query_map(params_from_iter(values), run_from_row)?
-        .collect::<rusqlite::Result<Vec<_>>>()?;
+    let rows = conn.query(&sql, &values)?;
+    let mut runs: Vec<RunRecord> = rows.iter().map(|r| run_from_row(r)).collect();
     let next = if runs.len() > limit {
         runs.truncate(limit);
         runs.last().map(|r| Cursor {
@@ -271,43 +322,69 @@ pub(crate) fn list_runs(
 }
 
 pub(crate) fn unit_history(
-    conn: &Connection,
+    conn: &mut Conn,
     unit_serial: &str,
     limit: usize,
-) -> rusqlite::Result<Vec<crate::HistoryEntry>> {
-    let columns: String = RUN_COLUMNS
-        .split(", ")
-        .map(|c| format!("runs.{c}"))
-        .collect::<Vec<_>>()
-        .join(", ");
-    let mut select = conn.prepare_cached(&format!(
-        "SELECT {columns}, results.solver, results.model, results.coefficients_json,
-                results.std_json, results.gravity_pass
-         FROM runs JOIN results ON results.run_id = runs.id
-         WHERE runs.unit_serial = ?1 AND +runs.state = 'completed' AND +runs.is_check = 0
-         ORDER BY runs.created_utc DESC, runs.id DESC LIMIT ?2"
-    ))?;
-    let mut entries = select
-        .query_map(params![unit_serial, limit as i64], |row| {
-            let run = run_from_row(row)?;
-            let floats = |i: usize| -> rusqlite::Result<Vec<f64>> {
-                let text: String = row.get(i)?;
-                Ok(serde_json::from_str(&text).unwrap_or_default())
-            };
+) -> Result<Vec<crate::HistoryEntry>, DbError> {
+    let hint = if conn.dialect() == Dialect::Sqlite {
+        "+"
+    } else {
+        ""
+    };
+    let rows = conn.query(
+        &format!(
+            "SELECT {RUN_COLUMNS}, results.solver, results.model, results.coefficients_json,
+                    results.std_json, results.gravity_pass
+             FROM runs JOIN results
+               ON results.bench_id = runs.bench_id AND results.run_id = runs.id
+             WHERE runs.unit_serial = ?1 AND {hint}runs.state = 'completed'
+               AND {hint}runs.is_check = 0
+             ORDER BY runs.created_utc DESC, runs.id DESC LIMIT ?2"
+        ),
+        &[unit_serial.into(), Value::Int(limit as i64)],
+    )?;
+    let mut entries: Vec<crate::HistoryEntry> = rows
+        .iter()
+        .map(|row| {
+            let run = run_from_row(row);
             let result = crate::ResultRecord {
+                bench_id: run.bench_id.clone(),
                 run_id: run.id.clone(),
-                solver: row.get(12)?,
-                model: row.get(13)?,
-                coefficients: floats(14)?,
-                std: floats(15)?,
-                gravity_pass: row.get(16)?,
+                solver: row[12].text(),
+                model: row[13].text(),
+                coefficients: floats(&row[14]),
+                std: floats(&row[15]),
+                gravity_pass: row[16].opt_int().map(|v| v != 0),
             };
-            Ok(crate::HistoryEntry { run, result })
-        })?
-        .collect::<rusqlite::Result<Vec<_>>>()?;
+            crate::HistoryEntry { run, result }
+        })
+        .collect();
     entries.reverse();
     for entry in &mut entries {
         instruments_of(conn, &mut entry.run)?;
     }
     Ok(entries)
+}
+
+pub(crate) fn unit_checks(
+    conn: &mut Conn,
+    unit_serial: &str,
+    limit: usize,
+) -> Result<Vec<RunRecord>, DbError> {
+    let hint = if conn.dialect() == Dialect::Sqlite {
+        "+"
+    } else {
+        ""
+    };
+    let rows = conn.query(
+        &format!(
+            "SELECT {RUN_COLUMNS} FROM runs
+             WHERE runs.unit_serial = ?1 AND {hint}runs.is_check = 1
+             ORDER BY runs.created_utc DESC, runs.id DESC LIMIT ?2"
+        ),
+        &[unit_serial.into(), Value::Int(limit as i64)],
+    )?;
+    let mut runs: Vec<RunRecord> = rows.iter().map(|r| run_from_row(r)).collect();
+    runs.reverse();
+    Ok(runs)
 }

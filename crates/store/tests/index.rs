@@ -1,7 +1,22 @@
-//! The index against a real SQLite file: upserts, keyset paging with filters, a unit's
-//! history, clean and unclean reopen, and a schema from the future.
+//! The store against a real SQLite file and a real PostgreSQL server, with the same calls:
+//! upserts, keyset paging with filters, a unit's history across benches, clean and unclean
+//! reopen, and a schema from the future.
+
+use std::time::Duration;
 
 use trical_store::{Cursor, Index, OpenState, ResultRecord, RunFilter, RunRecord, StoreError};
+use trical_testkit::PgCluster;
+
+fn sqlite() -> (tempfile::TempDir, Index) {
+    let tmp = tempfile::tempdir().unwrap();
+    let (index, state) = Index::open(&tmp.path().join("index.sqlite3")).unwrap();
+    assert_eq!(state, OpenState::Created);
+    (tmp, index)
+}
+
+fn postgres(cluster: &PgCluster) -> Index {
+    Index::connect_postgres(&cluster.url(), None, Duration::from_secs(10)).unwrap()
+}
 
 fn run(i: usize, unit: &str, state: &str) -> RunRecord {
     RunRecord {
@@ -24,6 +39,7 @@ fn run(i: usize, unit: &str, state: &str) -> RunRecord {
 
 fn result(id: &str, value: f64) -> ResultRecord {
     ResultRecord {
+        bench_id: "bench-a".to_string(),
         run_id: id.to_string(),
         solver: "closed-form".to_string(),
         model: "linear".to_string(),
@@ -34,10 +50,18 @@ fn result(id: &str, value: f64) -> ResultRecord {
 }
 
 #[test]
-fn pages_cover_every_run_once_in_order_with_filters() {
-    let tmp = tempfile::tempdir().unwrap();
-    let (index, state) = Index::open(&tmp.path().join("index.sqlite3")).unwrap();
-    assert_eq!(state, OpenState::Created);
+fn pages_cover_every_run_once_in_order_with_filters_on_sqlite() {
+    let (_tmp, index) = sqlite();
+    pages_cover_every_run_once_in_order_with_filters(&index);
+}
+
+#[test]
+fn pages_cover_every_run_once_in_order_with_filters_on_postgres() {
+    let cluster = PgCluster::start();
+    pages_cover_every_run_once_in_order_with_filters(&postgres(&cluster));
+}
+
+fn pages_cover_every_run_once_in_order_with_filters(index: &Index) {
     let runs: Vec<_> = (0..250)
         .map(|i| {
             let unit = if i % 2 == 0 { "SN-A" } else { "SN-B" };
@@ -86,9 +110,47 @@ fn pages_cover_every_run_once_in_order_with_filters() {
 }
 
 #[test]
-fn history_is_the_units_completed_calibrations_with_results_oldest_first() {
-    let tmp = tempfile::tempdir().unwrap();
-    let (index, _) = Index::open(&tmp.path().join("index.sqlite3")).unwrap();
+fn history_on_sqlite() {
+    let (_tmp, index) = sqlite();
+    history_is_the_units_completed_calibrations_with_results_oldest_first(&index);
+}
+
+#[test]
+fn history_on_postgres_across_benches_and_two_clients() {
+    let cluster = PgCluster::start();
+    let index = postgres(&cluster);
+    history_is_the_units_completed_calibrations_with_results_oldest_first(&index);
+    // A second client (another bench's daemon) sees the same history, and its own runs join it.
+    let other = postgres(&cluster);
+    let mut b_run = run(21, "SN-H", "completed");
+    b_run.bench_id = "bench-b".into();
+    b_run.created_utc = "2026-06-01T00:00:00Z".into();
+    other.upsert_run(&b_run).unwrap();
+    let mut b_result = result("run-00021", 21.0);
+    b_result.bench_id = "bench-b".into();
+    other.upsert_result(&b_result).unwrap();
+    let latest = index.latest_calibration("SN-H").unwrap().unwrap();
+    assert_eq!(
+        (latest.run.bench_id.as_str(), latest.run.id.as_str()),
+        ("bench-b", "run-00021")
+    );
+    assert_eq!(latest.result.coefficients, vec![21.0; 12]);
+    // Runs of one bench, or of all.
+    let only_b = index
+        .list_runs(
+            &RunFilter {
+                bench_id: Some("bench-b".into()),
+                ..RunFilter::default()
+            },
+            100,
+            None,
+        )
+        .unwrap();
+    assert_eq!(only_b.runs.len(), 1);
+    assert_eq!(index.run_count().unwrap(), 14);
+}
+
+fn history_is_the_units_completed_calibrations_with_results_oldest_first(index: &Index) {
     for i in 1..=12 {
         let state = if i == 7 { "aborted" } else { "completed" };
         index.upsert_run(&run(i, "SN-H", state)).unwrap();
@@ -117,18 +179,29 @@ fn history_is_the_units_completed_calibrations_with_results_oldest_first() {
         ]
     );
     assert_eq!(history[2].result.coefficients, vec![4.0; 12]);
-    assert_eq!(
-        index.latest_calibration("SN-H").unwrap().as_deref(),
-        Some("run-00012")
-    );
+    let latest = |index: &Index| index.latest_calibration("SN-H").unwrap().map(|e| e.run.id);
+    assert_eq!(latest(index).as_deref(), Some("run-00012"));
     assert_eq!(index.latest_calibration("nobody").unwrap(), None);
     assert_eq!(index.unit_history("SN-H", 2).unwrap().len(), 2);
-
-    index.remove_run("run-00012").unwrap();
+    let checks: Vec<_> = index
+        .unit_checks("SN-H", 10)
+        .unwrap()
+        .into_iter()
+        .map(|r| r.id)
+        .collect();
+    assert_eq!(checks, ["run-00005", "run-00010"]);
+    index.remove_run("bench-a", "run-00012").unwrap();
+    assert_eq!(latest(index).as_deref(), Some("run-00011"));
+    assert_eq!(index.result("bench-a", "run-00012").unwrap(), None);
     assert_eq!(
-        index.latest_calibration("SN-H").unwrap().as_deref(),
-        Some("run-00011")
+        index
+            .result("bench-a", "run-00011")
+            .unwrap()
+            .unwrap()
+            .coefficients,
+        vec![11.0; 12]
     );
+    index.upsert_run(&run(12, "SN-H", "completed")).unwrap();
 }
 
 #[test]
@@ -151,7 +224,10 @@ fn reopening_tells_a_clean_close_from_a_crash_and_refuses_a_newer_schema() {
     {
         let (index, state) = Index::open(&path).unwrap();
         assert_eq!(state, OpenState::Clean);
-        assert_eq!(index.run("run-00001").unwrap().unwrap().unit_serial, "SN");
+        assert_eq!(
+            index.run(None, "run-00001").unwrap().unwrap().unit_serial,
+            "SN"
+        );
         index.clear().unwrap();
         assert_eq!(index.run_count().unwrap(), 0);
     }
@@ -170,7 +246,7 @@ fn set_schema_version_99(path: &std::path::Path) -> std::process::ExitStatus {
     std::process::Command::new("python3")
         .args([
             "-c",
-            "import sqlite3,sys; c=sqlite3.connect(sys.argv[1]); c.execute('PRAGMA user_version=99'); c.commit()",
+            "import sqlite3,sys; c=sqlite3.connect(sys.argv[1]); c.execute(\"UPDATE store_meta SET value='99' WHERE key='schema_version'\"); c.commit()",
         ])
         .arg(path)
         .status()

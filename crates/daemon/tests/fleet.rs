@@ -1,0 +1,265 @@
+//! Issue 13: a lab of several benches on one PostgreSQL database (a real server, started as a
+//! throwaway cluster on a loopback port). Two daemons, each with its own simulated bench and
+//! data directory: a unit calibrated on bench A and checked on bench B shows both in the
+//! unit's history, the check run uses A's calibration, and every bench's runs are listed.
+//! With the database stopped mid-run, the run completes, and its records reach the database
+//! once it is back.
+
+mod common;
+
+use std::path::Path;
+use std::time::Duration;
+
+use common::{bench, client, config, config_text, daemon, operate, Stand};
+use tonic::transport::Channel;
+use trical_proto::v1 as pb;
+use trical_proto::v1::bench_client::BenchClient;
+use trical_testkit::PgCluster;
+
+fn lab_config(dir: &Path, bench_id: &str, url: &str) -> tricald::config::Config {
+    let extra = format!("[bench]\nid = \"{bench_id}\"\n[store]\nurl = \"{url}\"\n");
+    config(dir, &config_text(Stand::Manual, &extra))
+}
+
+fn start(unit: &str, plan: &str) -> pb::StartRunRequest {
+    pb::StartRunRequest {
+        unit_serial: unit.into(),
+        operator: "test".into(),
+        plan: plan.into(),
+        ..Default::default()
+    }
+}
+
+async fn get_run(api: &mut BenchClient<Channel>, id: &str) -> pb::Run {
+    api.get_run(pb::GetRunRequest { run_id: id.into() })
+        .await
+        .unwrap()
+        .into_inner()
+}
+
+/// Polls `probe` every 50 ms until it gives `Some`, for at most `seconds`.
+async fn eventually<T, F, Fut>(seconds: u64, what: &str, mut probe: F) -> T
+where
+    F: FnMut() -> Fut,
+    Fut: std::future::Future<Output = Option<T>>,
+{
+    let deadline = tokio::time::Instant::now() + Duration::from_secs(seconds);
+    loop {
+        if let Some(found) = probe().await {
+            return found;
+        }
+        assert!(
+            tokio::time::Instant::now() < deadline,
+            "{what} within {seconds} s"
+        );
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+}
+
+async fn history(api: &mut BenchClient<Channel>, unit: &str) -> pb::UnitHistory {
+    api.get_unit_history(pb::GetUnitHistoryRequest {
+        unit_serial: unit.into(),
+        limit: 0,
+    })
+    .await
+    .unwrap()
+    .into_inner()
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn two_benches_share_one_history_and_a_check_uses_the_other_benchs_calibration() {
+    let cluster = PgCluster::start();
+    let (dir_a, dir_b) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+    let (sim_a, sim_b) = (
+        bench(dir_a.path(), Stand::Manual),
+        bench(dir_b.path(), Stand::Manual),
+    );
+    let daemon_a = daemon(&lab_config(dir_a.path(), "bench-a", &cluster.url()), &sim_a).await;
+    let daemon_b = daemon(&lab_config(dir_b.path(), "bench-b", &cluster.url()), &sim_b).await;
+    let (mut api_a, mut api_b) = (client(&daemon_a).await, client(&daemon_b).await);
+
+    // Calibrated on bench A.
+    let calibration = api_a
+        .start_run(start("SN-LAB", "standard"))
+        .await
+        .unwrap()
+        .into_inner();
+    operate(
+        client(&daemon_a).await,
+        sim_a.clone(),
+        calibration.id.clone(),
+    )
+    .await;
+    assert_eq!(
+        get_run(&mut api_a, &calibration.id).await.state(),
+        pb::RunState::Completed
+    );
+
+    // Bench B sees it in the lab's history once A's outbox has been replayed.
+    let seen = eventually(20, "bench B sees bench A's calibration", || {
+        let mut api = api_b.clone();
+        async move {
+            let h = history(&mut api, "SN-LAB").await;
+            (h.calibrations.len() == 1).then_some(h)
+        }
+    })
+    .await;
+    assert_eq!(seen.source, "lab database");
+    let run = seen.calibrations[0].run.as_ref().unwrap();
+    assert_eq!(
+        (run.id.as_str(), run.bench_id.as_str()),
+        (calibration.id.as_str(), "bench-a")
+    );
+    assert_eq!(
+        seen.calibrations[0]
+            .coefficients
+            .as_ref()
+            .unwrap()
+            .k_v_per_g
+            .len(),
+        9
+    );
+
+    // A check run on bench B checks bench A's calibration.
+    let check = api_b
+        .start_run(start("SN-LAB", "check"))
+        .await
+        .unwrap()
+        .into_inner();
+    assert_eq!(check.coefficients_from_run, calibration.id);
+    assert_eq!(check.coefficients_from_bench, "bench-a");
+    assert_eq!(check.bench_id, "bench-b");
+    operate(client(&daemon_b).await, sim_b.clone(), check.id.clone()).await;
+    let done = get_run(&mut api_b, &check.id).await;
+    assert_eq!(done.state(), pb::RunState::Completed, "{}", done.last_fault);
+    let result = api_b
+        .get_result(pb::GetResultRequest {
+            run_id: check.id.clone(),
+        })
+        .await
+        .unwrap()
+        .into_inner();
+    assert_eq!(result.coefficients_from_run, calibration.id);
+
+    // Both show in the unit's history, asked on either bench.
+    for api in [&mut api_a, &mut api_b] {
+        let h = eventually(20, "both runs in the history", || {
+            let mut api = api.clone();
+            async move {
+                let h = history(&mut api, "SN-LAB").await;
+                (h.checks.len() == 1).then_some(h)
+            }
+        })
+        .await;
+        assert_eq!(h.calibrations.len(), 1);
+        assert_eq!(h.checks[0].id, check.id);
+        assert_eq!(h.checks[0].bench_id, "bench-b");
+        assert_eq!(h.checks[0].coefficients_from_bench, "bench-a");
+    }
+
+    // Every bench's runs, from either; this bench's alone without all_benches.
+    let all = api_a
+        .list_runs(pb::ListRunsRequest {
+            all_benches: true,
+            ..Default::default()
+        })
+        .await
+        .unwrap()
+        .into_inner();
+    let mut benches: Vec<_> = all
+        .runs
+        .iter()
+        .map(|r| (r.bench_id.clone(), r.id.clone()))
+        .collect();
+    benches.sort();
+    let mut expected = vec![
+        ("bench-a".to_string(), calibration.id.clone()),
+        ("bench-b".to_string(), check.id.clone()),
+    ];
+    expected.sort();
+    assert_eq!(benches, expected);
+    let mine = api_a
+        .list_runs(pb::ListRunsRequest::default())
+        .await
+        .unwrap()
+        .into_inner();
+    assert_eq!(mine.runs.len(), 1);
+    daemon_a.shutdown().await;
+    daemon_b.shutdown().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_database_stopped_mid_run_never_stops_the_run_and_catches_up() {
+    let mut cluster = PgCluster::start();
+    let dir = tempfile::tempdir().unwrap();
+    let sim = bench(dir.path(), Stand::Manual);
+    let daemon = daemon(&lab_config(dir.path(), "bench-a", &cluster.url()), &sim).await;
+    let mut api = client(&daemon).await;
+    let run = api
+        .start_run(start("SN-DOWN", "standard"))
+        .await
+        .unwrap()
+        .into_inner();
+    let operator = tokio::spawn(operate(client(&daemon).await, sim.clone(), run.id.clone()));
+    eventually(30, "5 stops recorded", || {
+        let mut api = api.clone();
+        let id = run.id.clone();
+        async move { (get_run(&mut api, &id).await.stops_done >= 5).then_some(()) }
+    })
+    .await;
+
+    cluster.stop();
+    operator.await.unwrap();
+    let done = get_run(&mut api, &run.id).await;
+    assert_eq!(done.state(), pb::RunState::Completed, "{}", done.last_fault);
+    // The history falls back to this bench, and says why.
+    let h = history(&mut api, "SN-DOWN").await;
+    assert_eq!(h.calibrations.len(), 1);
+    assert!(
+        h.source
+            .starts_with("this bench only: the lab database is unreachable"),
+        "{}",
+        h.source
+    );
+    let fleet = daemon.daemon.fleet().expect("a lab database is configured");
+    assert!(fleet.pending() > 0, "the run's records wait in the outbox");
+    let all = api
+        .list_runs(pb::ListRunsRequest {
+            all_benches: true,
+            ..Default::default()
+        })
+        .await
+        .unwrap_err();
+    assert_eq!(all.code(), tonic::Code::Unavailable, "{}", all.message());
+
+    // Back: the queued records reach the database, once each.
+    cluster.resume();
+    let url = cluster.url();
+    let stored = eventually(30, "the run reaches the database", || {
+        let url = url.clone();
+        let id = run.id.clone();
+        async move {
+            // A thread of its own: the PostgreSQL client cannot block inside the test's runtime.
+            std::thread::spawn(move || {
+                let db = trical_store::Index::connect_postgres(&url, None, Duration::from_secs(2))
+                    .ok()?;
+                let row = db.run(Some("bench-a"), &id).ok()??;
+                let result = db.result("bench-a", &id).ok()??;
+                (row.state == "completed").then_some((row, result, db.run_count().ok()?))
+            })
+            .join()
+            .unwrap()
+        }
+    })
+    .await;
+    assert_eq!(stored.0.stops_done, 54);
+    assert_eq!(stored.1.coefficients.len(), 12);
+    assert_eq!(stored.2, 1, "one row, however often it was replayed");
+    eventually(10, "the outbox is empty", || async {
+        (fleet.pending() == 0).then_some(())
+    })
+    .await;
+    let h = history(&mut api, "SN-DOWN").await;
+    assert_eq!(h.source, "lab database");
+    daemon.shutdown().await;
+}
