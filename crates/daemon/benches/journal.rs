@@ -17,7 +17,8 @@
 //!    tokens), a unit's history (`GetUnitHistory`, 20 calibrations), `GetRun` of an old run:
 //!    mean and worst round trip on a warm connection, client side (goals: a page < 20 ms, a
 //!    history < 100 ms);
-//! 4. a start after `kill -9` (an unclean index: every run's stamp is checked).
+//! 4. a new standard calibration on that journal (under `ulimit -n 1024`): it completes;
+//! 5. a start after `kill -9` (an unclean index: every run's stamp is checked).
 
 #[path = "../tests/common/mod.rs"]
 mod common;
@@ -260,6 +261,23 @@ async fn bench(n: usize) {
     println!("  GetRun of an old run: {mean:.2} ms mean, {worst:.2} ms worst");
     let rss_after = rss_mb(daemon.pid());
     println!("  RSS after the queries: {rss_after:.1} MB");
+    let t0 = Instant::now();
+    let new_run = calibrate(&mut api).await;
+    let done = api
+        .get_run(pb::GetRunRequest {
+            run_id: new_run.clone(),
+        })
+        .await
+        .unwrap()
+        .into_inner();
+    assert_eq!(done.state(), pb::RunState::Completed);
+    println!(
+        "  a new standard calibration under ulimit -n 1024 with {n} runs in the journal: \
+         completed in {:.1} s, {} descriptors open after it, RSS {:.1} MB",
+        t0.elapsed().as_secs_f64(),
+        daemon.open_descriptors(),
+        rss_mb(daemon.pid())
+    );
     drop(api);
     daemon.kill();
 

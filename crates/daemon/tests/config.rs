@@ -837,3 +837,54 @@ fn a_chamber_thermal_and_notify_sections_load_and_bad_ones_are_named() {
     let message = parse_err(&text.replace("/dev/ttyUSB4", "sim:chamber"));
     assert!(message.contains("sim:chamber"), "{message}");
 }
+
+#[test]
+fn bench_and_store_sections_are_checked_with_file_and_line() {
+    let bench = parse_err(&format!("[bench]\nid = \"bench a/1\"\n{MINIMAL}"));
+    assert!(
+        bench.starts_with("cfg/lab.toml:2: [bench] id = \"bench a/1\""),
+        "{bench}"
+    );
+
+    let url = parse_err(&format!("[store]\nurl = \"mysql://db/lab\"\n{MINIMAL}"));
+    assert!(
+        url.starts_with("cfg/lab.toml:2: [store] url must be postgres://"),
+        "{url}"
+    );
+
+    let password = parse_err(&format!(
+        "[store]\nurl = \"postgres://trical:hunter2@db:5432/lab\"\n{MINIMAL}"
+    ));
+    assert!(password.contains("holds a password"), "{password}");
+    assert!(
+        !password.contains("hunter2"),
+        "the password is never shown: {password}"
+    );
+
+    let unset = parse_err(&format!(
+        "[store]\nurl = \"postgres://trical@db/lab\"\npassword_env = \"TRICAL_PG_PW\"\n{MINIMAL}"
+    ));
+    assert!(
+        unset.starts_with(
+            "cfg/lab.toml:3: [store] password_env = \"TRICAL_PG_PW\": the variable is not set"
+        ),
+        "{unset}"
+    );
+
+    let config = Config::from_toml_str_with_env(
+        &format!(
+            "[bench]\nid = \"bench-b\"\n[store]\nurl = \"postgres://trical@db/lab\"\n\
+             password_env = \"TRICAL_PG_PW\"\n{MINIMAL}"
+        ),
+        Path::new("cfg/lab.toml"),
+        &|name| (name == "TRICAL_PG_PW").then(|| "s3cret".to_string()),
+    )
+    .unwrap();
+    assert_eq!(config.bench.id, "bench-b");
+    let store = config.store.as_ref().unwrap();
+    assert_eq!(store.password.as_ref().unwrap().expose(), "s3cret");
+    assert_eq!(store.connect_timeout_s, 3.0);
+    let snapshot = config.snapshot_json().to_string();
+    assert!(!snapshot.contains("s3cret") && !format!("{config:?}").contains("s3cret"));
+    assert_eq!(parse(MINIMAL).unwrap().bench.id, "local");
+}

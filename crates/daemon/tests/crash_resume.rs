@@ -13,7 +13,7 @@ use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use common::process::{daemon_toml, operate, DaemonProcess, SIM_BENCH_TOML};
+use common::process::{all_events, daemon_toml, operate, DaemonProcess, SIM_BENCH_TOML};
 
 use tokio::time::timeout;
 use tonic::transport::Channel;
@@ -51,23 +51,6 @@ async fn start_standard_run(client: &mut BenchClient<Channel>) -> pb::Run {
         .into_inner();
     assert_eq!(run.stops_total, 54);
     run
-}
-
-/// Every event of the run from the start, as a new watcher gets it.
-async fn all_events(client: &mut BenchClient<Channel>, run_id: &str) -> Vec<pb::RunEvent> {
-    let mut stream = client
-        .watch_run(pb::WatchRunRequest {
-            run_id: run_id.to_string(),
-            after_seq: 0,
-        })
-        .await
-        .unwrap()
-        .into_inner();
-    let mut events = Vec::new();
-    while let Some(event) = stream.message().await.unwrap() {
-        events.push(event);
-    }
-    events
 }
 
 /// The 12 coefficients of a run's result: U0x, U0y, U0z, then K row by row.

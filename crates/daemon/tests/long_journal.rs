@@ -11,7 +11,7 @@ use std::path::Path;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
-use common::process::{daemon_toml, operate, DaemonProcess, SIM_BENCH_TOML};
+use common::process::{all_events, daemon_toml, operate, DaemonProcess, SIM_BENCH_TOML};
 use tokio::time::timeout;
 use tonic::transport::Channel;
 use trical_proto::v1 as pb;
@@ -252,21 +252,4 @@ async fn scenario() {
         log.contains("reindexed=0"),
         "a clean restart re-reads nothing:\n{log}"
     );
-}
-
-/// Every event of a run, as a new watcher gets it.
-async fn all_events(api: &mut BenchClient<Channel>, run_id: &str) -> Vec<pb::RunEvent> {
-    let mut stream = api
-        .watch_run(pb::WatchRunRequest {
-            run_id: run_id.to_string(),
-            after_seq: 0,
-        })
-        .await
-        .unwrap()
-        .into_inner();
-    let mut events = Vec::new();
-    while let Some(event) = stream.message().await.unwrap() {
-        events.push(event);
-    }
-    events
 }

@@ -278,3 +278,20 @@ impl DaemonProcess {
         child.wait().expect("reaping tricald")
     }
 }
+
+/// Every event of the run from the start, as a new watcher gets it.
+pub async fn all_events(client: &mut BenchClient<Channel>, run_id: &str) -> Vec<pb::RunEvent> {
+    let mut stream = client
+        .watch_run(pb::WatchRunRequest {
+            run_id: run_id.to_string(),
+            after_seq: 0,
+        })
+        .await
+        .unwrap()
+        .into_inner();
+    let mut events = Vec::new();
+    while let Some(event) = stream.message().await.unwrap() {
+        events.push(event);
+    }
+    events
+}
