@@ -31,6 +31,7 @@
 //! [store]                   # optional: the lab's shared history on PostgreSQL
 //! url = "postgres://trical@db.lab:5432/trical"   # PostgreSQL's connection options
 //! password_env = "TRICAL_PG_PASSWORD"            # the password from this variable, if any
+//! ca_cert = "tls/lab-db-ca.pem"                  # with sslmode=require in url: trust this CA
 //! connect_timeout_s = 3.0
 //!
 //! [site]                    # g_mps2, or latitude_deg (+ height_m); neither: 9.80665
@@ -394,6 +395,10 @@ pub struct StoreConfig {
     /// The password read from it (never serialised, never shown).
     #[serde(skip)]
     pub password: Option<Secret>,
+    /// With `sslmode=require` in the URL: the CA certificates (PEM) the server's certificate
+    /// is verified against (default: the system's roots); resolved against the config's
+    /// directory.
+    pub ca_cert: Option<PathBuf>,
     /// How long a connection attempt may take, seconds. Default 3.
     pub connect_timeout_s: f64,
 }
@@ -403,6 +408,7 @@ pub struct StoreConfig {
 struct RawStore {
     url: String,
     password_env: Option<String>,
+    ca_cert: Option<PathBuf>,
     connect_timeout_s: Option<f64>,
 }
 
@@ -1218,7 +1224,7 @@ fn build(
     let site = build_site(src, raw.site)?;
     check_bench(src, &raw.bench)?;
     let store = match raw.store {
-        Some(store) => Some(build_store(src, store, env)?),
+        Some(store) => Some(build_store(src, &dir, store, env)?),
         None => None,
     };
     check_stand(src, &raw.stand)?;
@@ -1421,6 +1427,7 @@ fn build_site(src: &Source<'_>, raw: RawSite) -> Result<SiteConfig, ConfigError>
 
 fn build_store(
     src: &Source<'_>,
+    dir: &Path,
     raw: RawStore,
     env: &dyn Fn(&str) -> Option<String>,
 ) -> Result<StoreConfig, ConfigError> {
@@ -1466,6 +1473,7 @@ fn build_store(
         url,
         password_env: raw.password_env,
         password,
+        ca_cert: raw.ca_cert.map(|path| resolve(dir, &path)),
         connect_timeout_s,
     })
 }

@@ -247,8 +247,15 @@ impl Daemon {
 
     /// Shares this bench's runs with the lab's database at `url` from now on (what is queued
     /// in the outbox goes first), and reads the lab's history from it.
-    pub fn share_with(&self, url: &str, password: Option<String>, timeout: std::time::Duration) {
-        let fleet = crate::fleet::Fleet::start(url, password, timeout, Arc::clone(&self.index));
+    pub fn share_with(
+        &self,
+        url: &str,
+        password: Option<String>,
+        ca_cert: Option<std::path::PathBuf>,
+        timeout: std::time::Duration,
+    ) {
+        let fleet =
+            crate::fleet::Fleet::start(url, password, ca_cert, timeout, Arc::clone(&self.index));
         let _ = self.fleet.set(fleet);
     }
 

@@ -58,6 +58,7 @@ impl Signal {
 pub struct Fleet {
     url: String,
     password: Option<String>,
+    ca_cert: Option<std::path::PathBuf>,
     timeout: Duration,
     local: Arc<RunIndex>,
     shared: Mutex<Option<Arc<Index>>>,
@@ -75,16 +76,19 @@ impl std::fmt::Debug for Fleet {
 
 impl Fleet {
     /// Starts the replay of `local`'s outbox to the database at `url` (the password, when
-    /// given, from the environment variable the config names), woken by `local`'s changes.
+    /// given, from the environment variable the config names; with `sslmode=require`, TLS
+    /// verified against `ca_cert` or the system's roots), woken by `local`'s changes.
     pub fn start(
         url: &str,
         password: Option<String>,
+        ca_cert: Option<std::path::PathBuf>,
         timeout: Duration,
         local: Arc<RunIndex>,
     ) -> Arc<Fleet> {
         let fleet = Arc::new(Fleet {
             url: url.to_string(),
             password,
+            ca_cert,
             timeout,
             local,
             shared: Mutex::new(None),
@@ -105,9 +109,15 @@ impl Fleet {
         if let Some(index) = shared.as_ref() {
             return Ok(Arc::clone(index));
         }
-        match Index::connect_postgres(&self.url, self.password.as_deref(), self.timeout) {
+        match Index::connect_postgres(
+            &self.url,
+            self.password.as_deref(),
+            self.timeout,
+            self.ca_cert.as_deref(),
+        ) {
             Ok(index) => {
-                tracing::info!(database = %index.place(), "connected to the lab's shared database");
+                tracing::info!(database = %index.place(), tls = index.is_tls().unwrap_or(false),
+                    "connected to the lab's shared database");
                 let index = Arc::new(index);
                 *shared = Some(Arc::clone(&index));
                 *crate::lock(&self.last_error) = None;

@@ -129,6 +129,7 @@ pub async fn start(config: &Config, options: StartOptions) -> Result<RunningDaem
         daemon.share_with(
             &store.url,
             store.password.as_ref().map(|p| p.expose().to_string()),
+            store.ca_cert.clone(),
             std::time::Duration::from_secs_f64(store.connect_timeout_s),
         );
     }

@@ -241,8 +241,9 @@ async fn a_database_stopped_mid_run_never_stops_the_run_and_catches_up() {
         async move {
             // A thread of its own: the PostgreSQL client cannot block inside the test's runtime.
             std::thread::spawn(move || {
-                let db = trical_store::Index::connect_postgres(&url, None, Duration::from_secs(2))
-                    .ok()?;
+                let db =
+                    trical_store::Index::connect_postgres(&url, None, Duration::from_secs(2), None)
+                        .ok()?;
                 let row = db.run(Some("bench-a"), &id).ok()??;
                 let result = db.result("bench-a", &id).ok()??;
                 (row.state == "completed").then_some((row, result, db.run_count().ok()?))

@@ -28,6 +28,14 @@ pub enum StoreError {
         /// The newest version this build knows.
         known: i64,
     },
+    /// TLS to the database could not be set up (its CA certificates).
+    #[error("{place}: TLS: {reason}")]
+    Tls {
+        /// The database's URL without the password.
+        place: String,
+        /// What is wrong.
+        reason: String,
+    },
     /// A page token that this index did not give out.
     #[error("page_token: {0}")]
     BadCursor(String),

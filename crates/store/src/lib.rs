@@ -59,6 +59,47 @@ pub enum OpenState {
     Unclean,
 }
 
+/// The TLS connector of a PostgreSQL connection: rustls (ring), trusting `ca_cert`'s
+/// certificates (PEM) or, without a file, the system's roots.
+fn tls_connector(
+    ca_cert: Option<&Path>,
+) -> Result<tokio_postgres_rustls::MakeRustlsConnect, String> {
+    use rustls::pki_types::pem::PemObject;
+    use rustls::pki_types::CertificateDer;
+    let mut roots = rustls::RootCertStore::empty();
+    match ca_cert {
+        Some(path) => {
+            let certs = CertificateDer::pem_file_iter(path)
+                .map_err(|e| format!("cannot read the CA certificates {}: {e}", path.display()))?;
+            for cert in certs {
+                let cert =
+                    cert.map_err(|e| format!("{}: not a PEM certificate: {e}", path.display()))?;
+                roots
+                    .add(cert)
+                    .map_err(|e| format!("{}: {e}", path.display()))?;
+            }
+        }
+        None => {
+            for cert in rustls_native_certs::load_native_certs().certs {
+                let _ = roots.add(cert);
+            }
+        }
+    }
+    if roots.is_empty() {
+        return Err("no CA certificate to verify the server with (give [store] ca_cert)".into());
+    }
+    // ring, as tonic's TLS uses (deprecated in rustls 0.23.48 for lacking post-quantum key
+    // exchange; aws-lc-rs would need a C toolchain build).
+    #[allow(deprecated)]
+    let provider = std::sync::Arc::new(rustls::crypto::ring::default_provider());
+    let config = rustls::ClientConfig::builder_with_provider(provider)
+        .with_safe_default_protocol_versions()
+        .map_err(|e| e.to_string())?
+        .with_root_certificates(roots)
+        .with_no_client_auth();
+    Ok(tokio_postgres_rustls::MakeRustlsConnect::new(config))
+}
+
 /// A PostgreSQL URL with its password left out, for messages.
 fn redacted(url: &str) -> String {
     match (url.find("://"), url.rfind('@')) {
@@ -97,12 +138,15 @@ impl Index {
 
     /// Connects to a lab's shared PostgreSQL database at `url` (`postgres://user@host:port/db`,
     /// with PostgreSQL's connection options; the password from `password` when given), within
-    /// `timeout`, and migrates its schema. TLS is not offered: use a loopback or otherwise
-    /// trusted network, or a local socket (`host=/run/postgresql`).
+    /// `timeout`, and migrates its schema. With `sslmode=require` the connection is TLS
+    /// (rustls), the server's certificate verified against `ca_cert` (PEM) or, without one,
+    /// the system's roots; otherwise (`disable`, and `prefer`, PostgreSQL's default) it is
+    /// plain TCP, as `prefer` falls back to with a server that offers no TLS.
     pub fn connect_postgres(
         url: &str,
         password: Option<&str>,
         timeout: std::time::Duration,
+        ca_cert: Option<&Path>,
     ) -> Result<Index, StoreError> {
         let place = redacted(url);
         let mut config: postgres::Config = url
@@ -112,9 +156,16 @@ impl Index {
             config.password(password);
         }
         config.connect_timeout(timeout);
-        let client = config
-            .connect(postgres::NoTls)
-            .map_err(|e| StoreError::db(&place, e.into()))?;
+        let client = if config.get_ssl_mode() == postgres::config::SslMode::Require {
+            let tls = tls_connector(ca_cert).map_err(|reason| StoreError::Tls {
+                place: place.clone(),
+                reason,
+            })?;
+            config.connect(tls)
+        } else {
+            config.connect(postgres::NoTls)
+        }
+        .map_err(|e| StoreError::db(&place, e.into()))?;
         Index::start(place, Conn::Postgres(client)).map(|(index, _)| index)
     }
 
@@ -153,6 +204,21 @@ impl Index {
             },
             state,
         ))
+    }
+
+    /// Whether the connection is encrypted (TLS to PostgreSQL); false for SQLite.
+    pub fn is_tls(&self) -> Result<bool, StoreError> {
+        let mut conn = self.conn();
+        if conn.dialect() == Dialect::Sqlite {
+            return Ok(false);
+        }
+        let rows = conn
+            .query(
+                "SELECT CAST(COUNT(*) AS BIGINT) FROM pg_stat_ssl WHERE pid = pg_backend_pid() AND ssl",
+                &[],
+            )
+            .map_err(|e| self.err(e))?;
+        Ok(rows.first().is_some_and(|r| r[0].int() == 1))
     }
 
     /// Where the store is (the file, or the database URL without its password).

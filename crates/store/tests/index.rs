@@ -15,7 +15,7 @@ fn sqlite() -> (tempfile::TempDir, Index) {
 }
 
 fn postgres(cluster: &PgCluster) -> Index {
-    Index::connect_postgres(&cluster.url(), None, Duration::from_secs(10)).unwrap()
+    Index::connect_postgres(&cluster.url(), None, Duration::from_secs(10), None).unwrap()
 }
 
 fn run(i: usize, unit: &str, state: &str) -> RunRecord {
@@ -251,4 +251,39 @@ fn set_schema_version_99(path: &std::path::Path) -> std::process::ExitStatus {
         .arg(path)
         .status()
         .unwrap()
+}
+
+#[test]
+fn tls_when_the_url_requires_it_with_the_servers_certificate_verified() {
+    let cluster = PgCluster::start_tls();
+    let timeout = Duration::from_secs(10);
+    let tls = Index::connect_postgres(&cluster.tls_url(), None, timeout, Some(cluster.ca_cert()))
+        .unwrap();
+    assert!(tls.is_tls().unwrap(), "sslmode=require gives TLS");
+    tls.upsert_run(&run(1, "SN-TLS", "completed")).unwrap();
+    assert_eq!(tls.run_count().unwrap(), 1);
+    // Without sslmode=require: plain TCP, as PostgreSQL's `prefer` falls back to.
+    let plain = Index::connect_postgres(&cluster.url(), None, timeout, None).unwrap();
+    assert!(!plain.is_tls().unwrap());
+    // A server whose certificate nothing trusts is refused, naming the database.
+    let untrusted = Index::connect_postgres(&cluster.tls_url(), None, timeout, None).unwrap_err();
+    assert!(
+        untrusted
+            .to_string()
+            .starts_with("postgres://trical@localhost:"),
+        "{untrusted}"
+    );
+    let missing = Index::connect_postgres(
+        &cluster.tls_url(),
+        None,
+        timeout,
+        Some(std::path::Path::new("/nonexistent/ca.pem")),
+    )
+    .unwrap_err();
+    assert!(
+        missing
+            .to_string()
+            .contains("cannot read the CA certificates"),
+        "{missing}"
+    );
 }

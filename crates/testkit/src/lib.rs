@@ -24,6 +24,8 @@ pub struct PgCluster {
     /// Run the server's commands as this user (when the tests run as root).
     run_as: Option<String>,
     running: bool,
+    /// The server's certificate (self-signed for `localhost`), when it serves TLS.
+    tls_cert: Option<PathBuf>,
 }
 
 /// Where `initdb`, `pg_ctl` and `postgres` are: the newest `/usr/lib/postgresql/N/bin`, else
@@ -70,6 +72,16 @@ fn is_root() -> bool {
 impl PgCluster {
     /// Creates and starts a cluster; panics (with the server's output) if it cannot.
     pub fn start() -> PgCluster {
+        PgCluster::create(false)
+    }
+
+    /// As [`PgCluster::start`], serving TLS too, with a self-signed certificate for
+    /// `localhost` ([`PgCluster::ca_cert`]).
+    pub fn start_tls() -> PgCluster {
+        PgCluster::create(true)
+    }
+
+    fn create(tls: bool) -> PgCluster {
         let bin = bin_dir();
         let dir = tempfile::Builder::new()
             .prefix("trical-pg-")
@@ -78,6 +90,17 @@ impl PgCluster {
         let run_as = is_root().then(|| "postgres".to_string());
         let data = dir.path().join("data");
         std::fs::create_dir(&data).unwrap();
+        let tls_cert = tls.then(|| {
+            let certified =
+                rcgen::generate_simple_self_signed(vec!["localhost".to_string()]).unwrap();
+            let cert = dir.path().join("server.crt");
+            std::fs::write(&cert, certified.cert.pem()).unwrap();
+            let key = dir.path().join("server.key");
+            std::fs::write(&key, certified.key_pair.serialize_pem()).unwrap();
+            use std::os::unix::fs::PermissionsExt;
+            std::fs::set_permissions(&key, std::fs::Permissions::from_mode(0o600)).unwrap();
+            cert
+        });
         if let Some(user) = &run_as {
             let status = Command::new("chown")
                 .args(["-R", &format!("{user}:{user}")])
@@ -92,6 +115,7 @@ impl PgCluster {
             port: free_port(),
             run_as,
             running: false,
+            tls_cert,
         };
         let out = cluster.run(
             "initdb",
@@ -138,6 +162,22 @@ impl PgCluster {
         format!("postgres://trical@127.0.0.1:{}/postgres", self.port)
     }
 
+    /// The URL for a TLS connection (`sslmode=require`, host `localhost` as the certificate
+    /// names it).
+    pub fn tls_url(&self) -> String {
+        format!(
+            "postgres://trical@localhost:{}/postgres?sslmode=require",
+            self.port
+        )
+    }
+
+    /// The server's certificate (PEM), the one CA a TLS client must trust.
+    pub fn ca_cert(&self) -> &Path {
+        self.tls_cert
+            .as_deref()
+            .expect("a cluster started with start_tls")
+    }
+
     /// The directory of the cluster (its data and log).
     pub fn dir(&self) -> &Path {
         self.dir.path()
@@ -155,11 +195,19 @@ impl PgCluster {
     pub fn resume(&mut self) {
         let socket_dir = self.dir.path().display().to_string();
         let log = self.dir.path().join("server.log").display().to_string();
-        let options = format!(
+        let mut options = format!(
             "-p {} -k {socket_dir} -c listen_addresses=127.0.0.1 -c fsync=off \
              -c synchronous_commit=off -c full_page_writes=off",
             self.port
         );
+        if let Some(cert) = &self.tls_cert {
+            let key = cert.with_extension("key");
+            options.push_str(&format!(
+                " -c ssl=on -c ssl_cert_file={} -c ssl_key_file={}",
+                cert.display(),
+                key.display()
+            ));
+        }
         let out = self.run(
             "pg_ctl",
             &[
