@@ -5,9 +5,12 @@
 
 mod common;
 
-use common::{fast, Peer};
+use common::{fast, Peer, HP_34401A, NO_ERROR};
 use serde::Deserialize;
-use trical_instruments::{AngleReadout, Error, NdReadout, NdReadoutOptions, NdStyle};
+use trical_instruments::{
+    AngleReadout, Dmm34401a, Dmm34401aOptions, Error, Instrument, InstrumentCode, NdReadout,
+    NdReadoutOptions, NdStyle, Voltmeter,
+};
 
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -33,13 +36,39 @@ struct Exchange {
     emulator: Option<toml::Value>,
 }
 
-fn load(name: &str) -> Fixtures {
+fn load<T: serde::de::DeserializeOwned>(name: &str) -> T {
     let path = format!(
         "{}/../../tests/fixtures/instruments/{name}",
         env!("CARGO_MANIFEST_DIR")
     );
     let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{path}: {e}"));
     toml::from_str(&text).unwrap_or_else(|e| panic!("{path}: {e}"))
+}
+
+/// A SCPI instrument's transcripts: the reply to the last of `requests`.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ScpiFixtures {
+    manual: String,
+    #[allow(dead_code)]
+    instrument: String,
+    exchange: Vec<ScpiExchange>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ScpiExchange {
+    name: String,
+    requests: Vec<String>,
+    reply: String,
+    identity: Option<String>,
+    setup_error: Option<i32>,
+    volts: Option<Vec<f64>>,
+    overload: Option<usize>,
+    /// Whether the emulator reproduces it (read by the sim's fixture test).
+    #[allow(dead_code)]
+    #[serde(default)]
+    emulated: bool,
 }
 
 /// The serde name of a status value (`within`, `actual`, ...), as the fixtures spell it.
@@ -54,7 +83,7 @@ fn name_of<T: serde::Serialize>(value: &Option<T>) -> Option<String> {
 }
 
 fn run_readout_fixtures(file: &str) {
-    let fixtures = load(file);
+    let fixtures: Fixtures = load(file);
     assert!(!fixtures.exchange.is_empty(), "{file} has transcripts");
     for exchange in &fixtures.exchange {
         let what = format!("{file}: {} ({})", exchange.name, fixtures.manual);
@@ -125,4 +154,69 @@ fn nd28x_driver_reads_the_manuals_transcripts() {
 #[test]
 fn nd1100_driver_reads_the_manuals_transcripts() {
     run_readout_fixtures("nd1100.toml");
+}
+
+#[test]
+fn dmm34401a_driver_reads_the_manuals_transcripts() {
+    let fixtures: ScpiFixtures = load("dmm34401a.toml");
+    let mut checked = 0;
+    for exchange in &fixtures.exchange {
+        let what = format!("dmm34401a.toml: {} ({})", exchange.name, fixtures.manual);
+        let request = exchange.requests.last().unwrap().trim_end().to_string();
+        let reply = exchange.reply.clone();
+        // The transcript's reply to its request; the rest of a set-up as a meter answers it.
+        let peer = Peer::start(move |line| {
+            if line == request {
+                return Some(reply.clone().into_bytes());
+            }
+            match line {
+                "*IDN?" => Some(format!("{HP_34401A}\r\n").into_bytes()),
+                "SYST:ERR?" => Some(format!("{NO_ERROR}\r\n").into_bytes()),
+                _ => None,
+            }
+        });
+        let samples = exchange.volts.as_ref().map_or(3, |v| v.len() as u32);
+        let options = Dmm34401aOptions {
+            samples,
+            ..Default::default()
+        };
+        let opened = Dmm34401a::open(&peer.path, fast(Dmm34401a::default_settings()), options);
+        if let Some(code) = exchange.setup_error {
+            match opened {
+                Err(Error::Instrument {
+                    code: InstrumentCode::Scpi(c),
+                    text,
+                    ..
+                }) => {
+                    assert_eq!(c, code, "{what}");
+                    assert_eq!(text, "Undefined header", "{what}");
+                }
+                other => panic!("{what}: expected instrument error {code}, got {other:?}"),
+            }
+            checked += 1;
+            continue;
+        }
+        let mut dmm = opened.unwrap_or_else(|e| panic!("{what}: {e}"));
+        if let Some(identity) = &exchange.identity {
+            assert_eq!(dmm.identity(), Some(identity.as_str()), "{what}");
+        }
+        if let Some(volts) = &exchange.volts {
+            let got = dmm.read_volts().unwrap_or_else(|e| panic!("{what}: {e}"));
+            assert_eq!(got.len(), volts.len(), "{what}");
+            for (g, v) in got.iter().zip(volts) {
+                assert!(
+                    (g - v).abs() <= 1e-12 * v.abs().max(1.0),
+                    "{what}: {g} vs {v}"
+                );
+            }
+        }
+        if let Some(index) = exchange.overload {
+            match dmm.read_volts() {
+                Err(Error::Overload { index: i, .. }) => assert_eq!(i, index, "{what}"),
+                other => panic!("{what}: expected an overload, got {other:?}"),
+            }
+        }
+        checked += 1;
+    }
+    assert_eq!(checked, fixtures.exchange.len());
 }

@@ -39,7 +39,7 @@ struct Emulator {
     crlf: bool,
 }
 
-fn load(name: &str) -> Fixtures {
+fn load<T: serde::de::DeserializeOwned>(name: &str) -> T {
     let path = format!(
         "{}/../../tests/fixtures/instruments/{name}",
         env!("CARGO_MANIFEST_DIR")
@@ -49,7 +49,7 @@ fn load(name: &str) -> Fixtures {
 }
 
 fn reproduce(file: &str) {
-    let fixtures = load(file);
+    let fixtures: Fixtures = load(file);
     let mut reproduced = 0;
     for exchange in &fixtures.exchange {
         let Some(emulator) = &exchange.emulator else {
@@ -99,4 +99,43 @@ fn the_nd28x_emulator_sends_the_manuals_bytes() {
 #[test]
 fn the_nd1100_emulator_sends_the_manuals_bytes() {
     reproduce("nd1100.toml");
+}
+
+#[derive(Debug, Deserialize)]
+struct ScpiFixtures {
+    manual: String,
+    exchange: Vec<ScpiExchange>,
+}
+
+#[derive(Debug, Deserialize)]
+struct ScpiExchange {
+    name: String,
+    requests: Vec<String>,
+    reply: String,
+    #[serde(default)]
+    emulated: bool,
+}
+
+#[test]
+fn the_34401a_emulator_sends_the_manuals_bytes() {
+    let fixtures: ScpiFixtures = load("dmm34401a.toml");
+    let bench = SimBench::start(SimConfig::for_tests(0.001)).unwrap();
+    let mut port = Client::open(&bench.port(Role::DmmX).unwrap());
+    // Over RS-232 the meter takes remote commands once in remote ("SYSTem:REMote", the
+    // manual's RS-232 notes).
+    common::remote(&mut port);
+    let mut reproduced = 0;
+    for exchange in fixtures.exchange.iter().filter(|e| e.emulated) {
+        let what = format!("dmm34401a.toml: {} ({})", exchange.name, fixtures.manual);
+        let (last, before) = exchange.requests.split_last().unwrap();
+        for request in before {
+            port.send(request.as_bytes());
+        }
+        port.expect_silence(Duration::from_millis(50));
+        port.send(last.as_bytes());
+        let got = port.read_line(Duration::from_secs(2)).expect(&what);
+        assert_eq!(String::from_utf8_lossy(&got), exchange.reply, "{what}");
+        reproduced += 1;
+    }
+    assert!(reproduced >= 3, "{reproduced} transcripts reproduced");
 }
