@@ -4,7 +4,11 @@
 //! ```text
 //! trical probe KIND --port PATH [--baud N] [--framing 7E2|8N1|...]
 //!              [--flow none|rts-cts|dtr-dsr|xon-xoff] [--count N] [--timeout-ms N] [--json]
+//!              [--trace]
 //! ```
+//!
+//! With `--trace`, every chunk of bytes sent and received is printed to stderr with a UTC
+//! timestamp, as text and in hex (the instruments crate's wire trace, target `trical_wire`).
 //!
 //! Readings are volts for the voltmeter and the scanner (one value per channel), degrees for
 //! the readouts and for the stage's position, degrees Celsius for a chamber's process value. With `--json`, exactly one object:
@@ -43,10 +47,29 @@ pub struct Args {
     /// Print exactly one JSON object instead of text.
     #[arg(long)]
     pub json: bool,
+    /// Print every byte sent and received (timestamp, text and hex) to stderr.
+    #[arg(long)]
+    pub trace: bool,
+}
+
+/// Prints the wire trace to stderr: one line per chunk sent or received.
+fn start_wire_trace() {
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(tracing_subscriber::EnvFilter::new(format!(
+            "{}=trace",
+            trical_instruments::transport::WIRE
+        )))
+        .with_writer(std::io::stderr)
+        .with_ansi(false)
+        .with_target(false)
+        .try_init();
 }
 
 /// Runs `trical probe`.
 pub fn run(args: Args) -> Result<(), CliError> {
+    if args.trace {
+        start_wire_trace();
+    }
     let mut settings = args.kind.default_settings();
     if let Some(baud) = args.baud {
         settings.baud = baud;

@@ -284,3 +284,45 @@ fn probe_reads_the_manuals_readout_replies() {
             "(hex 2B 20 20 20 34 35 2E 30 30 30 31 20 44)",
         ));
 }
+
+/// `trical probe --trace` prints every byte sent and received, with a timestamp, as text and
+/// in hex, on stderr (stdout keeps the readings).
+#[test]
+fn probe_trace_shows_every_byte_sent_and_received() {
+    let peer = Peer::start(|line| (line == "\u{2}").then_some("+   45.0001  =A\r\n"));
+    let out = trical()
+        .args([
+            "probe",
+            "readout-nd28x",
+            "--port",
+            &peer.path,
+            "--flow",
+            "none",
+        ])
+        .args(["--count", "1", "--trace"])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let trace = String::from_utf8_lossy(&out.stderr);
+    let sent = trace
+        .lines()
+        .find(|l| l.contains("sent"))
+        .unwrap_or_else(|| panic!("no sent line in:\n{trace}"));
+    assert!(sent.contains("\"\\x02\" (hex 02)"), "{sent}");
+    assert!(sent.starts_with("20"), "a timestamp first: {sent}");
+    let received: String = trace
+        .lines()
+        .filter(|l| l.contains("received"))
+        .collect::<Vec<_>>()
+        .join("\n");
+    assert!(received.contains("0D 0A"), "the CR LF is shown: {received}");
+    assert!(
+        received.contains("3D 41"),
+        "the status characters are shown: {received}"
+    );
+    assert!(String::from_utf8_lossy(&out.stdout).contains("reading 1: +45.000100000 deg"));
+}

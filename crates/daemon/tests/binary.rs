@@ -163,3 +163,45 @@ async fn sigterm_leaves_the_active_run_paused_and_journalled() {
     assert_eq!(meta["state"], "paused");
     assert_eq!(meta["interrupted"], true);
 }
+
+/// The wire trace (`[log] level = "info,trical_wire=trace"`): every chunk sent and received,
+/// as text and hex, each line naming the instrument (role, kind, port) it belongs to.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_wire_trace_names_the_instrument_of_every_byte() {
+    use common::process::{daemon_toml, DaemonProcess, SIM_BENCH_TOML};
+    let dir = tempfile::tempdir().unwrap();
+    let traced =
+        |port| daemon_toml(port).replace("level = \"info\"", "level = \"info,trical_wire=trace\"");
+    let mut daemon = DaemonProcess::start(dir.path(), "traced", traced, SIM_BENCH_TOML, None);
+    let mut api = daemon.connect().await;
+    let run = api
+        .start_run(trical_proto::v1::StartRunRequest {
+            unit_serial: "SN-TRACE".into(),
+            operator: "test".into(),
+            ..Default::default()
+        })
+        .await
+        .unwrap()
+        .into_inner();
+    api.abort_run(trical_proto::v1::AbortRunRequest {
+        run_id: run.id,
+        reason: "traced enough".into(),
+    })
+    .await
+    .unwrap();
+    drop(api);
+    assert!(daemon.terminate().success());
+    let log = daemon.log_text();
+    let line = log
+        .lines()
+        .find(|l| l.contains("role=\"dmm_y\"") && l.contains("sent") && l.contains("*IDN?"))
+        .unwrap_or_else(|| panic!("no traced *IDN? to dmm_y in:\n{log}"));
+    assert!(line.contains("kind=\"dmm-34401a\""), "{line}");
+    assert!(line.contains("(hex 2A 49 44 4E 3F"), "{line}");
+    assert!(
+        log.lines().any(|l| l.contains("role=\"dmm_y\"")
+            && l.contains("received")
+            && l.contains("HEWLETT-PACKARD,34401A")),
+        "the identity reply is traced"
+    );
+}

@@ -22,6 +22,10 @@ use std::time::{Duration, Instant};
 use serialport::{ClearBuffer, SerialPort};
 
 use crate::error::{escape_bytes, hex_bytes, quoted_bytes, Error, Result};
+
+/// The tracing target of the wire trace: every chunk of bytes sent and received on every port,
+/// as text and hex, at `trace` level (`RUST_LOG=trical_wire=trace`, `trical probe --trace`).
+pub const WIRE: &str = "trical_wire";
 use crate::settings::{DataBits, FlowControl, LineFraming, Parity, PortSettings, StopBits};
 
 /// The longest reply line accepted, in bytes; a longer run of bytes without terminator is a
@@ -168,7 +172,7 @@ impl Transport {
         let timeout = self.settings.timeout();
         let path = &self.path;
         let port = self.port.as_mut().ok_or_else(|| closed(path, label))?;
-        tracing::trace!(port = %path, sent = %escape_bytes(bytes), "write");
+        tracing::trace!(target: WIRE, port = %path, bytes = %quoted_bytes(bytes), "sent");
         let outcome = port
             .set_timeout(timeout)
             .map_err(io::Error::from)
@@ -224,7 +228,11 @@ impl Transport {
                     let eof = io::Error::new(io::ErrorKind::UnexpectedEof, "end of file");
                     return Err(self.lost(command, &eof));
                 }
-                Ok(n) => self.pending.extend_from_slice(&chunk[..n]),
+                Ok(n) => {
+                    tracing::trace!(target: WIRE, port = %self.path,
+                        bytes = %quoted_bytes(&chunk[..n]), "received");
+                    self.pending.extend_from_slice(&chunk[..n]);
+                }
                 Err(e) if e.kind() == io::ErrorKind::TimedOut => {
                     return Err(self.timed_out(command, timeout))
                 }
@@ -320,6 +328,8 @@ impl Transport {
                     return Err(self.lost(command, &eof));
                 }
                 Ok(n) => {
+                    tracing::trace!(target: WIRE, port = %self.path,
+                        bytes = %quoted_bytes(&chunk[..n]), "received");
                     self.pending.extend_from_slice(&chunk[..n]);
                     last_byte = Some(Instant::now());
                 }
