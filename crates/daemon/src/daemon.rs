@@ -324,10 +324,10 @@ impl Daemon {
                 .entries()
                 .into_iter()
                 .map(|e| pb::InstrumentInfo {
+                    identity: e.identity_text(),
                     role: e.role,
                     kind: e.kind,
                     port: e.port,
-                    identity: e.status.identity.unwrap_or_default(),
                     connected: e.status.connected,
                     last_error: e.status.last_error.unwrap_or_default(),
                 })
@@ -529,7 +529,7 @@ impl Daemon {
                 .hardware
                 .entries()
                 .into_iter()
-                .map(|e| (e.role, e.status.identity.unwrap_or_default()))
+                .map(|e| (e.role.clone(), e.identity_text()))
                 .collect(),
             config: self.config_snapshot.clone(),
             last_fault: None,

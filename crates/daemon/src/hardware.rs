@@ -57,6 +57,25 @@ pub struct InstrumentEntry {
     pub status: Status,
 }
 
+impl InstrumentEntry {
+    /// The identity to show: the instrument's own once it has answered; for an instrument
+    /// whose protocol has no identity command, a note saying so (never an empty cell); empty
+    /// while an instrument that can tell has not been reached yet.
+    pub fn identity_text(&self) -> String {
+        match &self.status.identity {
+            Some(identity) => identity.clone(),
+            None if NO_IDENTITY_COMMAND.contains(&self.kind.as_str()) => {
+                format!("no identity command ({})", self.kind)
+            }
+            None => String::new(),
+        }
+    }
+}
+
+/// Driver kinds whose protocol (as the drivers speak it) has no identity command: the
+/// readouts' measured-value output and the template-driven ASCII chamber.
+const NO_IDENTITY_COMMAND: [&str; 3] = ["readout-nd28x", "readout-nd1100", "chamber-ascii"];
+
 impl Hardware {
     /// The shaft angle, degrees in [0, 360).
     pub fn read_angle_deg(&self) -> Result<f64, Error> {

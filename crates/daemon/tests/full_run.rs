@@ -47,6 +47,23 @@ async fn full_standard_run(stand: Stand) {
         done.last_fault
     );
     assert_eq!(done.stops_done, 54);
+    // Identities: the meters' own; the readout, whose protocol has none, says so.
+    assert_eq!(done.instruments["dmm_x"], "HEWLETT-PACKARD,34401A,0,11-5-2");
+    assert_eq!(
+        done.instruments["readout"],
+        "no identity command (readout-nd28x)"
+    );
+    let bench_info = api
+        .get_bench(pb::GetBenchRequest {})
+        .await
+        .unwrap()
+        .into_inner();
+    let readout = bench_info
+        .instruments
+        .iter()
+        .find(|i| i.role == "readout")
+        .unwrap();
+    assert_eq!(readout.identity, "no identity command (readout-nd28x)");
     let recorded = events
         .iter()
         .filter(|e| matches!(e.kind, Some(pb::run_event::Kind::StopRecorded(_))))
