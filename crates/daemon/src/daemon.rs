@@ -277,8 +277,11 @@ impl Daemon {
         self.live_runs().len()
     }
 
-    fn load_run(&self, id: &str) -> Result<Arc<RunHandle>, String> {
-        let journal = self.journal.open_run(id).map_err(|e| e.to_string())?;
+    /// A handle on a run read from its opened journal (a run left active by a crash is marked
+    /// paused, interrupted).
+    fn load_run(&self, journal: trical_journal::RunJournal) -> Result<Arc<RunHandle>, String> {
+        let id = journal.id().to_string();
+        let id = id.as_str();
         let meta = journal.meta().map_err(|e| e.to_string())?;
         let readings = journal.readings().map_err(|e| e.to_string())?;
         let events = journal.events().map_err(|e| e.to_string())?;
@@ -382,17 +385,15 @@ impl Daemon {
         if let Some(run) = live.get(id).and_then(Weak::upgrade) {
             return Ok(run);
         }
-        match self.journal.open_run(id) {
-            Err(trical_journal::JournalError::NotFound { .. }) => {
-                return Err(ApiError::NotFound(format!("no run {id:?}")))
-            }
-            Err(trical_journal::JournalError::BadId { .. }) => {
-                return Err(ApiError::NotFound(format!("no run {id:?}")))
-            }
+        let journal = match self.journal.open_run(id) {
+            Err(
+                trical_journal::JournalError::NotFound { .. }
+                | trical_journal::JournalError::BadId { .. },
+            ) => return Err(ApiError::NotFound(format!("no run {id:?}"))),
             Err(e) => return Err(ApiError::Internal(e.to_string())),
-            Ok(_) => {}
-        }
-        let run = self.load_run(id).map_err(ApiError::Internal)?;
+            Ok(journal) => journal,
+        };
+        let run = self.load_run(journal).map_err(ApiError::Internal)?;
         if live.len() >= LIVE_SWEEP_AT {
             live.retain(|_, weak| weak.strong_count() > 0);
         }

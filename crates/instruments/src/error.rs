@@ -214,6 +214,27 @@ impl fmt::Display for EchoField {
     }
 }
 
+/// The `port` field of whichever variant `$error` is (every variant has one).
+macro_rules! each_port {
+    ($error:expr) => {
+        match $error {
+            Error::Open { port, .. }
+            | Error::Disconnected { port, .. }
+            | Error::Timeout { port, .. }
+            | Error::Garbled { port, .. }
+            | Error::Instrument { port, .. }
+            | Error::Overload { port, .. }
+            | Error::Fault { port, .. }
+            | Error::WrongIdentity { port, .. }
+            | Error::Config { port, .. }
+            | Error::ModbusException { port, .. }
+            | Error::Crc { port, .. }
+            | Error::WrongEcho { port, .. }
+            | Error::ShortFrame { port, .. } => port,
+        }
+    };
+}
+
 impl Error {
     /// The error with its port named as the instrument it belongs to: `label` replaces the
     /// port text (the daemon passes `dmm_y (dmm-34401a on /dev/ttyUSB1)`), so every message
@@ -224,40 +245,12 @@ impl Error {
     }
 
     fn port_mut(&mut self) -> &mut String {
-        match self {
-            Error::Open { port, .. }
-            | Error::Disconnected { port, .. }
-            | Error::Timeout { port, .. }
-            | Error::Garbled { port, .. }
-            | Error::Instrument { port, .. }
-            | Error::Overload { port, .. }
-            | Error::Fault { port, .. }
-            | Error::WrongIdentity { port, .. }
-            | Error::Config { port, .. }
-            | Error::ModbusException { port, .. }
-            | Error::Crc { port, .. }
-            | Error::WrongEcho { port, .. }
-            | Error::ShortFrame { port, .. } => port,
-        }
+        each_port!(self)
     }
 
     /// The port the error happened on (or the instrument's label, once [`Error::named`]).
     pub fn port(&self) -> &str {
-        match self {
-            Error::Open { port, .. }
-            | Error::Disconnected { port, .. }
-            | Error::Timeout { port, .. }
-            | Error::Garbled { port, .. }
-            | Error::Instrument { port, .. }
-            | Error::Overload { port, .. }
-            | Error::Fault { port, .. }
-            | Error::WrongIdentity { port, .. }
-            | Error::Config { port, .. }
-            | Error::ModbusException { port, .. }
-            | Error::Crc { port, .. }
-            | Error::WrongEcho { port, .. }
-            | Error::ShortFrame { port, .. } => port,
-        }
+        each_port!(self)
     }
 
     /// True when the link itself is lost (open failure or disconnection): a reconnect is the

@@ -21,7 +21,7 @@ use std::time::{Duration, Instant};
 
 use serialport::{ClearBuffer, SerialPort};
 
-use crate::error::{escape_bytes, hex_bytes, quoted_bytes, Error, Result};
+use crate::error::{hex_bytes, quoted_bytes, Error, Result};
 
 /// The tracing target of the wire trace: every chunk of bytes sent and received on every port,
 /// as text and hex, at `trace` level (`RUST_LOG=trical_wire=trace`, `trical probe --trace`).
@@ -201,7 +201,6 @@ impl Transport {
         let mut chunk = [0u8; 256];
         loop {
             if let Some(line) = self.take_line(&mut searched) {
-                tracing::trace!(port = %self.path, received = %escape_bytes(&line), "line");
                 return Ok(line);
             }
             if self.pending.len() > MAX_LINE_BYTES {
