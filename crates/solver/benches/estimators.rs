@@ -1,5 +1,5 @@
 //! Speed of each estimator on the standard (54 stops) and extended (81 stops) plans, and of the
-//! error budget's Monte Carlo. Goals (issue 2): closed form under 10 us, least squares under
+//! error budget's Monte Carlo, and of a whole `solve` with its GUM budget. Goals (issue 2): closed form under 10 us, least squares under
 //! 100 us, mounting-aware under 5 ms; 10,000 mounting-aware trials under 10 s on 2 cores.
 //!
 //! `cargo bench -p trical-solver` (criterion's numbers), then the Monte Carlo line it prints.
@@ -7,7 +7,9 @@
 use criterion::{criterion_group, criterion_main, Criterion};
 use trical_solver::budget::{monte_carlo, BudgetSpec};
 use trical_solver::simulate::example_test;
-use trical_solver::{ClosedForm, Estimator, LeastSquares, MountingAware, SolverKind, TestPlan};
+use trical_solver::{
+    solve, ClosedForm, Estimator, LeastSquares, MountingAware, SolveOptions, SolverKind, TestPlan,
+};
 
 fn estimators(c: &mut Criterion) {
     for plan in [TestPlan::standard(), TestPlan::extended()] {
@@ -26,6 +28,17 @@ fn estimators(c: &mut Criterion) {
             );
             c.bench_function(&name, |b| {
                 b.iter(|| estimator.fit(std::hint::black_box(&readings)).unwrap())
+            });
+            let options = SolveOptions::default();
+            c.bench_function(&format!("solve with GUM budget: {name}"), |b| {
+                b.iter(|| {
+                    solve(
+                        estimator.as_ref(),
+                        std::hint::black_box(&readings),
+                        &options,
+                    )
+                    .unwrap()
+                })
             });
         }
     }

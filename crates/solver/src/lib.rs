@@ -12,7 +12,8 @@
 //! Modules, in dependency order: [`units`], [`model`], [`geometry`], [`plan`],
 //! [`observability`], [`reading`], [`estimate`], [`gravity`], [`report`], [`simulate`],
 //! [`budget`], [`sweep`] (a plan at several chamber set points), [`thermal`] (temperature
-//! models across a sweep).
+//! models across a sweep), [`uncertainty`] (the GUM budget of a solution, type A and B, for
+//! every estimator).
 
 pub mod budget;
 pub mod estimate;
@@ -27,6 +28,7 @@ pub mod report;
 pub mod simulate;
 pub mod sweep;
 pub mod thermal;
+pub mod uncertainty;
 pub mod units;
 
 pub use estimate::{

@@ -41,6 +41,12 @@ pub struct SimulatedTest {
     pub encoder: bool,
     /// Encoder resolution, arc-seconds (0 for exact).
     pub encoder_resolution_arcsec: f64,
+    /// One-sigma noise of the encoder's reading, arc-seconds.
+    pub encoder_noise_arcsec: f64,
+    /// Each channel's voltmeter gain error (a fraction): it reads `U (1 + gain) + offset`.
+    pub voltmeter_gain: [f64; 3],
+    /// Each channel's voltmeter offset error, volts.
+    pub voltmeter_offset_v: [f64; 3],
     /// Samples averaged per stop (sets `n_samples`; `std_v = noise_v sqrt(n)` when noisy).
     pub samples: u32,
     /// Record the rows' sample stds.
@@ -57,6 +63,9 @@ impl SimulatedTest {
             noise_v: 0.0,
             encoder: false,
             encoder_resolution_arcsec: 0.0,
+            encoder_noise_arcsec: 0.0,
+            voltmeter_gain: [0.0; 3],
+            voltmeter_offset_v: [0.0; 3],
             samples: 20,
             record_std: false,
         }
@@ -67,14 +76,20 @@ impl SimulatedTest {
         let angle_noise =
             Normal::new(0.0, self.angle_setting_sigma_arcsec.max(0.0)).expect("finite");
         let volt_noise = Normal::new(0.0, self.noise_v.max(0.0)).expect("finite");
+        let encoder_noise = Normal::new(0.0, self.encoder_noise_arcsec.max(0.0)).expect("finite");
         plan.stops
             .iter()
             .map(|stop| {
                 let shaft_deg = stop.phi_deg + angle_noise.sample(rng) / 3600.0;
                 let force = self.errors.specific_force(stop.mounting, shaft_deg);
                 let clean = self.truth.voltages(&force);
-                let u_v = [0, 1, 2].map(|c| clean[c] + volt_noise.sample(rng));
+                let u_v = [0, 1, 2].map(|c| {
+                    (clean[c] + volt_noise.sample(rng)) * (1.0 + self.voltmeter_gain[c])
+                        + self.voltmeter_offset_v[c]
+                });
+                let encoder_error_deg = encoder_noise.sample(rng) / 3600.0;
                 let phi_read_deg = self.encoder.then(|| {
+                    let shaft_deg = shaft_deg + encoder_error_deg;
                     let read = if self.encoder_resolution_arcsec > 0.0 {
                         let step = self.encoder_resolution_arcsec / 3600.0;
                         (shaft_deg / step).round() * step
@@ -187,10 +202,59 @@ impl BenchErrorMagnitudes {
             noise_v: self.noise_v,
             encoder,
             encoder_resolution_arcsec: 0.0,
+            encoder_noise_arcsec: 0.0,
+            voltmeter_gain: [0.0; 3],
+            voltmeter_offset_v: [0.0; 3],
             samples: 20,
             record_std: true,
         }
     }
+}
+
+/// A simulated test of `truth` on one random stand drawn from the tolerances a lab states for
+/// it (the distributions of [`crate::uncertainty`]): alpha1..alpha3 and each voltmeter's gain
+/// and offset uniform within their bounds, alpha4 normal with its three-sigma bound, the
+/// encoder's noise normal and its reading quantised to its resolution, the readings' noise
+/// `noise_v` (one sigma of an averaged reading). The ground truth of the honesty tests.
+pub fn sample_from_tolerances<R: Rng + ?Sized>(
+    truth: Coefficients,
+    mountings: &[Mounting],
+    tolerances: &crate::uncertainty::BenchTolerances,
+    noise_v: f64,
+    rng: &mut R,
+) -> SimulatedTest {
+    let magnitudes = BenchErrorMagnitudes {
+        alpha1_arcsec: tolerances.shaft_tilt_arcsec,
+        alpha2_arcsec: tolerances.phi_zero_arcsec,
+        alpha3_arcsec: tolerances.bracket_arcsec,
+        alpha4_arcsec: tolerances.angle_setting_arcsec,
+        noise_v,
+    };
+    let mut test = magnitudes.sample_test(truth, mountings, true, rng);
+    test.encoder_noise_arcsec = tolerances.encoder_noise_arcsec;
+    test.encoder_resolution_arcsec = tolerances.encoder_resolution_arcsec;
+    let mut uniform = |bound: f64| -> f64 {
+        if bound > 0.0 {
+            Uniform::new_inclusive(-bound, bound)
+                .expect("finite bound")
+                .sample(rng)
+        } else {
+            0.0
+        }
+    };
+    if tolerances.shared_voltmeter {
+        let meter = tolerances.voltmeters[0];
+        let (gain, offset) = (uniform(meter.gain_bound()), uniform(meter.offset_bound_v()));
+        test.voltmeter_gain = [gain; 3];
+        test.voltmeter_offset_v = [offset; 3];
+    } else {
+        for c in 0..3 {
+            let meter = tolerances.voltmeters[c];
+            test.voltmeter_gain[c] = uniform(meter.gain_bound());
+            test.voltmeter_offset_v[c] = uniform(meter.offset_bound_v());
+        }
+    }
+    test
 }
 
 /// The seeded simulated test behind the repository's example readings files: the typical

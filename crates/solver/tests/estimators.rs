@@ -6,7 +6,7 @@ use rand_chacha::ChaCha8Rng;
 use trical_solver::simulate::{typical_block, SimulatedTest};
 use trical_solver::{
     solve, ClosedForm, Estimator, LeastSquares, Mounting, MountingAware, Reading, SolveError,
-    SolveOptions, TestPlan,
+    SolveOptions, SolverKind, TestPlan,
 };
 
 fn perfect(plan: &TestPlan) -> Vec<Reading> {
@@ -129,11 +129,68 @@ fn closed_form_lists_missing_positions() {
         .filter(|r| !(r.mounting == Mounting::M2 && r.position == 4))
         .collect();
     match solve(&ClosedForm, &readings, &SolveOptions::default()) {
-        Err(SolveError::MissingPositions { missing }) => assert_eq!(missing, vec!["M2 position 4"]),
+        Err(SolveError::IncompleteTest {
+            missing,
+            solvable_by,
+        }) => {
+            assert_eq!(
+                missing,
+                vec![
+                    "M2 pass 1 position 4",
+                    "M2 pass 2 position 4",
+                    "M2 pass 3 position 4"
+                ]
+            );
+            assert_eq!(solvable_by, vec!["least-squares", "mounting-aware"]);
+        }
         other => panic!("{other:?}"),
     }
-    // Least squares does not need the position.
-    assert!(solve(&LeastSquares, &readings, &SolveOptions::default()).is_ok());
+    // Least squares does not need the position, and says it is missing.
+    let solution = solve(&LeastSquares, &readings, &SolveOptions::default()).unwrap();
+    assert!(
+        solution.notes.iter().any(|n| n.contains(
+            "stops missing from the readings: M2 pass 1 position 4, M2 pass 2 position 4"
+        )),
+        "{:?}",
+        solution.notes
+    );
+}
+
+#[test]
+fn closed_form_refuses_a_test_cut_short_and_names_what_is_missing() {
+    // The standard test's file cut after 39 of its 54 rows: M1 complete, M2 pass 1 complete,
+    // M2 pass 2 at positions 1-3 only, M2 pass 3 absent.
+    let mut readings = perfect(&TestPlan::standard());
+    readings.truncate(39);
+    let error = solve(&ClosedForm, &readings, &SolveOptions::default()).unwrap_err();
+    let text = error.to_string();
+    assert!(
+        text.contains("missing: M2 pass 2 positions 4-9, M2 pass 3 (all 9 positions)"),
+        "{text}"
+    );
+    assert!(
+        text.contains("can be solved by least-squares or mounting-aware"),
+        "{text}"
+    );
+    // Every estimator that does solve it lists the same stops in its notes.
+    for kind in [SolverKind::LeastSquares, SolverKind::MountingAware] {
+        let solution = solve(
+            kind.estimator().as_ref(),
+            &readings,
+            &SolveOptions::default(),
+        )
+        .unwrap();
+        assert!(
+            solution.notes.iter().any(|n| n
+                == "the plan's stops missing from the readings: M2 pass 2 positions 4-9, M2 pass 3 (all 9 positions)"),
+            "{kind}: {:?}",
+            solution.notes
+        );
+    }
+    // The complete file has no such note.
+    let full = perfect(&TestPlan::standard());
+    let solution = solve(&ClosedForm, &full, &SolveOptions::default()).unwrap();
+    assert!(!solution.notes.iter().any(|n| n.contains("missing")));
 }
 
 #[test]

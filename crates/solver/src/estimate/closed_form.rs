@@ -196,6 +196,11 @@ impl Estimator for ClosedForm {
         SolverKind::ClosedForm
     }
 
+    /// The seed's formulas take every position at its nominal angle.
+    fn uses_encoder_angles(&self) -> bool {
+        false
+    }
+
     fn fit(&self, readings: &[Reading]) -> Result<Fit, SolveError> {
         let (m1, m2) = position_means(readings)?;
         let coefficients = ClosedFormTerms::from_means(&m1, &m2).coefficients();
@@ -223,6 +228,7 @@ impl Estimator for ClosedForm {
             predicted_v,
             parameters: 12,
             bench: None,
+            influence: None,
             notes,
         })
     }

@@ -38,6 +38,8 @@ impl Estimator for LeastSquares {
         let mut u0 = Vector3::zeros();
         let mut k = Matrix3::zeros();
         let mut cov = DMatrix::zeros(12, 12);
+        // d x / d U_kc = (A^T A)^-1 A_k^T w_k for the weighted design A of channel c.
+        let mut influence = DMatrix::zeros(12, 3 * n);
         for channel in Axis::ALL {
             let c = channel.index();
             let weight = |row: usize| -> f64 {
@@ -75,6 +77,12 @@ impl Estimator for LeastSquares {
                     cov[(index(p), index(q))] = unscaled[(p, q)] * variance_factor;
                 }
             }
+            let gain = &unscaled * a.transpose();
+            for row in 0..n {
+                for p in 0..4 {
+                    influence[(index(p), 3 * row + c)] = gain[(p, row)] * weight(row);
+                }
+            }
         }
         let coefficients = Coefficients {
             u0_v: u0,
@@ -90,6 +98,7 @@ impl Estimator for LeastSquares {
             predicted_v,
             parameters: 12,
             bench: None,
+            influence: Some(influence),
             notes: Vec::new(),
         })
     }

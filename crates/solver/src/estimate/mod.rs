@@ -20,6 +20,7 @@ use crate::geometry::Mounting;
 use crate::model::{Coefficients, ModelError, COEFFICIENT_COUNT};
 use crate::observability::Unobservable;
 use crate::reading::Reading;
+use crate::uncertainty::{BenchTolerances, Uncertainty};
 
 /// A 12x12 covariance in the order of [`crate::model::COEFFICIENT_NAMES`].
 pub type Covariance12 = SMatrix<f64, COEFFICIENT_COUNT, COEFFICIENT_COUNT>;
@@ -122,6 +123,14 @@ pub enum SolveError {
         /// The angle the position needs.
         expected_deg: f64,
     },
+    /// The closed form needs the plan's every stop of M1 and M2, and some are missing.
+    #[error("the closed form needs every stop of M1 and M2 in each pass; missing: {}; {}", missing.join(", "), if solvable_by.is_empty() { "no estimator can solve these readings".to_string() } else { format!("these readings can be solved by {}", solvable_by.join(" or ")) })]
+    IncompleteTest {
+        /// Such as `M2 pass 2 positions 4-9`.
+        missing: Vec<String>,
+        /// The estimators that can solve the readings as they are.
+        solvable_by: Vec<String>,
+    },
     /// The numerical system is singular.
     #[error(transparent)]
     Singular(#[from] crate::linalg::Singular),
@@ -157,6 +166,10 @@ pub struct Fit {
     pub bench: Option<BenchEstimate>,
     /// Remarks for the person reading the result.
     pub notes: Vec<String>,
+    /// The estimator's influence matrix at this fit (12 x 3N, column `3k + c` for row `k`,
+    /// channel `c`): the change of each coefficient per volt of each reading. `None` when the
+    /// estimator does not give it; [`crate::uncertainty`] then finds it by refitting.
+    pub influence: Option<nalgebra::DMatrix<f64>>,
 }
 
 /// An estimator of the 12 coefficients.
@@ -165,6 +178,11 @@ pub trait Estimator {
     fn kind(&self) -> SolverKind;
     /// Fits the readings (already checked to be non-empty and finite).
     fn fit(&self, readings: &[Reading]) -> Result<Fit, SolveError>;
+    /// Whether the estimator uses the encoder's angle where a row has one (else the set
+    /// angle): it decides which angle error the uncertainty propagates.
+    fn uses_encoder_angles(&self) -> bool {
+        true
+    }
 }
 
 /// The bench's own errors as the mounting-aware estimator sees them.
@@ -213,6 +231,8 @@ pub struct SolveOptions {
     pub outlier_threshold_sigma: f64,
     /// Leave flagged rows out and solve again.
     pub exclude_outliers: bool,
+    /// The bench's tolerances, for the type B uncertainty of every estimator.
+    pub tolerances: BenchTolerances,
 }
 
 impl Default for SolveOptions {
@@ -220,6 +240,7 @@ impl Default for SolveOptions {
         SolveOptions {
             outlier_threshold_sigma: 5.0,
             exclude_outliers: false,
+            tolerances: BenchTolerances::seed(),
         }
     }
 }
@@ -231,8 +252,13 @@ pub struct Solution {
     pub solver: SolverKind,
     /// The coefficients.
     pub coefficients: Coefficients,
-    /// Their covariance, when the estimator gives one.
+    /// Their combined covariance (type A plus type B, [`Solution::uncertainty`]).
     pub covariance: Option<Covariance12>,
+    /// The GUM uncertainty: budget per coefficient, covariance and correlation.
+    pub uncertainty: Option<Uncertainty>,
+    /// The fit's own covariance, when the estimator gives one (for the linear estimators the
+    /// readings' noise only, for the mounting-aware one its posterior under its priors).
+    pub fit_covariance: Option<Covariance12>,
     /// Residuals of the rows used.
     pub residuals: Vec<RowResidual>,
     /// RMS of every residual of the rows used, volts.
@@ -280,7 +306,24 @@ pub fn solve(
     options: &SolveOptions,
 ) -> Result<Solution, SolveError> {
     check_finite(readings)?;
-    let mut full = solve_subset(estimator, readings, &[])?;
+    let missing = missing_stops(readings);
+    if !missing.is_empty() {
+        if estimator.kind() == SolverKind::ClosedForm {
+            let closed_missing = missing_stops_of(readings, &[Mounting::M1, Mounting::M2]);
+            if !closed_missing.is_empty() {
+                let solvable_by = [SolverKind::LeastSquares, SolverKind::MountingAware]
+                    .into_iter()
+                    .filter(|k| k.estimator().fit(readings).is_ok())
+                    .map(|k| k.name().to_string())
+                    .collect();
+                return Err(SolveError::IncompleteTest {
+                    missing: closed_missing,
+                    solvable_by,
+                });
+            }
+        }
+    }
+    let mut full = solve_subset(estimator, readings, &[], &options.tolerances)?;
     let limit = readings.len() / 10;
     let mut flagged: Vec<usize> = Vec::new();
     let mut current = full.clone();
@@ -289,7 +332,7 @@ pub fn solve(
             break;
         };
         flagged.push(worst);
-        match solve_subset(estimator, readings, &flagged) {
+        match solve_subset(estimator, readings, &flagged, &options.tolerances) {
             Ok(next) => current = next,
             // Setting the row aside made the rest unsolvable (e.g. a position the closed form
             // needs): keep it flagged, and stop looking.
@@ -299,14 +342,27 @@ pub fn solve(
         }
     }
     flagged.sort_unstable();
+    if !missing.is_empty() {
+        let note = format!(
+            "the plan's stops missing from the readings: {}",
+            missing.join(", ")
+        );
+        full.notes.push(note);
+    }
     if options.exclude_outliers && !flagged.is_empty() {
-        if let Ok(mut cleaned) = solve_subset(estimator, readings, &flagged) {
+        if let Ok(mut cleaned) = solve_subset(estimator, readings, &flagged, &options.tolerances) {
             cleaned.outliers = flagged.clone();
             cleaned.excluded = flagged;
             cleaned.notes.push(format!(
                 "{} flagged row(s) excluded and the readings solved again",
                 cleaned.excluded.len()
             ));
+            if !missing.is_empty() {
+                cleaned.notes.push(format!(
+                    "the plan's stops missing from the readings: {}",
+                    missing.join(", ")
+                ));
+            }
             return Ok(cleaned);
         }
         full.notes
@@ -314,6 +370,73 @@ pub fn solve(
     }
     full.outliers = flagged;
     Ok(full)
+}
+
+/// The stops of the eight-point plan the readings imply that are not among them: for every
+/// mounting present, passes 1 to the largest pass of any row, positions 1 to 9 (or to the
+/// largest position of that mounting in a longer plan). Each entry names a mounting, a pass and
+/// the missing positions (`M2 pass 2 positions 4-9`).
+pub fn missing_stops(readings: &[Reading]) -> Vec<String> {
+    let mut mountings: Vec<Mounting> = readings.iter().map(|r| r.mounting).collect();
+    mountings.sort();
+    mountings.dedup();
+    missing_stops_of(readings, &mountings)
+}
+
+/// [`missing_stops`] for the given mountings (present or not).
+fn missing_stops_of(readings: &[Reading], mountings: &[Mounting]) -> Vec<String> {
+    let passes = readings.iter().map(|r| r.pass).max().unwrap_or(0).max(1);
+    let mut out = Vec::new();
+    for &m in mountings {
+        let positions = readings
+            .iter()
+            .filter(|r| r.mounting == m)
+            .map(|r| r.position)
+            .max()
+            .unwrap_or(0)
+            .max(crate::plan::POSITIONS_PER_PASS);
+        for pass in 1..=passes {
+            let absent: Vec<u32> = (1..=positions)
+                .filter(|&l| {
+                    !readings
+                        .iter()
+                        .any(|r| r.mounting == m && r.pass == pass && r.position == l)
+                })
+                .collect();
+            if absent.is_empty() {
+                continue;
+            }
+            if absent.len() as u32 == positions {
+                out.push(format!("{m} pass {pass} (all {positions} positions)"));
+            } else if absent.len() == 1 {
+                out.push(format!("{m} pass {pass} position {}", absent[0]));
+            } else {
+                out.push(format!("{m} pass {pass} positions {}", ranges(&absent)));
+            }
+        }
+    }
+    out
+}
+
+/// `1, 2, 3, 5, 7, 8` as `1-3, 5, 7-8`.
+fn ranges(values: &[u32]) -> String {
+    let mut parts: Vec<String> = Vec::new();
+    let mut i = 0;
+    while i < values.len() {
+        let start = values[i];
+        let mut end = start;
+        while i + 1 < values.len() && values[i + 1] == end + 1 {
+            i += 1;
+            end = values[i];
+        }
+        parts.push(if start == end {
+            start.to_string()
+        } else {
+            format!("{start}-{end}")
+        });
+        i += 1;
+    }
+    parts.join(", ")
 }
 
 /// The row with the largest normalised residual, when it exceeds `threshold`.
@@ -337,6 +460,7 @@ fn solve_subset(
     estimator: &dyn Estimator,
     readings: &[Reading],
     excluded: &[usize],
+    tolerances: &BenchTolerances,
 ) -> Result<Solution, SolveError> {
     let kept: Vec<usize> = (0..readings.len())
         .filter(|i| !excluded.contains(i))
@@ -346,6 +470,7 @@ fn solve_subset(
         return Err(SolveError::Empty);
     }
     let fit = estimator.fit(&subset)?;
+    let uncertainty = crate::uncertainty::evaluate(estimator, &subset, &fit, tolerances)?;
     let mut raw: Vec<RawResidual> = Vec::new();
     for (k, predicted) in fit.predicted_v.iter().enumerate() {
         if let Some(p) = predicted {
@@ -376,7 +501,9 @@ fn solve_subset(
     Ok(Solution {
         solver: estimator.kind(),
         coefficients: fit.coefficients,
-        covariance: fit.covariance,
+        covariance: Some(uncertainty.covariance12()),
+        uncertainty: Some(uncertainty),
+        fit_covariance: fit.covariance,
         residuals,
         residual_rms_v,
         chi_square,

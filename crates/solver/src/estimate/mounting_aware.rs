@@ -284,35 +284,54 @@ impl Estimator for MountingAware {
         let start = LeastSquares.fit(readings)?.coefficients;
         let layout = Layout::new(readings, self.estimate_tilt);
         let all_have_std = readings.iter().all(|r| r.std_v.is_some());
-        let (params, cov, noise_note) = if all_have_std {
-            let sigma =
-                |r: usize, c: usize| readings[r].std_of_mean_v().expect("checked")[c].max(1e-15);
-            let (p, cov) = self.iterate(&layout, &start, readings, &sigma)?;
-            (p, cov, None)
-        } else {
-            // No stds: a first pass with a guessed noise, then the noise from its residuals.
-            let guess = |_: usize, _: usize| INITIAL_NOISE_GUESS_V;
-            let (first, _) = self.iterate(&layout, &start, readings, &guess)?;
-            let state = State {
-                layout: &layout,
-                params: first,
+        let (params, sigma, noise_note): (DVector<f64>, Box<dyn Fn(usize, usize) -> f64>, _) =
+            if all_have_std {
+                let sigma = |r: usize, c: usize| {
+                    readings[r].std_of_mean_v().expect("checked")[c].max(1e-15)
+                };
+                let (p, _) = self.iterate(&layout, &start, readings, &sigma)?;
+                (p, Box::new(sigma), None)
+            } else {
+                // No stds: a first pass with a guessed noise, then the noise from its residuals.
+                let guess = |_: usize, _: usize| INITIAL_NOISE_GUESS_V;
+                let (first, _) = self.iterate(&layout, &start, readings, &guess)?;
+                let state = State {
+                    layout: &layout,
+                    params: first,
+                };
+                let rss: f64 = readings
+                    .iter()
+                    .map(|r| (r.voltages() - state.predicted(r)).norm_squared())
+                    .sum();
+                let dof = (3 * readings.len()).saturating_sub(layout.count).max(1);
+                let noise = (rss / dof as f64).sqrt().max(NOISE_FLOOR_V);
+                let estimated = move |_: usize, _: usize| noise;
+                let (p, _) = self.iterate(&layout, &state.coefficients(), readings, &estimated)?;
+                (
+                    p,
+                    Box::new(estimated),
+                    Some(format!(
+                        "rows carry no stds: noise estimated from the residuals as {noise:.3e} V"
+                    )),
+                )
             };
-            let rss: f64 = readings
-                .iter()
-                .map(|r| (r.voltages() - state.predicted(r)).norm_squared())
-                .sum();
-            let dof = (3 * readings.len()).saturating_sub(layout.count).max(1);
-            let noise = (rss / dof as f64).sqrt().max(NOISE_FLOOR_V);
-            let estimated = move |_: usize, _: usize| noise;
-            let (p, cov) = self.iterate(&layout, &state.coefficients(), readings, &estimated)?;
-            (
-                p,
-                cov,
-                Some(format!(
-                    "rows carry no stds: noise estimated from the residuals as {noise:.3e} V"
-                )),
-            )
+        // The covariance and the influence matrix at the converged state: a change dU of row k,
+        // channel c moves the whitened residual by dU / sigma, so the Gauss-Newton step (and so
+        // the estimate) by (J^T J)^-1 J_kc^T / sigma.
+        let converged = State {
+            layout: &layout,
+            params: params.clone(),
         };
+        let (weighted, residual) = self.linearise(&converged, readings, sigma.as_ref());
+        let (_, cov) = least_squares(&weighted, &residual)?;
+        let data_rows = 3 * readings.len();
+        let mut influence = cov.rows(0, 12) * weighted.rows(0, data_rows).transpose();
+        for r in 0..readings.len() {
+            for c in 0..3 {
+                let w = 1.0 / sigma(r, c);
+                influence.column_mut(3 * r + c).scale_mut(w);
+            }
+        }
         let state = State {
             layout: &layout,
             params: params.clone(),
@@ -356,6 +375,7 @@ impl Estimator for MountingAware {
                 undetermined,
             }),
             notes,
+            influence: Some(influence),
         })
     }
 }

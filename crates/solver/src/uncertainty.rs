@@ -1,0 +1,699 @@
+//! The GUM uncertainty of a solved calibration: type A from the readings' own scatter and type
+//! B from the bench's stated tolerances, each propagated through the very estimator that made
+//! the solution, with a budget per coefficient (JCGM 100:2008, the GUM).
+//!
+//! # How it is computed
+//! Every estimator is, near its solution, a linear map from the readings' voltages to the 12
+//! coefficients: its *influence matrix* `G` (12 x 3N, column `3k + c` for row `k`, channel
+//! `c`). The linear estimators' `G` is exact; the mounting-aware one gives it analytically at
+//! its converged state.
+//!
+//! Each elementary error of the bench (the shaft's tilt, the zero of the angle, each bracket
+//! axis of each mounting, each stop's angle error, each voltmeter's gain and offset) changes the
+//! true voltages by `dU/de`, computed from the solved coefficients with the stand's geometry
+//! ([`BenchErrors::specific_force`]); its effect on the coefficients is `G dU/de`, and its
+//! variance that times the error's own (GUM 5.1.2, the law of propagation). An angle error is
+//! the difference between the angle the shaft truly had and the angle the estimator used: for
+//! an estimator that uses the encoder's reading it is the encoder's noise and resolution, else
+//! the dividing head's setting error (alpha4).
+//!
+//! Type A: each row's standard error of the mean (its sample std over `sqrt(n)`, `n - 1`
+//! degrees of freedom), or, when the rows carry no stds, each channel's residual scatter with
+//! the fit's residual degrees of freedom. Type B errors are bounds of rectangular distributions
+//! (GUM 4.3.7: alpha1, alpha2, alpha3, the voltmeters' specifications, the encoder's
+//! quantisation) or normal ones (alpha4 as a three-sigma bound, the encoder's noise as one
+//! sigma), with infinite degrees of freedom (GUM G.4.2).
+//!
+//! The effective degrees of freedom follow Welch-Satterthwaite (GUM G.4.1), the coverage factor
+//! is Student's t for a coverage probability of 95.45 % (so `k = 2` only when `nu_eff` is
+//! large, GUM G.3 and table G.2), and `U = k u`.
+
+use nalgebra::{DMatrix, DVector, Vector3};
+use serde::{Deserialize, Serialize};
+use statrs::distribution::{ContinuousCDF, StudentsT};
+
+use crate::estimate::{Covariance12, Estimator, Fit, SolveError};
+use crate::geometry::{BenchErrors, Mounting};
+use crate::model::{Coefficients, COEFFICIENT_COUNT, COEFFICIENT_NAMES};
+use crate::reading::Reading;
+
+/// The coverage probability of every expanded uncertainty: 95.45 %, the probability of
+/// `|z| <= 2` for a normal distribution (GUM table G.1).
+pub const COVERAGE_PROBABILITY: f64 = 0.9545;
+
+/// A voltmeter's accuracy specification for its calibration interval, as the manufacturer
+/// states it: `+-(reading_ppm of the reading + range_ppm of the range)`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct VoltmeterAccuracy {
+    /// The part proportional to the reading, parts per million.
+    pub reading_ppm: f64,
+    /// The part proportional to the range, parts per million of `range_v`.
+    pub range_ppm: f64,
+    /// The range the channel is measured on, volts.
+    pub range_v: f64,
+}
+
+impl VoltmeterAccuracy {
+    /// The HP/Agilent 34401A's 1-year DC voltage accuracy on the 10 V range,
+    /// `+-(0.0035 % of reading + 0.0005 % of range)` (34401A User's Guide, chapter 8
+    /// "Specifications", DC characteristics; its service guide's 1-year test limit at 10 V,
+    /// +-400 uV, is the same figure). The 34970A's internal DMM has the same 1-year figure.
+    pub fn hp34401a_one_year_10v() -> Self {
+        VoltmeterAccuracy {
+            reading_ppm: 35.0,
+            range_ppm: 5.0,
+            range_v: 10.0,
+        }
+    }
+
+    /// No systematic voltmeter error (an ideal voltmeter).
+    pub fn ideal() -> Self {
+        VoltmeterAccuracy {
+            reading_ppm: 0.0,
+            range_ppm: 0.0,
+            range_v: 10.0,
+        }
+    }
+
+    /// Bound of the gain error, as a fraction.
+    pub fn gain_bound(&self) -> f64 {
+        self.reading_ppm * 1e-6
+    }
+
+    /// Bound of the offset error, volts.
+    pub fn offset_bound_v(&self) -> f64 {
+        self.range_ppm * 1e-6 * self.range_v
+    }
+}
+
+/// The bench's stated tolerances: what the type B uncertainty is computed from. The angles are
+/// method.md section 4's alpha1..alpha4 with the same conventions as
+/// [`crate::simulate::BenchErrorMagnitudes`].
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct BenchTolerances {
+    /// alpha1: bound of the shaft's tilt (rectangular), arc-seconds.
+    pub shaft_tilt_arcsec: f64,
+    /// alpha2: bound of the error of the zero of the angle (rectangular), arc-seconds.
+    pub phi_zero_arcsec: f64,
+    /// alpha3: bound of the bracket's rotation per axis and mounting (rectangular), arc-seconds.
+    pub bracket_arcsec: f64,
+    /// alpha4: three-sigma bound of the dividing head's setting error (normal), arc-seconds;
+    /// used for estimators or rows without an encoder reading.
+    pub angle_setting_arcsec: f64,
+    /// One-sigma noise of the encoder's reading, arc-seconds.
+    pub encoder_noise_arcsec: f64,
+    /// The encoder's resolution (its quantisation step), arc-seconds.
+    pub encoder_resolution_arcsec: f64,
+    /// Each channel's voltmeter (`Ux`, `Uy`, `Uz`).
+    pub voltmeters: [VoltmeterAccuracy; 3],
+    /// Whether one voltmeter measures every channel (a scanning DMM): its gain and offset
+    /// errors are then common to the three channels.
+    pub shared_voltmeter: bool,
+}
+
+impl BenchTolerances {
+    /// The seed's bench (method.md section 4: alpha1 = alpha2 = 5", alpha3 = 90", alpha4 = 10"),
+    /// an exact encoder, and a 34401A on the 10 V range per channel.
+    pub fn seed() -> Self {
+        BenchTolerances {
+            shaft_tilt_arcsec: 5.0,
+            phi_zero_arcsec: 5.0,
+            bracket_arcsec: 90.0,
+            angle_setting_arcsec: 10.0,
+            encoder_noise_arcsec: 0.0,
+            encoder_resolution_arcsec: 0.0,
+            voltmeters: [VoltmeterAccuracy::hp34401a_one_year_10v(); 3],
+            shared_voltmeter: false,
+        }
+    }
+
+    /// No bench error at all: the uncertainty is type A only.
+    pub fn none() -> Self {
+        BenchTolerances {
+            shaft_tilt_arcsec: 0.0,
+            phi_zero_arcsec: 0.0,
+            bracket_arcsec: 0.0,
+            angle_setting_arcsec: 0.0,
+            encoder_noise_arcsec: 0.0,
+            encoder_resolution_arcsec: 0.0,
+            voltmeters: [VoltmeterAccuracy::ideal(); 3],
+            shared_voltmeter: false,
+        }
+    }
+
+    /// The standard uncertainty of an angle the estimator uses, arc-seconds: the encoder's
+    /// noise and quantisation when it uses an encoder reading, else the setting error.
+    fn angle_sigma_arcsec(&self, encoder_used: bool) -> f64 {
+        if encoder_used {
+            (self.encoder_noise_arcsec.powi(2) + self.encoder_resolution_arcsec.powi(2) / 12.0)
+                .sqrt()
+        } else {
+            self.angle_setting_arcsec / 3.0
+        }
+    }
+}
+
+impl Default for BenchTolerances {
+    fn default() -> Self {
+        BenchTolerances::seed()
+    }
+}
+
+/// Whether a contribution is evaluated by statistics of the readings (A) or otherwise (B).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum EvaluationType {
+    /// Type A (GUM 4.2).
+    A,
+    /// Type B (GUM 4.3).
+    B,
+}
+
+/// One source of uncertainty in the budget.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum UncertaintySource {
+    /// The readings' scatter (type A).
+    Repeatability,
+    /// alpha1, the shaft's tilt.
+    ShaftTilt,
+    /// alpha2, the zero of the angle.
+    AngleZero,
+    /// alpha3, the bracket's rotation in each mounting.
+    Bracket,
+    /// The error of each stop's angle (alpha4 or the encoder's noise and resolution).
+    AngleReading,
+    /// The voltmeter of channel `Ux` (or the shared one).
+    VoltmeterX,
+    /// The voltmeter of channel `Uy`.
+    VoltmeterY,
+    /// The voltmeter of channel `Uz`.
+    VoltmeterZ,
+}
+
+impl UncertaintySource {
+    /// What the source is, for a budget table.
+    pub fn description(self) -> &'static str {
+        match self {
+            UncertaintySource::Repeatability => "repeatability of the readings",
+            UncertaintySource::ShaftTilt => "shaft tilt (alpha1)",
+            UncertaintySource::AngleZero => "zero of the angle (alpha2)",
+            UncertaintySource::Bracket => "bracket, per mounting (alpha3)",
+            UncertaintySource::AngleReading => "angle of each stop (alpha4 or encoder)",
+            UncertaintySource::VoltmeterX => "voltmeter Ux (gain and offset)",
+            UncertaintySource::VoltmeterY => "voltmeter Uy (gain and offset)",
+            UncertaintySource::VoltmeterZ => "voltmeter Uz (gain and offset)",
+        }
+    }
+
+    /// The evaluation type.
+    pub fn evaluation(self) -> EvaluationType {
+        match self {
+            UncertaintySource::Repeatability => EvaluationType::A,
+            _ => EvaluationType::B,
+        }
+    }
+
+    fn voltmeter(channel: usize) -> Self {
+        [
+            UncertaintySource::VoltmeterX,
+            UncertaintySource::VoltmeterY,
+            UncertaintySource::VoltmeterZ,
+        ][channel]
+    }
+}
+
+/// One line of a coefficient's budget.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Contribution {
+    /// The source.
+    pub source: UncertaintySource,
+    /// A or B.
+    pub evaluation: EvaluationType,
+    /// The distribution assumed for the source's elementary errors.
+    pub distribution: String,
+    /// The contribution to the coefficient's standard uncertainty, in the coefficient's unit
+    /// (V or V/g).
+    pub standard_uncertainty: f64,
+    /// Its degrees of freedom; `None` for infinite.
+    pub degrees_of_freedom: Option<f64>,
+}
+
+/// One coefficient's budget.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CoefficientBudget {
+    /// `U0x` ... `Kzz`.
+    pub name: String,
+    /// `V` or `V/g`.
+    pub unit: String,
+    /// The contributions, largest first; sources that contribute nothing are left out.
+    pub contributions: Vec<Contribution>,
+    /// The combined standard uncertainty `u_c`.
+    pub standard_uncertainty: f64,
+    /// Welch-Satterthwaite's effective degrees of freedom; `None` for infinite.
+    pub effective_degrees_of_freedom: Option<f64>,
+    /// The coverage factor `k` (Student's t at [`COVERAGE_PROBABILITY`]).
+    pub coverage_factor: f64,
+    /// The expanded uncertainty `U = k u_c`.
+    pub expanded_uncertainty: f64,
+}
+
+/// The uncertainty of the 12 coefficients.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Uncertainty {
+    /// The tolerances the type B part was computed from.
+    pub tolerances: BenchTolerances,
+    /// The coverage probability of every expanded uncertainty.
+    pub coverage_probability: f64,
+    /// Per coefficient, in the order of [`COEFFICIENT_NAMES`].
+    pub budget: Vec<CoefficientBudget>,
+    /// The combined covariance (type A plus type B), 12 x 12.
+    pub covariance: Vec<Vec<f64>>,
+    /// The type A part of the covariance.
+    pub covariance_type_a: Vec<Vec<f64>>,
+    /// The correlation matrix of the combined covariance.
+    pub correlation: Vec<Vec<f64>>,
+}
+
+impl Uncertainty {
+    /// The combined covariance as a matrix.
+    pub fn covariance12(&self) -> Covariance12 {
+        Covariance12::from_fn(|i, j| self.covariance[i][j])
+    }
+
+    /// The combined standard uncertainty of coefficient `i`.
+    pub fn standard(&self, i: usize) -> f64 {
+        self.budget[i].standard_uncertainty
+    }
+}
+
+/// Step of the finite differences of an estimator's output in the voltages, volts. The
+/// estimators that fall back on them are linear in the voltages, so the step only has to be
+/// far above rounding.
+const INFLUENCE_STEP_V: f64 = 1e-3;
+
+/// Step of the forward model's finite differences in an angle, arc-seconds.
+const ANGLE_STEP_ARCSEC: f64 = 1.0;
+
+/// The influence matrix of `estimator` at `readings`: `fit.influence` when the estimator gave
+/// one, else by refitting with each voltage moved by a step.
+fn influence(
+    estimator: &dyn Estimator,
+    readings: &[Reading],
+    fit: &Fit,
+) -> Result<DMatrix<f64>, SolveError> {
+    if let Some(g) = &fit.influence {
+        return Ok(g.clone());
+    }
+    let base = fit.coefficients.to_array();
+    let mut g = DMatrix::zeros(COEFFICIENT_COUNT, 3 * readings.len());
+    let mut moved = readings.to_vec();
+    for k in 0..readings.len() {
+        for c in 0..3 {
+            moved[k].u_v[c] += INFLUENCE_STEP_V;
+            let out = estimator.fit(&moved)?.coefficients.to_array();
+            moved[k].u_v[c] = readings[k].u_v[c];
+            for i in 0..COEFFICIENT_COUNT {
+                g[(i, 3 * k + c)] = (out[i] - base[i]) / INFLUENCE_STEP_V;
+            }
+        }
+    }
+    Ok(g)
+}
+
+/// One elementary error: its source, its standard deviation, and the change it makes to the
+/// true voltages per unit of error (3N, row-major by row then channel).
+struct Elementary {
+    source: UncertaintySource,
+    sigma: f64,
+    dy: DVector<f64>,
+}
+
+/// The true voltages of every row for the given bench errors and per-row angle offsets
+/// (arc-seconds), from `coefficients`.
+fn forward(
+    coefficients: &Coefficients,
+    readings: &[Reading],
+    angles_deg: &[f64],
+    errors: &BenchErrors,
+    angle_offsets_arcsec: &dyn Fn(usize) -> f64,
+) -> DVector<f64> {
+    let mut y = DVector::zeros(3 * readings.len());
+    for (k, r) in readings.iter().enumerate() {
+        let shaft = angles_deg[k] + angle_offsets_arcsec(k) / 3600.0;
+        let v: Vector3<f64> = coefficients.voltages(&errors.specific_force(r.mounting, shaft));
+        for c in 0..3 {
+            y[3 * k + c] = v[c];
+        }
+    }
+    y
+}
+
+/// Central difference of the forward model in one error, per unit of it.
+fn derivative(
+    coefficients: &Coefficients,
+    readings: &[Reading],
+    angles_deg: &[f64],
+    apply: &dyn Fn(&mut BenchErrors, f64) -> Box<dyn Fn(usize) -> f64>,
+) -> DVector<f64> {
+    let at = |h: f64| {
+        let mut errors = BenchErrors::default();
+        let offsets = apply(&mut errors, h);
+        forward(
+            coefficients,
+            readings,
+            angles_deg,
+            &errors,
+            offsets.as_ref(),
+        )
+    };
+    (at(ANGLE_STEP_ARCSEC) - at(-ANGLE_STEP_ARCSEC)) / (2.0 * ANGLE_STEP_ARCSEC)
+}
+
+/// The bench's elementary errors for these readings.
+fn elementary_errors(
+    coefficients: &Coefficients,
+    readings: &[Reading],
+    encoder_used: bool,
+    tolerances: &BenchTolerances,
+) -> Vec<Elementary> {
+    let n = readings.len();
+    let rectangular = |bound: f64| bound / 3f64.sqrt();
+    let angles_deg: Vec<f64> = readings
+        .iter()
+        .map(|r| {
+            if encoder_used {
+                r.phi_used_deg()
+            } else {
+                r.phi_set_deg
+            }
+        })
+        .collect();
+    let none = || -> Box<dyn Fn(usize) -> f64> { Box::new(|_| 0.0) };
+    let mut out = Vec::new();
+    if tolerances.shaft_tilt_arcsec > 0.0 {
+        out.push(Elementary {
+            source: UncertaintySource::ShaftTilt,
+            sigma: rectangular(tolerances.shaft_tilt_arcsec),
+            dy: derivative(coefficients, readings, &angles_deg, &|e, h| {
+                e.shaft_tilt_arcsec = h;
+                none()
+            }),
+        });
+    }
+    if tolerances.phi_zero_arcsec > 0.0 {
+        out.push(Elementary {
+            source: UncertaintySource::AngleZero,
+            sigma: rectangular(tolerances.phi_zero_arcsec),
+            dy: derivative(coefficients, readings, &angles_deg, &|e, h| {
+                e.phi_zero_arcsec = h;
+                none()
+            }),
+        });
+    }
+    if tolerances.bracket_arcsec > 0.0 {
+        let mut mountings: Vec<Mounting> = readings.iter().map(|r| r.mounting).collect();
+        mountings.sort();
+        mountings.dedup();
+        for m in mountings {
+            for axis in 0..3 {
+                out.push(Elementary {
+                    source: UncertaintySource::Bracket,
+                    sigma: rectangular(tolerances.bracket_arcsec),
+                    dy: derivative(coefficients, readings, &angles_deg, &|e, h| {
+                        let mut rotation = [0.0; 3];
+                        rotation[axis] = h;
+                        e.bracket_arcsec.insert(m, rotation);
+                        none()
+                    }),
+                });
+            }
+        }
+    }
+    for k in 0..n {
+        let uses_encoder = encoder_used && readings[k].phi_read_deg.is_some();
+        let sigma = tolerances.angle_sigma_arcsec(uses_encoder);
+        if sigma > 0.0 {
+            // Only row k moves: differentiate that row alone.
+            let one = &readings[k..=k];
+            let local = derivative(coefficients, one, &angles_deg[k..=k], &|_, h| {
+                Box::new(move |_| h)
+            });
+            let mut dy = DVector::zeros(3 * n);
+            dy.rows_mut(3 * k, 3).copy_from(&local);
+            out.push(Elementary {
+                source: UncertaintySource::AngleReading,
+                sigma,
+                dy,
+            });
+        }
+    }
+    let channels: Vec<Vec<usize>> = if tolerances.shared_voltmeter {
+        vec![vec![0, 1, 2]]
+    } else {
+        vec![vec![0], vec![1], vec![2]]
+    };
+    for group in channels {
+        let meter = tolerances.voltmeters[group[0]];
+        let source = UncertaintySource::voltmeter(group[0]);
+        if meter.gain_bound() > 0.0 {
+            let mut dy = DVector::zeros(3 * n);
+            for (k, r) in readings.iter().enumerate() {
+                for &c in &group {
+                    dy[3 * k + c] = r.u_v[c];
+                }
+            }
+            out.push(Elementary {
+                source,
+                sigma: rectangular(meter.gain_bound()),
+                dy,
+            });
+        }
+        if meter.offset_bound_v() > 0.0 {
+            let mut dy = DVector::zeros(3 * n);
+            for k in 0..n {
+                for &c in &group {
+                    dy[3 * k + c] = 1.0;
+                }
+            }
+            out.push(Elementary {
+                source,
+                sigma: rectangular(meter.offset_bound_v()),
+                dy,
+            });
+        }
+    }
+    out
+}
+
+/// The type A standard uncertainty of each row's voltages and its degrees of freedom.
+fn repeatability(readings: &[Reading], fit: &Fit) -> Vec<([f64; 3], f64)> {
+    if readings.iter().all(|r| r.std_v.is_some()) {
+        return readings
+            .iter()
+            .map(|r| {
+                let s = r.std_of_mean_v().expect("checked");
+                (s, (r.n_samples.max(2) - 1) as f64)
+            })
+            .collect();
+    }
+    // No stds: each channel's scatter about the fit, with the fit's residual degrees of
+    // freedom (shared evenly between the channels).
+    let used: Vec<usize> = (0..readings.len())
+        .filter(|&k| fit.predicted_v[k].is_some())
+        .collect();
+    let per_channel_parameters = fit.parameters.div_ceil(3);
+    let dof = used.len().saturating_sub(per_channel_parameters).max(1) as f64;
+    let mut sigma = [0.0; 3];
+    for (c, s) in sigma.iter_mut().enumerate() {
+        let rss: f64 = used
+            .iter()
+            .map(|&k| (readings[k].u_v[c] - fit.predicted_v[k].expect("used")[c]).powi(2))
+            .sum();
+        *s = (rss / dof).sqrt();
+    }
+    readings.iter().map(|_| (sigma, dof)).collect()
+}
+
+/// Student's t quantile for a two-sided coverage probability `p` at `nu` degrees of freedom
+/// (`None`: infinite).
+pub fn coverage_factor(nu: Option<f64>, p: f64) -> f64 {
+    let q = 0.5 + p / 2.0;
+    let normal = statrs::distribution::Normal::new(0.0, 1.0)
+        .expect("unit normal")
+        .inverse_cdf(q);
+    match nu {
+        Some(nu) if nu < 1e7 => StudentsT::new(0.0, 1.0, nu.max(1.0))
+            .map(|t| t.inverse_cdf(q))
+            .unwrap_or(normal),
+        _ => normal,
+    }
+}
+
+/// Rounds a coverage factor's quantile the way the GUM's table G.2 quotes it (2.00 at
+/// infinity for 95.45 %) without hiding a larger one.
+fn round_k(k: f64) -> f64 {
+    (k * 1000.0).round() / 1000.0
+}
+
+/// The uncertainty of `fit` (made by `estimator` from `readings`) under `tolerances`.
+pub fn evaluate(
+    estimator: &dyn Estimator,
+    readings: &[Reading],
+    fit: &Fit,
+    tolerances: &BenchTolerances,
+) -> Result<Uncertainty, SolveError> {
+    let g = influence(estimator, readings, fit)?;
+    let n = readings.len();
+    // Type A: each row and channel independent.
+    let rows = repeatability(readings, fit);
+    let mut cov_a = DMatrix::zeros(COEFFICIENT_COUNT, COEFFICIENT_COUNT);
+    let mut type_a_dof_denominator = [0.0; COEFFICIENT_COUNT];
+    for (k, (sigma, dof)) in rows.iter().enumerate() {
+        for c in 0..3 {
+            let col = g.column(3 * k + c) * sigma[c];
+            cov_a += &col * col.transpose();
+            for i in 0..COEFFICIENT_COUNT {
+                type_a_dof_denominator[i] += col[i].powi(4) / dof;
+            }
+        }
+    }
+    // Type B: each elementary error of the bench.
+    let encoder_used = estimator.uses_encoder_angles();
+    let mut cov_b = DMatrix::zeros(COEFFICIENT_COUNT, COEFFICIENT_COUNT);
+    let mut per_source: std::collections::BTreeMap<UncertaintySource, [f64; COEFFICIENT_COUNT]> =
+        Default::default();
+    for e in elementary_errors(&fit.coefficients, readings, encoder_used, tolerances) {
+        debug_assert_eq!(e.dy.len(), 3 * n);
+        let effect = &g * &e.dy * e.sigma;
+        cov_b += &effect * effect.transpose();
+        let slot = per_source
+            .entry(e.source)
+            .or_insert([0.0; COEFFICIENT_COUNT]);
+        for i in 0..COEFFICIENT_COUNT {
+            slot[i] += effect[i].powi(2);
+        }
+    }
+    let cov = &cov_a + &cov_b;
+    let units = |i: usize| if i < 3 { "V" } else { "V/g" };
+    let mut budget = Vec::with_capacity(COEFFICIENT_COUNT);
+    for i in 0..COEFFICIENT_COUNT {
+        let var_a = cov_a[(i, i)].max(0.0);
+        let mut contributions = Vec::new();
+        let nu_a = (var_a > 0.0 && type_a_dof_denominator[i] > 0.0)
+            .then(|| var_a.powi(2) / type_a_dof_denominator[i]);
+        if var_a > 0.0 {
+            contributions.push(Contribution {
+                source: UncertaintySource::Repeatability,
+                evaluation: EvaluationType::A,
+                distribution: "normal (t)".to_string(),
+                standard_uncertainty: var_a.sqrt(),
+                degrees_of_freedom: nu_a,
+            });
+        }
+        for (source, var) in &per_source {
+            if var[i] > 0.0 {
+                contributions.push(Contribution {
+                    source: *source,
+                    evaluation: EvaluationType::B,
+                    distribution: match source {
+                        UncertaintySource::AngleReading if !encoder_used => "normal",
+                        UncertaintySource::AngleReading
+                            if tolerances.encoder_resolution_arcsec == 0.0 =>
+                        {
+                            "normal"
+                        }
+                        UncertaintySource::AngleReading => "normal and rectangular",
+                        _ => "rectangular",
+                    }
+                    .to_string(),
+                    standard_uncertainty: var[i].sqrt(),
+                    degrees_of_freedom: None,
+                });
+            }
+        }
+        contributions.sort_by(|a, b| b.standard_uncertainty.total_cmp(&a.standard_uncertainty));
+        let var = cov[(i, i)].max(0.0);
+        let u = var.sqrt();
+        // Welch-Satterthwaite: only the type A part has finite degrees of freedom.
+        let nu_eff = nu_a.map(|nu_a| var.powi(2) / (var_a.powi(2) / nu_a));
+        let k = round_k(coverage_factor(nu_eff, COVERAGE_PROBABILITY));
+        budget.push(CoefficientBudget {
+            name: COEFFICIENT_NAMES[i].to_string(),
+            unit: units(i).to_string(),
+            contributions,
+            standard_uncertainty: u,
+            effective_degrees_of_freedom: nu_eff,
+            coverage_factor: k,
+            expanded_uncertainty: k * u,
+        });
+    }
+    let rows_of = |m: &DMatrix<f64>| -> Vec<Vec<f64>> {
+        (0..COEFFICIENT_COUNT)
+            .map(|i| (0..COEFFICIENT_COUNT).map(|j| m[(i, j)]).collect())
+            .collect()
+    };
+    let correlation = DMatrix::from_fn(COEFFICIENT_COUNT, COEFFICIENT_COUNT, |i, j| {
+        let d = (cov[(i, i)] * cov[(j, j)]).sqrt();
+        if i == j {
+            1.0
+        } else if d > 0.0 {
+            cov[(i, j)] / d
+        } else {
+            0.0
+        }
+    });
+    Ok(Uncertainty {
+        tolerances: *tolerances,
+        coverage_probability: COVERAGE_PROBABILITY,
+        budget,
+        covariance: rows_of(&cov),
+        covariance_type_a: rows_of(&cov_a),
+        correlation: rows_of(&correlation),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn coverage_factors_follow_the_gum_table() {
+        // GUM table G.2, p = 95.45 %: nu = 1: 13.97, 2: 4.53, 10: 2.28, 50: 2.05, inf: 2.00.
+        let k = |nu| round_k(coverage_factor(nu, COVERAGE_PROBABILITY));
+        assert!((k(Some(1.0)) - 13.97).abs() < 0.01, "{}", k(Some(1.0)));
+        assert!((k(Some(2.0)) - 4.53).abs() < 0.01);
+        assert!((k(Some(10.0)) - 2.28).abs() < 0.01);
+        assert!((k(Some(50.0)) - 2.05).abs() < 0.01);
+        assert!((k(None) - 2.00).abs() < 0.001);
+    }
+
+    /// The analytic influence matrices agree with refitting.
+    #[test]
+    fn analytic_influence_matches_refits() {
+        use crate::estimate::{Estimator, LeastSquares, MountingAware};
+        use crate::plan::TestPlan;
+        let (_, readings) = crate::simulate::example_test(&TestPlan::extended(), 5);
+        for estimator in [&LeastSquares as &dyn Estimator, &MountingAware::default()] {
+            let fit = estimator.fit(&readings).unwrap();
+            let analytic = fit.influence.clone().unwrap();
+            let mut bare = fit.clone();
+            bare.influence = None;
+            // Refits with a small step (the mounting-aware estimator is only nearly linear).
+            let numeric = influence(estimator, &readings, &bare).unwrap();
+            let scale = analytic.abs().max();
+            let worst = (&analytic - &numeric).abs().max();
+            assert!(
+                worst < 1e-3 * scale,
+                "{:?}: worst {worst:e} of {scale:e}",
+                estimator.kind()
+            );
+        }
+    }
+
+    #[test]
+    fn the_34401a_specification_reads_as_the_manual_states_it() {
+        let m = VoltmeterAccuracy::hp34401a_one_year_10v();
+        // 10 V on the 10 V range: 350 uV + 50 uV = 400 uV (the 1-year test limit).
+        assert!((10.0 * m.gain_bound() + m.offset_bound_v() - 400e-6).abs() < 1e-12);
+    }
+}
