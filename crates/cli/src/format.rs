@@ -7,20 +7,41 @@ use trical_solver::report::SolutionReport;
 /// check of a solution; `lines` maps 1-based data rows to file lines.
 pub fn print_solution(report: &SolutionReport, lines: &[u64]) {
     let values = flatten(&report.coefficients);
-    let stds = report.std.as_ref().map(flatten);
-    println!("  coefficient   unit         value            std");
-    for (i, name) in COEFFICIENT_NAMES.iter().enumerate() {
-        let unit = if i < 3 { "V" } else { "V/g" };
-        let std = stds
-            .as_ref()
-            .map(|s| format!("{:.3e}", s[i]))
-            .unwrap_or_else(|| "-".to_string());
-        println!("  {name:<12}  {unit:<4} {:>+18.10}  {std:>12}", values[i]);
-    }
-    if report.std.is_none() {
-        println!(
-            "  (the closed form gives no covariance; use --solver least-squares for uncertainties)"
-        );
+    match &report.uncertainty {
+        Some(u) => {
+            println!(
+                "  coefficient   unit         value              u    nu_eff      k              U"
+            );
+            for (i, b) in u.budget.iter().enumerate() {
+                println!(
+                    "  {:<12}  {:<4} {:>+18.10}  {:>12.3e}  {:>8}  {:>5.2}  {:>13.3e}",
+                    b.name,
+                    b.unit,
+                    values[i],
+                    b.standard_uncertainty,
+                    dof_text(b.effective_degrees_of_freedom),
+                    b.coverage_factor,
+                    b.expanded_uncertainty
+                );
+            }
+            println!(
+                "  u: combined standard uncertainty (type A and B); U = k u, k from Student's t for a\n  coverage probability of about {:.0} % (GUM)",
+                u.coverage_probability * 100.0
+            );
+            print_budget(u);
+        }
+        None => {
+            let stds = report.std.as_ref().map(flatten);
+            println!("  coefficient   unit         value            std");
+            for (i, name) in COEFFICIENT_NAMES.iter().enumerate() {
+                let unit = if i < 3 { "V" } else { "V/g" };
+                let std = stds
+                    .as_ref()
+                    .map(|s| format!("{:.3e}", s[i]))
+                    .unwrap_or_else(|| "-".to_string());
+                println!("  {name:<12}  {unit:<4} {:>+18.10}  {std:>12}", values[i]);
+            }
+        }
     }
     println!("\nNon-orthogonality angles (arc-seconds):");
     let angles: Vec<String> = report
@@ -114,4 +135,49 @@ fn flatten(c: &trical_solver::report::CoefficientsReport) -> [f64; 12] {
         out[3 + 3 * i..6 + 3 * i].copy_from_slice(&c.k_v_per_g[i]);
     }
     out
+}
+
+/// Degrees of freedom as text: `inf` for infinite.
+fn dof_text(nu: Option<f64>) -> String {
+    match nu {
+        Some(nu) if nu < 1e6 => format!("{nu:.0}"),
+        _ => "inf".to_string(),
+    }
+}
+
+/// The GUM budget: each coefficient's contributions, largest first.
+fn print_budget(u: &trical_solver::uncertainty::Uncertainty) {
+    println!("\nUncertainty budget (standard uncertainty of each contribution, in the coefficient's unit):");
+    for b in &u.budget {
+        let parts: Vec<String> = b
+            .contributions
+            .iter()
+            .filter(|c| c.standard_uncertainty >= 1e-3 * b.standard_uncertainty)
+            .map(|c| {
+                format!(
+                    "{} {:.2e} ({:?}, {})",
+                    c.source.description(),
+                    c.standard_uncertainty,
+                    c.evaluation,
+                    c.distribution
+                )
+            })
+            .collect();
+        println!("  {:<4} {}", b.name, parts.join("; "));
+    }
+    let t = &u.tolerances;
+    println!(
+        "  type B from: alpha1 {}\", alpha2 {}\", alpha3 {}\" (bounds), alpha4 {}\" (3 sigma), encoder noise {}\" and resolution {}\", voltmeters {}",
+        t.shaft_tilt_arcsec,
+        t.phi_zero_arcsec,
+        t.bracket_arcsec,
+        t.angle_setting_arcsec,
+        t.encoder_noise_arcsec,
+        t.encoder_resolution_arcsec,
+        t.voltmeters
+            .iter()
+            .map(|m| format!("{} ppm of reading + {} ppm of {} V", m.reading_ppm, m.range_ppm, m.range_v))
+            .collect::<Vec<_>>()
+            .join(" / ")
+    );
 }

@@ -3,6 +3,7 @@
 use std::path::PathBuf;
 
 use trical_solver::report::SolutionReport;
+use trical_solver::uncertainty::{BenchTolerances, TolerancesConfig};
 use trical_solver::{
     solve, Mounting, MountingAware, Reading, SolveError, SolveOptions, SolverKind,
 };
@@ -45,9 +46,46 @@ pub struct Args {
     /// A sweep's highest polynomial degree of the models (1 to 3; the data choose up to it).
     #[arg(long, default_value_t = 3, value_parser = clap::value_parser!(u8).range(1..=3))]
     pub max_degree: u8,
+    /// The bench's tolerances for the type B uncertainty: a TOML file with an
+    /// `[uncertainty]` table (tricald's configuration will do) or those keys at the top level.
+    /// Default: the seed's bench, a 1" encoder read to 0.36" and a 34401A per channel.
+    #[arg(long)]
+    pub tolerances: Option<PathBuf>,
+    /// One voltmeter (a scanner) reads every channel: its errors are common to them.
+    #[arg(long)]
+    pub shared_voltmeter: bool,
     /// Print exactly one JSON object instead of the table.
     #[arg(long)]
     pub json: bool,
+}
+
+/// The tolerances of `--tolerances` (or the defaults), checked.
+fn tolerances(args: &Args) -> Result<BenchTolerances, CliError> {
+    let Some(path) = &args.tolerances else {
+        return Ok(TolerancesConfig::default().tolerances(args.shared_voltmeter));
+    };
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| CliError::Input(format!("cannot read {}: {e}", path.display())))?;
+    let mut table: toml::Table = text
+        .parse()
+        .map_err(|e| CliError::Input(format!("{}: {e}", path.display())))?;
+    let section = match table.remove("uncertainty") {
+        Some(toml::Value::Table(t)) => t,
+        Some(_) => {
+            return Err(CliError::Input(format!(
+                "{}: [uncertainty] must be a table",
+                path.display()
+            )))
+        }
+        None => table,
+    };
+    let config: TolerancesConfig = toml::Value::Table(section)
+        .try_into()
+        .map_err(|e| CliError::Input(format!("{}: [uncertainty]: {e}", path.display())))?;
+    config.validate().map_err(|(_, message)| {
+        CliError::Input(format!("{}: [uncertainty] {message}", path.display()))
+    })?;
+    Ok(config.tolerances(args.shared_voltmeter))
 }
 
 /// The solver `auto` stands for, given the readings.
@@ -80,6 +118,7 @@ pub fn run(args: Args) -> Result<(), CliError> {
     let options = SolveOptions {
         outlier_threshold_sigma: args.outlier_sigma,
         exclude_outliers: args.exclude_outliers,
+        tolerances: tolerances(&args)?,
     };
     let solve_with = |readings: &[Reading]| match kind {
         SolverKind::MountingAware => {

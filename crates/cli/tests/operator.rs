@@ -58,10 +58,17 @@ fn a_calibration_started_watched_solved_exported_and_reported() {
     }
     assert!(report["std"]["u0_v"][0].as_f64().unwrap() > 0.0);
 
-    // Recomputed with the closed form: no covariance, the same data.
+    // Recomputed with the closed form: the same data, and its GUM uncertainty too (the
+    // bench's tolerances propagated through the seed's formulas).
     let resolved = lab.json(&["resolve", &id, "--solver", "closed-form"]);
     assert_eq!(resolved["solver"], "closed-form");
-    assert!(resolved["std"].is_null());
+    let u_kxy = resolved["std"]["k_v_per_g"][0][1].as_f64().unwrap();
+    let budget = &resolved["uncertainty"]["budget"][4];
+    assert_eq!(budget["name"], "Kxy");
+    assert_eq!(budget["standard_uncertainty"].as_f64().unwrap(), u_kxy);
+    // The closed form ignores the bracket: alpha3 (90") dominates its cross terms.
+    assert_eq!(budget["contributions"][0]["source"], "bracket", "{budget}");
+    assert!((1e-4..1e-3).contains(&u_kxy), "{u_kxy}");
     let d = resolved["coefficients"]["u0_v"][0].as_f64().unwrap()
         - report["coefficients"]["u0_v"][0].as_f64().unwrap();
     assert!(

@@ -213,6 +213,8 @@ pub struct Config {
     pub notify: NotifyConfig,
     /// `[thermal]`: soak control of temperature runs.
     pub thermal: ThermalConfig,
+    /// `[uncertainty]`: the bench's tolerances behind every result's type B uncertainty.
+    pub uncertainty: UncertaintyConfig,
 }
 
 /// `[server]`: where and how the gRPC API listens.
@@ -916,6 +918,10 @@ impl Default for ThermalConfig {
     }
 }
 
+/// `[uncertainty]`: the bench's tolerances behind every result's type B uncertainty (the
+/// solver's flat form, shared with `trical solve --tolerances`).
+pub type UncertaintyConfig = trical_solver::uncertainty::TolerancesConfig;
+
 /// `[notify]`: a command run (the event as JSON on stdin) when a run needs the operator,
 /// faults, suspends, resumes, completes, fails or is aborted. Its failures are logged, never
 /// fatal.
@@ -1078,6 +1084,8 @@ struct RawConfig {
     notify: NotifyConfig,
     #[serde(default)]
     thermal: ThermalConfig,
+    #[serde(default)]
+    uncertainty: UncertaintyConfig,
 }
 
 #[derive(Default, Deserialize)]
@@ -1238,6 +1246,7 @@ fn build(
     check_log(src, &raw.log)?;
     check_notify(src, &raw.notify)?;
     check_thermal(src, &raw.thermal)?;
+    check_uncertainty(src, &raw.uncertainty)?;
     Ok(Config {
         origin: src.path.to_path_buf(),
         server,
@@ -1253,6 +1262,7 @@ fn build(
         log: raw.log,
         notify: raw.notify,
         thermal: raw.thermal,
+        uncertainty: raw.uncertainty,
     })
 }
 
@@ -2037,6 +2047,15 @@ fn check_thermal(src: &Source<'_>, t: &ThermalConfig) -> Result<(), ConfigError>
         ));
     }
     Ok(())
+}
+
+fn check_uncertainty(src: &Source<'_>, u: &UncertaintyConfig) -> Result<(), ConfigError> {
+    u.validate().map_err(|(field, message)| {
+        src.invalid(
+            &format!("uncertainty.{field}"),
+            format!("[uncertainty] {message}"),
+        )
+    })
 }
 
 fn check_notify(src: &Source<'_>, notify: &NotifyConfig) -> Result<(), ConfigError> {

@@ -973,6 +973,7 @@ impl Daemon {
             kind.name(),
             self.settings.g_mps2,
             &models,
+            &self.settings.tolerances,
         )
         .map_err(ApiError::FailedPrecondition)?;
         run.store_result(&json)

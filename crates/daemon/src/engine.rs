@@ -444,6 +444,7 @@ impl Engine {
                     &solver,
                     self.settings.g_mps2,
                     &options,
+                    &self.settings.tolerances,
                 )
             }
         }

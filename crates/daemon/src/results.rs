@@ -3,6 +3,7 @@
 
 use trical_proto::v1 as pb;
 use trical_solver::report::SolutionReport;
+use trical_solver::uncertainty::BenchTolerances;
 use trical_solver::{solve, Mounting, Reading, SolveOptions, SolverKind};
 
 /// The estimator a plan uses when the client names none: the closed form for M1+M2, the
@@ -21,14 +22,11 @@ pub fn solve_run(
     readings: &[Reading],
     solver: &str,
     g_mps2: f64,
+    tolerances: &BenchTolerances,
 ) -> Result<serde_json::Value, String> {
     let kind: SolverKind = solver.parse()?;
-    let solution = solve(
-        kind.estimator().as_ref(),
-        readings,
-        &SolveOptions::default(),
-    )
-    .map_err(|e| e.to_string())?;
+    let solution = solve(kind.estimator().as_ref(), readings, &options(tolerances))
+        .map_err(|e| e.to_string())?;
     let report = SolutionReport::new(&solution, readings, g_mps2).map_err(|e| e.to_string())?;
     let mut json = serde_json::to_value(&report).map_err(|e| e.to_string())?;
     json["run_id"] = serde_json::json!(run_id);
@@ -43,9 +41,10 @@ pub fn solve_journalled(
     solver: &str,
     g_mps2: f64,
     models: &trical_solver::thermal::ThermalOptions,
+    tolerances: &BenchTolerances,
 ) -> Result<serde_json::Value, String> {
     let Some(sweep) = &meta.sweep else {
-        return solve_run(&meta.id, readings, solver, g_mps2);
+        return solve_run(&meta.id, readings, solver, g_mps2, tolerances);
     };
     let mut groups: Vec<(f64, Vec<Reading>)> = sweep
         .set_points_c
@@ -55,7 +54,15 @@ pub fn solve_journalled(
     for (reading, stop) in readings.iter().zip(meta.sequence()) {
         groups[stop.set_point].1.push(reading.clone());
     }
-    solve_thermal_run(&meta.id, &groups, solver, g_mps2, models)
+    solve_thermal_run(&meta.id, &groups, solver, g_mps2, models, tolerances)
+}
+
+/// The solver's options with the bench's tolerances.
+fn options(tolerances: &BenchTolerances) -> SolveOptions {
+    SolveOptions {
+        tolerances: *tolerances,
+        ..SolveOptions::default()
+    }
 }
 
 /// A temperature run's `result.json`: each set point's readings solved with `solver`, the
@@ -68,6 +75,7 @@ pub fn solve_thermal_run(
     solver: &str,
     g_mps2: f64,
     options: &trical_solver::thermal::ThermalOptions,
+    tolerances: &BenchTolerances,
 ) -> Result<serde_json::Value, String> {
     let kind: SolverKind = solver.parse()?;
     let mut temperatures = Vec::new();
@@ -76,7 +84,7 @@ pub fn solve_thermal_run(
         let solution = solve(
             kind.estimator().as_ref(),
             readings,
-            &SolveOptions::default(),
+            &self::options(tolerances),
         )
         .map_err(|e| at(e.to_string()))?;
         let report =

@@ -59,6 +59,8 @@ pub struct EngineSettings {
     /// Temperature runs: soak criteria, models and the chamber's set-point range (`None`
     /// without a chamber).
     pub thermal: Option<ThermalSettings>,
+    /// The bench's tolerances, for every result's type B uncertainty.
+    pub tolerances: trical_solver::uncertainty::BenchTolerances,
     /// What a stop takes besides turning the head or moving the stage (settle, stillness,
     /// integration), plus an allowance for the turn, seconds: for duration estimates.
     pub stop_estimate_s: f64,

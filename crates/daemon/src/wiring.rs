@@ -215,6 +215,9 @@ pub fn engine_settings(config: &Config) -> EngineSettings {
             .chamber
             .as_ref()
             .map(|chamber| thermal_settings(&config.thermal, chamber)),
+        tolerances: config
+            .uncertainty
+            .tolerances(config.instruments.scanner.is_some()),
         stop_estimate_s: stop_estimate_s(config),
     }
 }

@@ -3,6 +3,7 @@
 
 use trical_solver::model::COEFFICIENT_NAMES;
 use trical_solver::report::{CoefficientsReport, SolutionReport};
+use trical_solver::uncertainty::UncertaintySource;
 use trical_solver::Reading;
 
 use crate::Certificate;
@@ -32,6 +33,8 @@ pub(crate) struct CoefficientRow {
     pub unit: &'static str,
     pub value: f64,
     pub u: Option<f64>,
+    /// The coverage factor: the budget's (Student's t at its `nu_eff`), else [`COVERAGE_K`].
+    pub k: f64,
 }
 
 impl CoefficientRow {
@@ -53,8 +56,17 @@ impl CoefficientRow {
     /// `U = k u` in scientific notation, or [`NOT_AVAILABLE`].
     pub fn expanded_text(&self) -> String {
         self.u
-            .map(|u| sci(COVERAGE_K * u))
+            .map(|u| sci(self.k * u))
             .unwrap_or_else(|| NOT_AVAILABLE.to_string())
+    }
+
+    /// `k` with two decimals.
+    pub fn k_text(&self) -> String {
+        if self.u.is_some() {
+            format!("{:.2}", self.k)
+        } else {
+            NOT_AVAILABLE.to_string()
+        }
     }
 }
 
@@ -62,6 +74,7 @@ impl CoefficientRow {
 pub(crate) fn coefficient_rows(report: &SolutionReport) -> Vec<CoefficientRow> {
     let values = coefficient_values(&report.coefficients);
     let stds = report.std.as_ref().map(coefficient_values);
+    let budget = report.uncertainty.as_ref().map(|u| &u.budget);
     COEFFICIENT_NAMES
         .iter()
         .enumerate()
@@ -69,9 +82,113 @@ pub(crate) fn coefficient_rows(report: &SolutionReport) -> Vec<CoefficientRow> {
             name,
             unit: if i < 3 { "V" } else { "V/g" },
             value: values[i],
-            u: stds.map(|s| s[i]),
+            u: budget
+                .map(|b| b[i].standard_uncertainty)
+                .or(stds.map(|s| s[i])),
+            k: budget.map(|b| b[i].coverage_factor).unwrap_or(COVERAGE_K),
         })
         .collect()
+}
+
+/// The sources of a budget table's columns, with their short headers.
+pub(crate) const BUDGET_COLUMNS: [(UncertaintySource, &str); 8] = [
+    (UncertaintySource::Repeatability, "repeat A"),
+    (UncertaintySource::ShaftTilt, "tilt a1"),
+    (UncertaintySource::AngleZero, "zero a2"),
+    (UncertaintySource::Bracket, "brack a3"),
+    (UncertaintySource::AngleReading, "angle"),
+    (UncertaintySource::VoltmeterX, "DMM Ux"),
+    (UncertaintySource::VoltmeterY, "DMM Uy"),
+    (UncertaintySource::VoltmeterZ, "DMM Uz"),
+];
+
+/// One row of the budget table: the coefficient, each column's contribution (`None`: none),
+/// `u_c`, `nu_eff` (`None`: infinite), `k`, `U`.
+pub(crate) struct BudgetRow<'a> {
+    pub name: &'a str,
+    pub unit: &'a str,
+    pub parts: Vec<Option<f64>>,
+    pub u: f64,
+    pub nu_eff: Option<f64>,
+    pub k: f64,
+    pub expanded: f64,
+}
+
+/// The budget of `report` as table rows, when it has one.
+pub(crate) fn budget_rows(report: &SolutionReport) -> Option<Vec<BudgetRow<'_>>> {
+    let u = report.uncertainty.as_ref()?;
+    Some(
+        u.budget
+            .iter()
+            .map(|b| BudgetRow {
+                name: &b.name,
+                unit: &b.unit,
+                parts: BUDGET_COLUMNS
+                    .iter()
+                    .map(|(source, _)| {
+                        b.contributions
+                            .iter()
+                            .find(|c| c.source == *source)
+                            .map(|c| c.standard_uncertainty)
+                            // Below a thousandth of u it changes no digit of u: shown as none.
+                            .filter(|v| *v >= 1e-3 * b.standard_uncertainty)
+                    })
+                    .collect(),
+                u: b.standard_uncertainty,
+                nu_eff: b.effective_degrees_of_freedom,
+                k: b.coverage_factor,
+                expanded: b.expanded_uncertainty,
+            })
+            .collect(),
+    )
+}
+
+/// `nu_eff` as text: `inf` for infinite (or above a million).
+pub(crate) fn dof_text(nu: Option<f64>) -> String {
+    match nu {
+        Some(nu) if nu < 1e6 => format!("{nu:.0}"),
+        _ => "inf".to_string(),
+    }
+}
+
+/// The GUM's statement of the expanded uncertainty (EA-4/02 wording).
+pub(crate) fn expanded_statement(report: &SolutionReport) -> Option<String> {
+    let u = report.uncertainty.as_ref()?;
+    Some(format!(
+        "The expanded uncertainty U is the combined standard uncertainty u (type A from the \
+         readings' scatter, type B from the bench's tolerances, propagated through the {} \
+         estimator) multiplied by the coverage factor k, which for a t-distribution with \
+         nu_eff effective degrees of freedom (Welch-Satterthwaite) corresponds to a coverage \
+         probability of approximately {:.0} % (GUM, JCGM 100:2008).",
+        report.solver,
+        u.coverage_probability * 100.0
+    ))
+}
+
+/// The tolerances behind the type B part, in one sentence.
+pub(crate) fn tolerances_statement(report: &SolutionReport) -> Option<String> {
+    let t = &report.uncertainty.as_ref()?.tolerances;
+    let m = &t.voltmeters[0];
+    Some(format!(
+        "Type B from the bench's tolerances: shaft tilt alpha1 +-{}\", zero of the angle alpha2 \
+         +-{}\", bracket alpha3 +-{}\" per axis (rectangular); angle setting alpha4 {}\" (3 sigma); \
+         encoder noise {}\" (1 sigma) and resolution {}\"; voltmeters +-({} ppm of reading + {} \
+         ppm of the {} V range) (rectangular{}).",
+        t.shaft_tilt_arcsec,
+        t.phi_zero_arcsec,
+        t.bracket_arcsec,
+        t.angle_setting_arcsec,
+        t.encoder_noise_arcsec,
+        t.encoder_resolution_arcsec,
+        m.reading_ppm,
+        m.range_ppm,
+        m.range_v,
+        if t.shared_voltmeter {
+            ", one voltmeter for every channel"
+        } else {
+            ", one per channel"
+        }
+    ))
 }
 
 /// Scientific notation with three significant digits (`1.23e-7`).

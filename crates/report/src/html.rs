@@ -7,7 +7,8 @@ use trical_solver::thermal::CoefficientModel;
 use trical_solver::Reading;
 
 use crate::format::{
-    coefficient_rows, coefficient_values, matched_readings, sci, stop_label, worst_drift, CHANNELS,
+    budget_rows, coefficient_rows, coefficient_values, dof_text, expanded_statement,
+    matched_readings, sci, stop_label, tolerances_statement, worst_drift, BUDGET_COLUMNS, CHANNELS,
     COVERAGE_K, MICRO, NOT_AVAILABLE,
 };
 use crate::plot::{
@@ -270,6 +271,43 @@ fn identification(h: &mut Html, cert: &Certificate) {
     h.raw("</table>\n</section>\n");
 }
 
+/// The GUM budget: each coefficient's contributions, `u`, `nu_eff`, `k` and `U`.
+fn budget(h: &mut Html, report: &trical_solver::report::SolutionReport) {
+    let Some(rows) = budget_rows(report) else {
+        return;
+    };
+    h.raw("<h3>Uncertainty budget</h3>\n<table id=\"budget\">\n<tr><th>Coefficient</th>");
+    for (_, header) in BUDGET_COLUMNS {
+        h.raw("<th class=\"num\">");
+        h.text(header);
+        h.raw("</th>");
+    }
+    h.raw("<th class=\"num\">u</th><th class=\"num\">nu_eff</th><th class=\"num\">k</th>");
+    h.raw("<th class=\"num\">U</th></tr>\n");
+    for row in rows {
+        h.raw("<tr>");
+        h.cell(&format!("{} ({})", row.name, row.unit));
+        for part in &row.parts {
+            h.num(&part.map(sci).unwrap_or_else(|| "-".to_string()));
+        }
+        h.num(&sci(row.u));
+        h.num(&dof_text(row.nu_eff));
+        h.num(&format!("{:.2}", row.k));
+        h.num(&sci(row.expanded));
+        h.raw("</tr>\n");
+    }
+    h.raw("</table>\n<p class=\"muted\">");
+    h.text(
+        "Each column: the standard uncertainty the source contributes to the coefficient, in \
+         its unit; u is their root sum of squares (with the correlations the estimator \
+         creates in the covariance). ",
+    );
+    if let Some(t) = tolerances_statement(report) {
+        h.text(&t);
+    }
+    h.raw("</p>\n");
+}
+
 fn coefficients(h: &mut Html, cert: &Certificate) {
     let report = &cert.report;
     h.raw("<section>\n<h2>Coefficients</h2>\n");
@@ -295,21 +333,21 @@ fn coefficients(h: &mut Html, cert: &Certificate) {
     h.raw("local g; <i>K<sub>ij</sub></i> is the sensitivity of channel <i>i</i> to block axis ");
     h.raw("<i>j</i>.</p>\n<table id=\"coefficients\">\n<tr><th>Coefficient</th><th>Unit</th>");
     h.raw("<th class=\"num\">Value</th><th class=\"num\">u (standard)</th>");
-    let _ = writeln!(
-        h.0,
-        "<th class=\"num\">U (expanded, k = {COVERAGE_K})</th></tr>"
-    );
+    h.raw("<th class=\"num\">k</th><th class=\"num\">U (expanded)</th></tr>\n");
     for row in coefficient_rows(report) {
         h.raw("<tr>");
         h.cell(row.name);
         h.cell(row.unit);
         h.num(&row.value_text());
         h.num(&row.u_text());
+        h.num(&row.k_text());
         h.num(&row.expanded_text());
         h.raw("</tr>\n");
     }
     h.raw("</table>\n<p class=\"muted\">");
-    if report.std.is_some() {
+    if let Some(statement) = expanded_statement(report) {
+        h.text(&statement);
+    } else if report.std.is_some() {
         h.text(&format!(
             "u: one standard deviation from the estimator's covariance, in the unit of the value. \
              U = {COVERAGE_K} u (coverage factor k = {COVERAGE_K}, about 95 %)."
@@ -320,7 +358,9 @@ fn coefficients(h: &mut Html, cert: &Certificate) {
             report.solver
         ));
     }
-    h.raw("</p>\n<h3>K matrix (V/g)</h3>\n<table id=\"k-matrix\">\n<tr><th></th>");
+    h.raw("</p>\n");
+    budget(h, report);
+    h.raw("<h3>K matrix (V/g)</h3>\n<table id=\"k-matrix\">\n<tr><th></th>");
     for a in CHANNELS {
         let _ = write!(h.0, "<th class=\"num\">axis {a}</th>");
     }

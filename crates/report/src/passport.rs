@@ -6,7 +6,8 @@ use trical_solver::model::COEFFICIENT_NAMES;
 use trical_solver::report::SolutionReport;
 
 use crate::format::{
-    coefficient_rows, coefficient_values, matched_readings, sci, stop_label, worst_drift, CHANNELS,
+    budget_rows, coefficient_rows, coefficient_values, dof_text, expanded_statement,
+    matched_readings, sci, stop_label, tolerances_statement, worst_drift, BUDGET_COLUMNS, CHANNELS,
     COVERAGE_K, MICRO, NOT_AVAILABLE,
 };
 use crate::thermal::{
@@ -149,21 +150,49 @@ pub fn passport_text(cert: &Certificate) -> String {
         }
     }
     out.line(format!(
-        "  {:<6} {:<5} {:>16} {:>14} {:>14}",
-        "name", "unit", "value", "u", "U (k=2)"
+        "  {:<6} {:<5} {:>16} {:>14} {:>5} {:>14}",
+        "name", "unit", "value", "u", "k", "U"
     ));
     for row in coefficient_rows(report) {
         let unit = format!("({})", row.unit);
         out.line(format!(
-            "  {:<6} {:<5} {:>16} {:>14} {:>14}",
+            "  {:<6} {:<5} {:>16} {:>14} {:>5} {:>14}",
             row.name,
             unit,
             row.value_text(),
             row.u_text(),
+            row.k_text(),
             row.expanded_text()
         ));
     }
-    if report.std.is_some() {
+    if let Some(statement) = expanded_statement(report) {
+        out.para(&statement);
+        if let Some(rows) = budget_rows(report) {
+            out.blank();
+            out.line("  Uncertainty budget (each source's standard uncertainty, unit of the coefficient)".to_string());
+            let mut header = format!("  {:<5}", "");
+            for (_, h) in BUDGET_COLUMNS {
+                header.push_str(&format!(" {:>8}", short_header(h)));
+            }
+            header.push_str(&format!(" {:>6}", "nu_eff"));
+            out.line(header);
+            for row in rows {
+                let mut line = format!("  {:<5}", row.name);
+                for part in &row.parts {
+                    line.push_str(&format!(
+                        " {:>8}",
+                        part.map(|v| format!("{v:.1e}"))
+                            .unwrap_or_else(|| "-".into())
+                    ));
+                }
+                line.push_str(&format!(" {:>6}", dof_text(row.nu_eff)));
+                out.line(line);
+            }
+            if let Some(t) = tolerances_statement(report) {
+                out.para(&t);
+            }
+        }
+    } else if report.std.is_some() {
         out.para(&format!(
             "u: standard uncertainty (1 sigma, from the estimator's covariance), in the unit of \
              the value; U = {COVERAGE_K} u, coverage factor k = {COVERAGE_K} (about 95 %)."
@@ -769,6 +798,11 @@ impl Text {
         }
         self.line(rule);
     }
+}
+
+/// A budget column's header cut to the passport's 8 columns.
+fn short_header(header: &str) -> String {
+    header.chars().take(8).collect()
 }
 
 #[cfg(test)]

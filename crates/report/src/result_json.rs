@@ -25,6 +25,7 @@ pub fn solution_report_from_result_json(
         coefficients: field(json, "coefficients")?,
         std: None,
         covariance: None,
+        uncertainty: None,
         non_orthogonality_arcsec: Default::default(),
         residual_rms_v: None,
         chi_square: None,
@@ -38,6 +39,7 @@ pub fn solution_report_from_result_json(
         shaft_tilt_std_arcsec: None,
         undetermined: Vec::new(),
         drift: Vec::new(),
+        fit_diagnosis: None,
         gravity_check: field(json, "gravity_check")?,
         notes: vec![format!(
             "check run: |a| of the tilted block by the coefficients of run {}",

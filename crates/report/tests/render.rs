@@ -26,22 +26,31 @@ fn values(report: &SolutionReport, std: bool) -> Option<[f64; 12]> {
     Some(out)
 }
 
-/// The passport's row of coefficient `name`: `(unit, value, u, U)` as printed.
-fn passport_row<'a>(text: &'a str, name: &str) -> (&'a str, &'a str, &'a str, &'a str) {
+/// The passport's row of coefficient `name`: `(unit, value, u, k, U)` as printed.
+fn passport_row<'a>(text: &'a str, name: &str) -> (&'a str, &'a str, &'a str, &'a str, &'a str) {
     let line = text
         .lines()
-        .find(|l| l.split_whitespace().next() == Some(name))
+        .find(|l| l.split_whitespace().next() == Some(name) && l.contains('('))
         .unwrap_or_else(|| panic!("no row {name} in\n{text}"));
     let t: Vec<&str> = line.split_whitespace().collect();
-    assert_eq!(t.len(), 5, "{line}");
-    (t[1], t[2], t[3], t[4])
+    assert_eq!(t.len(), 6, "{line}");
+    (t[1], t[2], t[3], t[4], t[5])
+}
+
+/// The budget's coverage factor of coefficient `i` (2 without a budget).
+fn coverage_factor(report: &SolutionReport, i: usize) -> f64 {
+    report
+        .uncertainty
+        .as_ref()
+        .map(|u| u.budget[i].coverage_factor)
+        .unwrap_or(2.0)
 }
 
 fn check_coefficients_in_passport(cert: &Certificate, text: &str) {
     let v = values(&cert.report, false).unwrap();
     let s = values(&cert.report, true);
     for (i, name) in COEFFICIENT_NAMES.iter().enumerate() {
-        let (unit, value, u, expanded) = passport_row(text, name);
+        let (unit, value, u, k, expanded) = passport_row(text, name);
         assert_eq!(unit, if i < 3 { "(V)" } else { "(V/g)" }, "{name}");
         let printed: f64 = value.parse().unwrap();
         assert!(
@@ -53,17 +62,23 @@ fn check_coefficients_in_passport(cert: &Certificate, text: &str) {
         match s {
             Some(s) => {
                 let u: f64 = u.parse().unwrap();
+                let k_printed: f64 = k.parse().unwrap();
                 let expanded: f64 = expanded.parse().unwrap();
+                let k = coverage_factor(&cert.report, i);
                 assert!(s[i] > 0.0, "{name}");
                 assert!((u - s[i]).abs() <= 5e-3 * s[i], "{name}: u {u} vs {}", s[i]);
                 assert!(
-                    (expanded - 2.0 * s[i]).abs() <= 5e-3 * 2.0 * s[i],
-                    "{name}: U {expanded} vs 2 x {}",
+                    (k_printed - k).abs() <= 0.005,
+                    "{name}: k {k_printed} vs {k}"
+                );
+                assert!(
+                    (expanded - k * s[i]).abs() <= 5e-3 * k * s[i],
+                    "{name}: U {expanded} vs {k} x {}",
                     s[i]
                 );
             }
             None => {
-                assert_eq!((u, expanded), ("n/a", "n/a"), "{name}");
+                assert_eq!((u, k, expanded), ("n/a", "n/a", "n/a"), "{name}");
             }
         }
     }
@@ -133,16 +148,35 @@ fn passport_of_a_least_squares_standard_test() {
 }
 
 #[test]
-fn passport_of_a_closed_form_test_has_no_uncertainties() {
+fn passport_of_a_closed_form_test_has_its_gum_uncertainties_and_budget() {
     let cert = common::standard_closed_form();
-    assert!(cert.report.std.is_none());
+    assert!(cert.report.std.is_some());
     let text = passport_text(&cert);
     assert_widths(&text);
     check_coefficients_in_passport(&cert, &text);
     assert!(
-        text.contains("the closed-form estimator gives no covariance"),
+        text.contains("propagated through the closed-form") && text.contains("approximately 95 %"),
         "{text}"
     );
+    // The budget: a row per coefficient, the bracket's part of Kxy as in the report.
+    let budget = &cert.report.uncertainty.as_ref().unwrap().budget[4];
+    let bracket = budget
+        .contributions
+        .iter()
+        .find(|c| c.source == trical_solver::uncertainty::UncertaintySource::Bracket)
+        .unwrap();
+    let row = text
+        .lines()
+        .find(|l| l.split_whitespace().next() == Some("Kxy") && !l.contains('('))
+        .unwrap_or_else(|| panic!("no budget row Kxy in\n{text}"));
+    let cells: Vec<&str> = row.split_whitespace().collect();
+    assert_eq!(cells.len(), 10, "{row}");
+    let printed: f64 = cells[4].parse().unwrap();
+    assert!(
+        (printed - bracket.standard_uncertainty).abs() <= 0.06 * bracket.standard_uncertainty,
+        "{row}"
+    );
+    assert!(text.contains("alpha3 +-90\" per axis"), "{text}");
     assert_eq!(
         text.contains("RESULT: PASS"),
         cert.report.gravity_check.pass,
@@ -225,12 +259,13 @@ fn certificate_of_a_least_squares_standard_test() {
     let v = values(&cert.report, false).unwrap();
     let s = values(&cert.report, true).unwrap();
     for (i, name) in COEFFICIENT_NAMES.iter().enumerate() {
+        let k = coverage_factor(&cert.report, i);
         let row = format!(
-            "<td>{name}</td><td>{}</td><td class=\"num\">{:+.8}</td><td class=\"num\">{:.2e}</td><td class=\"num\">{:.2e}</td>",
+            "<td>{name}</td><td>{}</td><td class=\"num\">{:+.8}</td><td class=\"num\">{:.2e}</td><td class=\"num\">{k:.2}</td><td class=\"num\">{:.2e}</td>",
             if i < 3 { "V" } else { "V/g" },
             v[i],
             s[i],
-            2.0 * s[i]
+            k * s[i]
         );
         assert!(html.contains(&row), "no row {row}");
     }
@@ -506,6 +541,7 @@ fn a_check_run_renders_without_a_fit() {
         coefficients: c.clone(),
         std: None,
         covariance: None,
+        uncertainty: None,
         non_orthogonality_arcsec: Default::default(),
         residual_rms_v: None,
         chi_square: None,
@@ -519,6 +555,7 @@ fn a_check_run_renders_without_a_fit() {
         shaft_tilt_std_arcsec: None,
         undetermined: vec![],
         drift: vec![],
+        fit_diagnosis: None,
         gravity_check: check.clone(),
         notes: vec![],
     };

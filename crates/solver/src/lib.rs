@@ -10,7 +10,7 @@
 //! (`_deg`), arc-seconds (`_arcsec`), radians (`_rad`).
 //!
 //! Modules, in dependency order: [`units`], [`model`], [`geometry`], [`plan`],
-//! [`observability`], [`reading`], [`estimate`], [`gravity`], [`report`], [`simulate`],
+//! [`second_order`] (the model's quadratic terms), [`observability`], [`reading`], [`estimate`], [`gravity`], [`report`], [`simulate`],
 //! [`budget`], [`sweep`] (a plan at several chamber set points), [`thermal`] (temperature
 //! models across a sweep), [`uncertainty`] (the GUM budget of a solution, type A and B, for
 //! every estimator).
@@ -25,6 +25,7 @@ pub mod observability;
 pub mod plan;
 pub mod reading;
 pub mod report;
+pub mod second_order;
 pub mod simulate;
 pub mod sweep;
 pub mod thermal;

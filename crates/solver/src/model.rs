@@ -5,6 +5,8 @@
 use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
 
+use crate::second_order::SecondOrder;
+
 /// One of the block's three measuring axes (also the index of its channel).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
 pub enum Axis {
@@ -32,13 +34,16 @@ impl Axis {
 }
 
 /// The 12 coefficients of the block at one temperature: zero offsets `u0` in volts and the
-/// matrix `k` in V/g, `k[(i, j)]` being the sensitivity of channel `i` to block axis `j`.
+/// matrix `k` in V/g, `k[(i, j)]` being the sensitivity of channel `i` to block axis `j`; and,
+/// for the second-order model, each channel's quadratic terms ([`crate::second_order`]).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Coefficients {
     /// Zero offsets `U0x, U0y, U0z` (volts).
     pub u0_v: Vector3<f64>,
     /// Scale factors (diagonal) and cross-axis sensitivities (off-diagonal), V/g.
     pub k_v_per_g: Matrix3<f64>,
+    /// The second-order terms, V/g^2; `None` for the linear model.
+    pub second_order: Option<SecondOrder>,
 }
 
 /// Errors of the model's inverse.
@@ -50,7 +55,17 @@ pub enum ModelError {
         /// Determinant of K.
         determinant: f64,
     },
+    /// The second-order model's inverse did not converge (terms far too large for a
+    /// navigation accelerometer).
+    #[error("the second-order model's inverse did not converge in {iterations} iterations")]
+    InverseNotConverged {
+        /// Iterations made.
+        iterations: usize,
+    },
 }
+
+/// Newton iterations allowed to invert the second-order model.
+const INVERSE_ITERATIONS: usize = 50;
 
 /// Number of coefficients in the model.
 pub const COEFFICIENT_COUNT: usize = 12;
@@ -77,6 +92,7 @@ impl Coefficients {
         Coefficients {
             u0_v: Vector3::from(u0_v),
             k_v_per_g: Matrix3::from_fn(|i, j| k_v_per_g[i][j]),
+            second_order: None,
         }
     }
 
@@ -85,18 +101,43 @@ impl Coefficients {
         Coefficients {
             u0_v: Vector3::zeros(),
             k_v_per_g: Matrix3::identity(),
+            second_order: None,
         }
     }
 
-    /// Model 1: the voltages for a specific force `a_g` in block axes (units of local g).
+    /// Model 1: the voltages for a specific force `a_g` in block axes (units of local g), with
+    /// the second-order terms when there are any.
     pub fn voltages(&self, a_g: &Vector3<f64>) -> Vector3<f64> {
-        self.u0_v + self.k_v_per_g * a_g
+        let linear = self.u0_v + self.k_v_per_g * a_g;
+        match &self.second_order {
+            Some(q) => linear + q.voltages(a_g),
+            None => linear,
+        }
     }
 
-    /// Model 2: the specific force (units of local g) for voltages `u_v`.
+    /// Model 2: the specific force (units of local g) for voltages `u_v`. With second-order
+    /// terms it is solved by Newton's method from the linear inverse (a few iterations: the
+    /// terms are small against `K`).
     pub fn acceleration(&self, u_v: &Vector3<f64>) -> Result<Vector3<f64>, ModelError> {
         let inverse = self.k_inverse()?;
-        Ok(inverse * (u_v - self.u0_v))
+        let mut a = inverse * (u_v - self.u0_v);
+        let Some(q) = &self.second_order else {
+            return Ok(a);
+        };
+        for _ in 0..INVERSE_ITERATIONS {
+            let residual = self.voltages(&a) - u_v;
+            let jacobian = self.k_v_per_g + q.jacobian(&a);
+            let step = jacobian.try_inverse().ok_or(ModelError::SingularK {
+                determinant: jacobian.determinant(),
+            })? * residual;
+            a -= step;
+            if step.norm() <= 1e-15 * (1.0 + a.norm()) {
+                return Ok(a);
+            }
+        }
+        Err(ModelError::InverseNotConverged {
+            iterations: INVERSE_ITERATIONS,
+        })
     }
 
     /// `K^-1`, the matrix model 2 applies.
@@ -123,7 +164,38 @@ impl Coefficients {
         Coefficients {
             u0_v: Vector3::new(values[0], values[1], values[2]),
             k_v_per_g: Matrix3::from_fn(|i, j| values[3 + 3 * i + j]),
+            second_order: None,
         }
+    }
+
+    /// Every parameter: the 12 of [`Coefficients::to_array`], then, for the second-order
+    /// model, the 18 terms of [`SecondOrder::to_array`].
+    pub fn parameters(&self) -> Vec<f64> {
+        let mut out = self.to_array().to_vec();
+        if let Some(q) = &self.second_order {
+            out.extend(q.to_array());
+        }
+        out
+    }
+
+    /// The names of [`Coefficients::parameters`].
+    pub fn parameter_names(&self) -> Vec<String> {
+        let mut out: Vec<String> = COEFFICIENT_NAMES.iter().map(|n| n.to_string()).collect();
+        if self.second_order.is_some() {
+            out.extend(crate::second_order::term_names());
+        }
+        out
+    }
+
+    /// The inverse of [`Coefficients::parameters`] (12 or 30 values).
+    pub fn from_parameters(values: &[f64]) -> Self {
+        let mut head = [0.0; COEFFICIENT_COUNT];
+        head.copy_from_slice(&values[..COEFFICIENT_COUNT]);
+        let mut out = Coefficients::from_array(&head);
+        if values.len() > COEFFICIENT_COUNT {
+            out.second_order = Some(SecondOrder::from_array(&values[COEFFICIENT_COUNT..]));
+        }
+        out
     }
 
     /// `u0` as a plain array (volts).

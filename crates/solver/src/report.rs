@@ -5,10 +5,12 @@ use std::collections::BTreeMap;
 
 use serde::{Deserialize, Serialize};
 
+use crate::estimate::diagnosis::FitDiagnosis;
 use crate::estimate::{PassDrift, Solution};
 use crate::gravity::{gravity_check, GravityCheck, DEFAULT_G_ADMISSIBLE_G};
 use crate::model::{Coefficients, ModelError};
 use crate::reading::Reading;
+use crate::uncertainty::Uncertainty;
 
 /// The 12 coefficients as plain arrays.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -48,10 +50,15 @@ pub struct SolutionReport {
     pub g_mps2: f64,
     /// The coefficients.
     pub coefficients: CoefficientsReport,
-    /// Their standard deviations, when the estimator gives a covariance.
+    /// Their combined standard uncertainties (type A and B, GUM).
     pub std: Option<CoefficientsReport>,
-    /// The 12x12 covariance (order `U0x..U0z, Kxx, Kxy, .., Kzz`), when there is one.
+    /// The 12x12 combined covariance (order `U0x..U0z, Kxx, Kxy, .., Kzz`), when there is one.
     pub covariance: Option<Vec<Vec<f64>>>,
+    /// The GUM uncertainty: the budget of each coefficient (contributions, `u`, `nu_eff`, `k`,
+    /// `U`), the type A covariance, the correlation matrix and the tolerances used. Absent from
+    /// results made before it existed.
+    #[serde(default)]
+    pub uncertainty: Option<Uncertainty>,
     /// Non-orthogonality angles `theta_ji`, arc-seconds.
     pub non_orthogonality_arcsec: BTreeMap<String, f64>,
     /// RMS of the residuals, volts.
@@ -78,6 +85,9 @@ pub struct SolutionReport {
     pub undetermined: Vec<String>,
     /// Full-turn difference of each pass.
     pub drift: Vec<PassDrift>,
+    /// What the residuals look like (chi-square against its 99.9 % quantile, the patterns).
+    #[serde(default)]
+    pub fit_diagnosis: Option<FitDiagnosis>,
     /// `|a|` at every attitude of the test itself against the admissible band.
     pub gravity_check: GravityCheck,
     /// Remarks.
@@ -111,6 +121,7 @@ impl SolutionReport {
                     .map(|i| (0..12).map(|j| c[(i, j)]).collect())
                     .collect()
             }),
+            uncertainty: solution.uncertainty.clone(),
             non_orthogonality_arcsec: solution
                 .coefficients
                 .non_orthogonality()
@@ -137,6 +148,7 @@ impl SolutionReport {
             shaft_tilt_std_arcsec: bench.map(|b| b.shaft_tilt_std_arcsec),
             undetermined: bench.map(|b| b.undetermined.clone()).unwrap_or_default(),
             drift: solution.drift.clone(),
+            fit_diagnosis: solution.fit_diagnosis.clone(),
             gravity_check: check,
             notes: solution.notes.clone(),
         })

@@ -87,7 +87,13 @@ impl SimulatedTest {
                     (clean[c] + volt_noise.sample(rng)) * (1.0 + self.voltmeter_gain[c])
                         + self.voltmeter_offset_v[c]
                 });
-                let encoder_error_deg = encoder_noise.sample(rng) / 3600.0;
+                // Drawn only for a noisy encoder, so that the random streams (and the shipped
+                // example files) of an exact one stay as they were.
+                let encoder_error_deg = if self.encoder_noise_arcsec > 0.0 {
+                    encoder_noise.sample(rng) / 3600.0
+                } else {
+                    0.0
+                };
                 let phi_read_deg = self.encoder.then(|| {
                     let shaft_deg = shaft_deg + encoder_error_deg;
                     let read = if self.encoder_resolution_arcsec > 0.0 {

@@ -34,7 +34,7 @@ use statrs::distribution::{ContinuousCDF, StudentsT};
 
 use crate::estimate::{Covariance12, Estimator, Fit, SolveError};
 use crate::geometry::{BenchErrors, Mounting};
-use crate::model::{Coefficients, COEFFICIENT_COUNT, COEFFICIENT_NAMES};
+use crate::model::Coefficients;
 use crate::reading::Reading;
 
 /// The coverage probability of every expanded uncertainty: 95.45 %, the probability of
@@ -153,9 +153,113 @@ impl BenchTolerances {
     }
 }
 
+/// A lab's bench: the seed's angles, an encoder of 1" noise read to 0.36" (0.0001 deg), a
+/// 34401A per channel ([`TolerancesConfig::default`]).
 impl Default for BenchTolerances {
     fn default() -> Self {
-        BenchTolerances::seed()
+        TolerancesConfig::default().tolerances(false)
+    }
+}
+
+/// The bench's tolerances as a configuration file writes them (tricald's `[uncertainty]`
+/// table, `trical solve --tolerances`), one voltmeter specification for every channel. The angles are method.md section 4's
+/// alpha1..alpha4; the defaults are the seed's bench, an encoder of 1" noise read to 0.0001 deg,
+/// and a 34401A (or the 34970A's DMM) on its 10 V range for its 1-year specification.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct TolerancesConfig {
+    /// alpha1: bound of the shaft's tilt (rectangular), arc-seconds. Default 5.
+    pub shaft_tilt_arcsec: f64,
+    /// alpha2: bound of the error of the angle's zero (rectangular), arc-seconds. Default 5.
+    pub phi_zero_arcsec: f64,
+    /// alpha3: bound of the bracket's rotation per axis and mounting (rectangular),
+    /// arc-seconds. Default 90.
+    pub bracket_arcsec: f64,
+    /// alpha4: three-sigma bound of the head's setting error (normal), arc-seconds; used where
+    /// an estimator does not use the encoder. Default 10.
+    pub angle_setting_arcsec: f64,
+    /// One-sigma noise of the encoder's reading, arc-seconds. Default 1.
+    pub encoder_noise_arcsec: f64,
+    /// The encoder's resolution (its display step), arc-seconds. Default 0.36 (0.0001 deg).
+    pub encoder_resolution_arcsec: f64,
+    /// The voltmeters' accuracy, part proportional to the reading, ppm. Default 35 (34401A,
+    /// 1 year, 10 V range: 0.0035 %).
+    pub voltmeter_reading_ppm: f64,
+    /// ... part proportional to the range, ppm of the range. Default 5 (0.0005 %).
+    pub voltmeter_range_ppm: f64,
+    /// ... the range the channels are measured on, volts. Default 10.
+    pub voltmeter_range_v: f64,
+}
+
+impl Default for TolerancesConfig {
+    fn default() -> Self {
+        let meter = VoltmeterAccuracy::hp34401a_one_year_10v();
+        TolerancesConfig {
+            shaft_tilt_arcsec: 5.0,
+            phi_zero_arcsec: 5.0,
+            bracket_arcsec: 90.0,
+            angle_setting_arcsec: 10.0,
+            encoder_noise_arcsec: 1.0,
+            encoder_resolution_arcsec: 0.36,
+            voltmeter_reading_ppm: meter.reading_ppm,
+            voltmeter_range_ppm: meter.range_ppm,
+            voltmeter_range_v: meter.range_v,
+        }
+    }
+}
+
+impl TolerancesConfig {
+    /// The solver's tolerances; `shared_voltmeter` when one scanner reads every channel.
+    pub fn tolerances(&self, shared_voltmeter: bool) -> BenchTolerances {
+        let meter = VoltmeterAccuracy {
+            reading_ppm: self.voltmeter_reading_ppm,
+            range_ppm: self.voltmeter_range_ppm,
+            range_v: self.voltmeter_range_v,
+        };
+        BenchTolerances {
+            shaft_tilt_arcsec: self.shaft_tilt_arcsec,
+            phi_zero_arcsec: self.phi_zero_arcsec,
+            bracket_arcsec: self.bracket_arcsec,
+            angle_setting_arcsec: self.angle_setting_arcsec,
+            encoder_noise_arcsec: self.encoder_noise_arcsec,
+            encoder_resolution_arcsec: self.encoder_resolution_arcsec,
+            voltmeters: [meter; 3],
+            shared_voltmeter,
+        }
+    }
+}
+
+impl TolerancesConfig {
+    /// Checks every value: angles and ppm zero or positive, the range positive. The error names
+    /// the field and says what is wrong.
+    pub fn validate(&self) -> Result<(), (&'static str, String)> {
+        for (name, value) in [
+            ("shaft_tilt_arcsec", self.shaft_tilt_arcsec),
+            ("phi_zero_arcsec", self.phi_zero_arcsec),
+            ("bracket_arcsec", self.bracket_arcsec),
+            ("angle_setting_arcsec", self.angle_setting_arcsec),
+            ("encoder_noise_arcsec", self.encoder_noise_arcsec),
+            ("encoder_resolution_arcsec", self.encoder_resolution_arcsec),
+            ("voltmeter_reading_ppm", self.voltmeter_reading_ppm),
+            ("voltmeter_range_ppm", self.voltmeter_range_ppm),
+        ] {
+            if !(value.is_finite() && value >= 0.0) {
+                return Err((
+                    name,
+                    format!("{name} = {value} must be zero or a positive number"),
+                ));
+            }
+        }
+        if !(self.voltmeter_range_v.is_finite() && self.voltmeter_range_v > 0.0) {
+            return Err((
+                "voltmeter_range_v",
+                format!(
+                    "voltmeter_range_v = {} must be a positive range in volts",
+                    self.voltmeter_range_v
+                ),
+            ));
+        }
+        Ok(())
     }
 }
 
@@ -264,9 +368,10 @@ pub struct Uncertainty {
     pub tolerances: BenchTolerances,
     /// The coverage probability of every expanded uncertainty.
     pub coverage_probability: f64,
-    /// Per coefficient, in the order of [`COEFFICIENT_NAMES`].
+    /// Per coefficient, in the order of [`COEFFICIENT_NAMES`], then (second-order model) the
+    /// 18 terms of [`crate::second_order::term_names`] (a term the convention fixes has u = 0).
     pub budget: Vec<CoefficientBudget>,
-    /// The combined covariance (type A plus type B), 12 x 12.
+    /// The combined covariance (type A plus type B), 12 x 12 or 30 x 30 in the budget's order.
     pub covariance: Vec<Vec<f64>>,
     /// The type A part of the covariance.
     pub covariance_type_a: Vec<Vec<f64>>,
@@ -275,7 +380,7 @@ pub struct Uncertainty {
 }
 
 impl Uncertainty {
-    /// The combined covariance as a matrix.
+    /// The combined covariance of the 12 coefficients (its top-left block).
     pub fn covariance12(&self) -> Covariance12 {
         Covariance12::from_fn(|i, j| self.covariance[i][j])
     }
@@ -304,15 +409,23 @@ fn influence(
     if let Some(g) = &fit.influence {
         return Ok(g.clone());
     }
-    let base = fit.coefficients.to_array();
-    let mut g = DMatrix::zeros(COEFFICIENT_COUNT, 3 * readings.len());
+    let base = fit.coefficients.parameters();
+    let mut g = DMatrix::zeros(base.len(), 3 * readings.len());
     let mut moved = readings.to_vec();
+    let refit = |moved: &[Reading]| -> Result<Vec<f64>, SolveError> {
+        let fit = if fit.coefficients.second_order.is_some() {
+            estimator.fit_second_order(moved)?
+        } else {
+            estimator.fit(moved)?
+        };
+        Ok(fit.coefficients.parameters())
+    };
     for k in 0..readings.len() {
         for c in 0..3 {
             moved[k].u_v[c] += INFLUENCE_STEP_V;
-            let out = estimator.fit(&moved)?.coefficients.to_array();
+            let out = refit(&moved)?;
             moved[k].u_v[c] = readings[k].u_v[c];
-            for i in 0..COEFFICIENT_COUNT {
+            for i in 0..base.len() {
                 g[(i, 3 * k + c)] = (out[i] - base[i]) / INFLUENCE_STEP_V;
             }
         }
@@ -348,12 +461,16 @@ fn forward(
     y
 }
 
+/// Sets one error to a size in `BenchErrors` and returns each row's angle offset
+/// (arc-seconds) for that size.
+type ApplyError<'a> = dyn Fn(&mut BenchErrors, f64) -> Box<dyn Fn(usize) -> f64> + 'a;
+
 /// Central difference of the forward model in one error, per unit of it.
 fn derivative(
     coefficients: &Coefficients,
     readings: &[Reading],
     angles_deg: &[f64],
-    apply: &dyn Fn(&mut BenchErrors, f64) -> Box<dyn Fn(usize) -> f64>,
+    apply: &ApplyError<'_>,
 ) -> DVector<f64> {
     let at = |h: f64| {
         let mut errors = BenchErrors::default();
@@ -544,23 +661,25 @@ pub fn evaluate(
 ) -> Result<Uncertainty, SolveError> {
     let g = influence(estimator, readings, fit)?;
     let n = readings.len();
+    let names = fit.coefficients.parameter_names();
+    let count = names.len();
     // Type A: each row and channel independent.
     let rows = repeatability(readings, fit);
-    let mut cov_a = DMatrix::zeros(COEFFICIENT_COUNT, COEFFICIENT_COUNT);
-    let mut type_a_dof_denominator = [0.0; COEFFICIENT_COUNT];
+    let mut cov_a = DMatrix::zeros(count, count);
+    let mut type_a_dof_denominator = vec![0.0; count];
     for (k, (sigma, dof)) in rows.iter().enumerate() {
-        for c in 0..3 {
-            let col = g.column(3 * k + c) * sigma[c];
+        for (c, sigma_c) in sigma.iter().enumerate() {
+            let col = g.column(3 * k + c) * *sigma_c;
             cov_a += &col * col.transpose();
-            for i in 0..COEFFICIENT_COUNT {
+            for i in 0..count {
                 type_a_dof_denominator[i] += col[i].powi(4) / dof;
             }
         }
     }
     // Type B: each elementary error of the bench.
     let encoder_used = estimator.uses_encoder_angles();
-    let mut cov_b = DMatrix::zeros(COEFFICIENT_COUNT, COEFFICIENT_COUNT);
-    let mut per_source: std::collections::BTreeMap<UncertaintySource, [f64; COEFFICIENT_COUNT]> =
+    let mut cov_b = DMatrix::zeros(count, count);
+    let mut per_source: std::collections::BTreeMap<UncertaintySource, Vec<f64>> =
         Default::default();
     for e in elementary_errors(&fit.coefficients, readings, encoder_used, tolerances) {
         debug_assert_eq!(e.dy.len(), 3 * n);
@@ -568,15 +687,19 @@ pub fn evaluate(
         cov_b += &effect * effect.transpose();
         let slot = per_source
             .entry(e.source)
-            .or_insert([0.0; COEFFICIENT_COUNT]);
-        for i in 0..COEFFICIENT_COUNT {
+            .or_insert_with(|| vec![0.0; count]);
+        for i in 0..count {
             slot[i] += effect[i].powi(2);
         }
     }
     let cov = &cov_a + &cov_b;
-    let units = |i: usize| if i < 3 { "V" } else { "V/g" };
-    let mut budget = Vec::with_capacity(COEFFICIENT_COUNT);
-    for i in 0..COEFFICIENT_COUNT {
+    let units = |i: usize| match i {
+        0..3 => "V",
+        3..12 => "V/g",
+        _ => "V/g^2",
+    };
+    let mut budget = Vec::with_capacity(count);
+    for i in 0..count {
         let var_a = cov_a[(i, i)].max(0.0);
         let mut contributions = Vec::new();
         let nu_a = (var_a > 0.0 && type_a_dof_denominator[i] > 0.0)
@@ -618,7 +741,7 @@ pub fn evaluate(
         let nu_eff = nu_a.map(|nu_a| var.powi(2) / (var_a.powi(2) / nu_a));
         let k = round_k(coverage_factor(nu_eff, COVERAGE_PROBABILITY));
         budget.push(CoefficientBudget {
-            name: COEFFICIENT_NAMES[i].to_string(),
+            name: names[i].clone(),
             unit: units(i).to_string(),
             contributions,
             standard_uncertainty: u,
@@ -628,11 +751,11 @@ pub fn evaluate(
         });
     }
     let rows_of = |m: &DMatrix<f64>| -> Vec<Vec<f64>> {
-        (0..COEFFICIENT_COUNT)
-            .map(|i| (0..COEFFICIENT_COUNT).map(|j| m[(i, j)]).collect())
+        (0..count)
+            .map(|i| (0..count).map(|j| m[(i, j)]).collect())
             .collect()
     };
-    let correlation = DMatrix::from_fn(COEFFICIENT_COUNT, COEFFICIENT_COUNT, |i, j| {
+    let correlation = DMatrix::from_fn(count, count, |i, j| {
         let d = (cov[(i, i)] * cov[(j, j)]).sqrt();
         if i == j {
             1.0

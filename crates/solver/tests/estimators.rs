@@ -248,3 +248,69 @@ fn mounting_aware_on_a_tilted_shaft_recovers_the_tilt() {
         );
     }
 }
+
+/// Noisy readings of the standard plan on a perfect bench, with `spoil` added to each row's
+/// voltages (given the row's index and set angle in radians).
+fn noisy_with(spoil: &dyn Fn(usize, f64) -> [f64; 3]) -> Vec<Reading> {
+    let mut test = SimulatedTest::perfect(typical_block());
+    test.noise_v = 2e-6;
+    test.record_std = true;
+    let mut readings = test.readings(&TestPlan::standard(), &mut ChaCha8Rng::seed_from_u64(21));
+    for (i, r) in readings.iter_mut().enumerate() {
+        let extra = spoil(i, r.phi_set_deg.to_radians());
+        for (u, e) in r.u_v.iter_mut().zip(extra) {
+            *u += e;
+        }
+    }
+    readings
+}
+
+#[test]
+fn a_poor_fit_warns_and_names_what_the_residuals_look_like() {
+    let options = SolveOptions::default();
+    // Noise only: chi-square within its quantile, no warning.
+    let clean = solve(&LeastSquares, &noisy_with(&|_, _| [0.0; 3]), &options).unwrap();
+    let d = clean.fit_diagnosis.as_ref().unwrap();
+    assert!(!d.exceeded, "{}", d.verdict);
+    assert!(!clean.notes.iter().any(|n| n.contains("goodness of fit")));
+    // A second-order pattern of 20 uV on channel z.
+    let curved = solve(
+        &LeastSquares,
+        &noisy_with(&|_, phi| [0.0, 0.0, 2e-5 * (2.0 * phi).cos()]),
+        &options,
+    )
+    .unwrap();
+    let d = curved.fit_diagnosis.as_ref().unwrap();
+    assert!(d.exceeded && d.chi_square > d.quantile_999);
+    assert!(d.second_harmonic_share > 0.8, "{d:?}");
+    let note = curved
+        .notes
+        .iter()
+        .find(|n| n.starts_with("goodness of fit"))
+        .unwrap();
+    assert!(note.contains("cos 2phi pattern per mounting"), "{note}");
+    // Drift: 1 uV per stop on channel x.
+    let drifting = solve(
+        &LeastSquares,
+        &noisy_with(&|i, _| [1e-6 * i as f64, 0.0, 0.0]),
+        &options,
+    )
+    .unwrap();
+    let d = drifting.fit_diagnosis.as_ref().unwrap();
+    assert!(d.exceeded && d.verdict.contains("drift"), "{d:?}");
+    // One stop 1 mV off (row 12) with outlier exclusion off.
+    let blunder = solve(
+        &LeastSquares,
+        &noisy_with(&|i, _| if i == 11 { [1e-3, 0.0, 0.0] } else { [0.0; 3] }),
+        &options,
+    )
+    .unwrap();
+    let d = blunder.fit_diagnosis.as_ref().unwrap();
+    assert_eq!(d.largest_stop_row, Some(11));
+    assert!(d.verdict.contains("row 12): an outlier"), "{d:?}");
+    // The bench's own errors, ignored by least squares: a first harmonic.
+    let (_, seed_bench) = trical_solver::simulate::example_test(&TestPlan::standard(), 3);
+    let ignored = solve(&LeastSquares, &seed_bench, &options).unwrap();
+    let d = ignored.fit_diagnosis.as_ref().unwrap();
+    assert!(d.verdict.contains("first harmonic"), "{d:?}");
+}

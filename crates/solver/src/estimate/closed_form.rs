@@ -142,6 +142,7 @@ impl ClosedFormTerms {
         Coefficients {
             u0_v: u0,
             k_v_per_g: k,
+            second_order: None,
         }
     }
 }

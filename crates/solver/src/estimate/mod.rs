@@ -2,6 +2,7 @@
 //! post-processing they share: residuals, outliers, chi-square and the drift of each pass.
 
 mod closed_form;
+pub mod diagnosis;
 mod least_squares;
 mod mounting_aware;
 
@@ -131,6 +132,12 @@ pub enum SolveError {
         /// The estimators that can solve the readings as they are.
         solvable_by: Vec<String>,
     },
+    /// The second-order model was asked of an estimator that has the linear model only.
+    #[error("the {solver} estimator has the linear model only: use least-squares or mounting-aware for the second-order model")]
+    LinearOnly {
+        /// Which estimator.
+        solver: SolverKind,
+    },
     /// The numerical system is singular.
     #[error(transparent)]
     Singular(#[from] crate::linalg::Singular),
@@ -183,6 +190,14 @@ pub trait Estimator {
     fn uses_encoder_angles(&self) -> bool {
         true
     }
+    /// Fits the second-order model ([`crate::second_order`]): the 12 coefficients and the
+    /// quadratic terms the readings determine. The default refuses: the estimator is linear.
+    fn fit_second_order(&self, readings: &[Reading]) -> Result<Fit, SolveError> {
+        let _ = readings;
+        Err(SolveError::LinearOnly {
+            solver: self.kind(),
+        })
+    }
 }
 
 /// The bench's own errors as the mounting-aware estimator sees them.
@@ -231,7 +246,8 @@ pub struct SolveOptions {
     pub outlier_threshold_sigma: f64,
     /// Leave flagged rows out and solve again.
     pub exclude_outliers: bool,
-    /// The bench's tolerances, for the type B uncertainty of every estimator.
+    /// The bench's tolerances, for the type B uncertainty of every estimator. Default: a lab's
+    /// bench ([`BenchTolerances::default`]).
     pub tolerances: BenchTolerances,
 }
 
@@ -240,7 +256,7 @@ impl Default for SolveOptions {
         SolveOptions {
             outlier_threshold_sigma: 5.0,
             exclude_outliers: false,
-            tolerances: BenchTolerances::seed(),
+            tolerances: BenchTolerances::default(),
         }
     }
 }
@@ -275,6 +291,8 @@ pub struct Solution {
     pub bench: Option<BenchEstimate>,
     /// Full-turn differences of each pass.
     pub drift: Vec<PassDrift>,
+    /// What the residuals look like, when there is a chi-square ([`diagnosis`]).
+    pub fit_diagnosis: Option<diagnosis::FitDiagnosis>,
     /// Remarks.
     pub notes: Vec<String>,
 }
@@ -307,8 +325,8 @@ pub fn solve(
 ) -> Result<Solution, SolveError> {
     check_finite(readings)?;
     let missing = missing_stops(readings);
-    if !missing.is_empty() {
-        if estimator.kind() == SolverKind::ClosedForm {
+    if !missing.is_empty() && estimator.kind() == SolverKind::ClosedForm {
+        {
             let closed_missing = missing_stops_of(readings, &[Mounting::M1, Mounting::M2]);
             if !closed_missing.is_empty() {
                 let solvable_by = [SolverKind::LeastSquares, SolverKind::MountingAware]
@@ -363,13 +381,25 @@ pub fn solve(
                     missing.join(", ")
                 ));
             }
+            attach_diagnosis(&mut cleaned, readings);
             return Ok(cleaned);
         }
         full.notes
             .push("flagged rows could not be excluded: the rest cannot be solved".to_string());
     }
     full.outliers = flagged;
+    attach_diagnosis(&mut full, readings);
     Ok(full)
+}
+
+/// Diagnoses the fit and, when its chi-square is too large, says so in the notes.
+fn attach_diagnosis(solution: &mut Solution, readings: &[Reading]) {
+    solution.fit_diagnosis = diagnosis::diagnose(solution, readings);
+    if let Some(d) = &solution.fit_diagnosis {
+        if d.exceeded {
+            solution.notes.push(d.verdict.clone());
+        }
+    }
 }
 
 /// The stops of the eight-point plan the readings imply that are not among them: for every
@@ -512,6 +542,7 @@ fn solve_subset(
         excluded: Vec::new(),
         bench: fit.bench,
         drift: pass_drift(readings),
+        fit_diagnosis: None,
         notes: fit.notes,
     })
 }

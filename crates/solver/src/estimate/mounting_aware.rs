@@ -18,6 +18,7 @@ use crate::geometry::{platform_specific_force, Mounting};
 use crate::linalg::least_squares;
 use crate::model::{Coefficients, COEFFICIENT_NAMES};
 use crate::reading::Reading;
+use crate::second_order::{free_terms, SecondOrder};
 use crate::units::{arcsec_to_rad, rad_to_arcsec};
 
 /// Default prior of the bracket's accuracy, per rotation axis, arc-seconds (one sigma).
@@ -30,6 +31,9 @@ const INITIAL_NOISE_GUESS_V: f64 = 1e-6;
 /// Smallest noise estimate used from residuals, volts.
 const NOISE_FLOOR_V: f64 = 1e-12;
 const MAX_ITERATIONS: usize = 30;
+
+/// One row's and channel's noise, volts.
+type NoiseOf<'a> = dyn Fn(usize, usize) -> f64 + 'a;
 
 /// The mounting-aware estimator and its priors.
 #[derive(Debug, Clone, Copy)]
@@ -68,42 +72,74 @@ fn left_jacobian(r: &Vector3<f64>) -> Matrix3<f64> {
     Matrix3::identity() + skew * a + skew * skew * b
 }
 
-/// Parameter layout of one problem.
+/// Parameter layout of one problem: the 12 coefficients, the free second-order terms (if
+/// any), a rotation per mounting, the shaft's tilt.
 struct Layout {
     mountings: Vec<Mounting>,
+    /// The free second-order terms `(channel, term)`, at `12..12 + second_order.len()`.
+    second_order: Vec<(usize, usize)>,
+    /// Whether the model is the second-order one (even with no free term).
+    quadratic: bool,
     tilt: Option<usize>,
     count: usize,
 }
 
 impl Layout {
-    fn new(readings: &[Reading], estimate_tilt: bool) -> Self {
+    fn new(readings: &[Reading], estimate_tilt: bool, free: Option<&[[bool; 6]; 3]>) -> Self {
         let mut mountings: Vec<Mounting> = readings.iter().map(|r| r.mounting).collect();
         mountings.sort();
         mountings.dedup();
-        let base = 12 + 3 * mountings.len();
+        let second_order: Vec<(usize, usize)> = free
+            .map(|free| {
+                (0..3)
+                    .flat_map(|c| (0..6).filter(move |&t| free[c][t]).map(move |t| (c, t)))
+                    .collect()
+            })
+            .unwrap_or_default();
+        let base = 12 + second_order.len() + 3 * mountings.len();
         Layout {
             tilt: estimate_tilt.then_some(base),
             count: base + usize::from(estimate_tilt),
             mountings,
+            second_order,
+            quadratic: free.is_some(),
         }
     }
 
     fn rotation_offset(&self, mounting: Mounting) -> usize {
-        12 + 3 * self
-            .mountings
-            .iter()
-            .position(|m| *m == mounting)
-            .expect("known mounting")
+        12 + self.second_order.len()
+            + 3 * self
+                .mountings
+                .iter()
+                .position(|m| *m == mounting)
+                .expect("known mounting")
+    }
+
+    /// Where parameter `index` lands in [`Coefficients::parameters`] (12 or 30), if it is one.
+    fn coefficient_slot(&self, index: usize) -> Option<usize> {
+        if index < 12 {
+            return Some(index);
+        }
+        self.second_order
+            .get(index - 12)
+            .map(|(c, t)| 12 + 6 * c + t)
     }
 
     fn name(&self, index: usize) -> String {
         if index < 12 {
             return COEFFICIENT_NAMES[index].to_string();
         }
+        if let Some((c, t)) = self.second_order.get(index - 12) {
+            return format!(
+                "Q{}.{}",
+                ["x", "y", "z"][*c],
+                crate::second_order::TERM_NAMES[*t]
+            );
+        }
         if Some(index) == self.tilt {
             return "shaft tilt".to_string();
         }
-        let k = index - 12;
+        let k = index - 12 - self.second_order.len();
         format!("{}.r{}", self.mountings[k / 3], ["x", "y", "z"][k % 3])
     }
 }
@@ -118,7 +154,15 @@ impl State<'_> {
     fn coefficients(&self) -> Coefficients {
         let mut values = [0.0; 12];
         values.copy_from_slice(&self.params.as_slice()[..12]);
-        Coefficients::from_array(&values)
+        let mut out = Coefficients::from_array(&values);
+        if self.layout.quadratic {
+            let mut q = SecondOrder::zero();
+            for (k, (c, t)) in self.layout.second_order.iter().enumerate() {
+                q.q_v_per_g2[*c][*t] = self.params[12 + k];
+            }
+            out.second_order = Some(q);
+        }
+        out
     }
 
     fn rotation_vector(&self, mounting: Mounting) -> Vector3<f64> {
@@ -153,7 +197,7 @@ impl MountingAware {
         sigma: &dyn Fn(usize, usize) -> f64,
     ) -> (DMatrix<f64>, DVector<f64>) {
         let layout = state.layout;
-        let priors = layout.count - 12;
+        let priors = layout.count - 12 - layout.second_order.len();
         let rows = 3 * readings.len() + priors;
         let mut jac = DMatrix::zeros(rows, layout.count);
         let mut res = DVector::zeros(rows);
@@ -167,10 +211,16 @@ impl MountingAware {
             let rotation = Rotation3::from_scaled_axis(-rot_vec);
             let mount = reading.mounting.platform_to_block();
             let force = rotation * (mount * platform_specific_force(phi, tilt));
-            let d_rotation = k * force.cross_matrix() * left_jacobian(&(-rot_vec));
+            // d U / d a: K, plus the second-order terms' gradient.
+            let sensitivity = match &coefficients.second_order {
+                Some(q) => k + q.jacobian(&force),
+                None => k,
+            };
+            let d_rotation = sensitivity * force.cross_matrix() * left_jacobian(&(-rot_vec));
             let (sp, cp) = phi.sin_cos();
             let (st, ct) = tilt.sin_cos();
-            let d_tilt = k * (rotation * (mount * Vector3::new(-st * sp, -ct, -st * cp)));
+            let d_tilt = sensitivity * (rotation * (mount * Vector3::new(-st * sp, -ct, -st * cp)));
+            let squares = crate::second_order::monomials(&force);
             let predicted = coefficients.voltages(&force);
             let rot_offset = layout.rotation_offset(reading.mounting);
             for c in 0..3 {
@@ -182,6 +232,11 @@ impl MountingAware {
                     jac[(row, 3 + 3 * c + j)] = force[j] * w;
                     jac[(row, rot_offset + j)] = d_rotation[(c, j)] * w;
                 }
+                for (k, (channel, term)) in layout.second_order.iter().enumerate() {
+                    if *channel == c {
+                        jac[(row, 12 + k)] = squares[*term] * w;
+                    }
+                }
                 if let Some(t) = layout.tilt {
                     jac[(row, t)] = d_tilt[c] * w;
                 }
@@ -190,7 +245,7 @@ impl MountingAware {
         let bracket_sigma = arcsec_to_rad(self.bracket_prior_arcsec);
         let tilt_sigma = arcsec_to_rad(self.tilt_prior_arcsec);
         for p in 0..priors {
-            let index = 12 + p;
+            let index = 12 + layout.second_order.len() + p;
             let s = if Some(index) == layout.tilt {
                 tilt_sigma
             } else {
@@ -281,40 +336,54 @@ impl Estimator for MountingAware {
     }
 
     fn fit(&self, readings: &[Reading]) -> Result<Fit, SolveError> {
+        self.fit_with(readings, None)
+    }
+
+    fn fit_second_order(&self, readings: &[Reading]) -> Result<Fit, SolveError> {
+        let free = free_terms(&super::least_squares::row_forces(readings));
+        self.fit_with(readings, Some(free))
+    }
+}
+
+impl MountingAware {
+    /// The fit of the linear model, or with `free` of the second-order one.
+    fn fit_with(
+        &self,
+        readings: &[Reading],
+        free: Option<[[bool; 6]; 3]>,
+    ) -> Result<Fit, SolveError> {
         let start = LeastSquares.fit(readings)?.coefficients;
-        let layout = Layout::new(readings, self.estimate_tilt);
+        let layout = Layout::new(readings, self.estimate_tilt, free.as_ref());
         let all_have_std = readings.iter().all(|r| r.std_v.is_some());
-        let (params, sigma, noise_note): (DVector<f64>, Box<dyn Fn(usize, usize) -> f64>, _) =
-            if all_have_std {
-                let sigma = |r: usize, c: usize| {
-                    readings[r].std_of_mean_v().expect("checked")[c].max(1e-15)
-                };
-                let (p, _) = self.iterate(&layout, &start, readings, &sigma)?;
-                (p, Box::new(sigma), None)
-            } else {
-                // No stds: a first pass with a guessed noise, then the noise from its residuals.
-                let guess = |_: usize, _: usize| INITIAL_NOISE_GUESS_V;
-                let (first, _) = self.iterate(&layout, &start, readings, &guess)?;
-                let state = State {
-                    layout: &layout,
-                    params: first,
-                };
-                let rss: f64 = readings
-                    .iter()
-                    .map(|r| (r.voltages() - state.predicted(r)).norm_squared())
-                    .sum();
-                let dof = (3 * readings.len()).saturating_sub(layout.count).max(1);
-                let noise = (rss / dof as f64).sqrt().max(NOISE_FLOOR_V);
-                let estimated = move |_: usize, _: usize| noise;
-                let (p, _) = self.iterate(&layout, &state.coefficients(), readings, &estimated)?;
-                (
-                    p,
-                    Box::new(estimated),
-                    Some(format!(
-                        "rows carry no stds: noise estimated from the residuals as {noise:.3e} V"
-                    )),
-                )
+        let (params, sigma, noise_note): (DVector<f64>, Box<NoiseOf>, _) = if all_have_std {
+            let sigma =
+                |r: usize, c: usize| readings[r].std_of_mean_v().expect("checked")[c].max(1e-15);
+            let (p, _) = self.iterate(&layout, &start, readings, &sigma)?;
+            (p, Box::new(sigma), None)
+        } else {
+            // No stds: a first pass with a guessed noise, then the noise from its residuals.
+            let guess = |_: usize, _: usize| INITIAL_NOISE_GUESS_V;
+            let (first, _) = self.iterate(&layout, &start, readings, &guess)?;
+            let state = State {
+                layout: &layout,
+                params: first,
             };
+            let rss: f64 = readings
+                .iter()
+                .map(|r| (r.voltages() - state.predicted(r)).norm_squared())
+                .sum();
+            let dof = (3 * readings.len()).saturating_sub(layout.count).max(1);
+            let noise = (rss / dof as f64).sqrt().max(NOISE_FLOOR_V);
+            let estimated = move |_: usize, _: usize| noise;
+            let (p, _) = self.iterate(&layout, &state.coefficients(), readings, &estimated)?;
+            (
+                p,
+                Box::new(estimated),
+                Some(format!(
+                    "rows carry no stds: noise estimated from the residuals as {noise:.3e} V"
+                )),
+            )
+        };
         // The covariance and the influence matrix at the converged state: a change dU of row k,
         // channel c moves the whitened residual by dU / sigma, so the Gauss-Newton step (and so
         // the estimate) by (J^T J)^-1 J_kc^T / sigma.
@@ -325,7 +394,14 @@ impl Estimator for MountingAware {
         let (weighted, residual) = self.linearise(&converged, readings, sigma.as_ref());
         let (_, cov) = least_squares(&weighted, &residual)?;
         let data_rows = 3 * readings.len();
-        let mut influence = cov.rows(0, 12) * weighted.rows(0, data_rows).transpose();
+        let estimated = 12 + layout.second_order.len();
+        let gain = cov.rows(0, estimated) * weighted.rows(0, data_rows).transpose();
+        let parameters = if layout.quadratic { 30 } else { 12 };
+        let mut influence = DMatrix::zeros(parameters, data_rows);
+        for index in 0..estimated {
+            let slot = layout.coefficient_slot(index).expect("a coefficient");
+            influence.row_mut(slot).copy_from(&gain.row(index));
+        }
         for r in 0..readings.len() {
             for c in 0..3 {
                 let w = 1.0 / sigma(r, c);
@@ -361,6 +437,9 @@ impl Estimator for MountingAware {
         let mut notes: Vec<String> = noise_note.into_iter().collect();
         if layout.tilt.is_none() {
             notes.push("shaft tilt not estimated (taken as zero)".to_string());
+        }
+        if let Some(free) = &free {
+            notes.extend(super::least_squares::second_order_notes(free));
         }
         Ok(Fit {
             coefficients,
