@@ -35,6 +35,9 @@ pub struct ResolveArgs {
     /// The estimator to recompute with.
     #[arg(long, value_parser = ["closed-form", "least-squares", "mounting-aware"])]
     pub solver: String,
+    /// The model: linear, second-order or auto; default: the run's own.
+    #[arg(long, value_parser = ["linear", "second-order", "auto"])]
+    pub model: Option<String>,
     /// Print the new result as JSON.
     #[arg(long)]
     pub json: bool,
@@ -72,6 +75,7 @@ pub async fn resolve(args: ResolveArgs) -> Result<(), CliError> {
         .resolve(pb::ResolveRequest {
             run_id: args.run.clone(),
             solver: args.solver,
+            model: args.model.unwrap_or_default(),
         })
         .await
         .map_err(|s| remote.error(s))?

@@ -12,7 +12,7 @@ pub fn print_solution(report: &SolutionReport, lines: &[u64]) {
             println!(
                 "  coefficient   unit         value              u    nu_eff      k              U"
             );
-            for (i, b) in u.budget.iter().enumerate() {
+            for (i, b) in u.budget.iter().enumerate().take(12) {
                 println!(
                     "  {:<12}  {:<4} {:>+18.10}  {:>12.3e}  {:>8}  {:>5.2}  {:>13.3e}",
                     b.name,
@@ -28,6 +28,24 @@ pub fn print_solution(report: &SolutionReport, lines: &[u64]) {
                 "  u: combined standard uncertainty (type A and B); U = k u, k from Student's t for a\n  coverage probability of about {:.0} % (GUM)",
                 u.coverage_probability * 100.0
             );
+            if let Some(q) = &report.coefficients.second_order_v_per_g2 {
+                println!("\nSecond-order terms (V/g^2), model {}:", report.model);
+                println!("  term        value           u            U");
+                for (c, row) in q.iter().enumerate() {
+                    for (t, value) in row.iter().enumerate() {
+                        let b = &u.budget[12 + 6 * c + t];
+                        let text = if b.standard_uncertainty == 0.0 {
+                            "(fixed by the convention)".to_string()
+                        } else {
+                            format!(
+                                "{:>11.3e}  {:>11.3e}",
+                                b.standard_uncertainty, b.expanded_uncertainty
+                            )
+                        };
+                        println!("  {:<8} {value:>+12.3e}  {text}", b.name);
+                    }
+                }
+            }
             print_budget(u);
         }
         None => {

@@ -31,6 +31,10 @@ pub struct StartArgs {
     /// closed-form, least-squares or mounting-aware; default: the plan's.
     #[arg(long, value_parser = ["closed-form", "least-squares", "mounting-aware"])]
     pub solver: Option<String>,
+    /// The model of the coefficients: linear, second-order or auto; default: the daemon's
+    /// `[plan] model`.
+    #[arg(long, value_parser = ["linear", "second-order", "auto"])]
+    pub model: Option<String>,
     /// Who runs the test; default: $USER.
     #[arg(long)]
     pub operator: Option<String>,
@@ -79,6 +83,7 @@ async fn start(args: StartArgs) -> Result<(), CliError> {
                 .unwrap_or_else(|| "operator".to_string()),
             plan,
             solver: args.solver.clone().unwrap_or_default(),
+            model: args.model.clone().unwrap_or_default(),
             notes: args.notes.clone(),
             set_points_c: args.set_points.clone(),
             order: if args.set_points.is_empty() {
@@ -98,6 +103,7 @@ async fn start(args: StartArgs) -> Result<(), CliError> {
             run.id, run.unit_serial, run.plan, run.solver, run.stops_total
         );
         if !run.set_points_c.is_empty() {
+            println!("  {}", checkable_degree_text(run.set_points_c.len()));
             println!(
                 "  at {} C ({}); estimated duration {}",
                 run.set_points_c
@@ -153,6 +159,25 @@ pub fn plan_argument(plan: &str) -> Result<String, CliError> {
     Ok(mountings.join(";"))
 }
 
+/// What degree of temperature model `set_points` distinct set points can check: a model of
+/// degree `d` needs `d + 2` set points to leave a degree of freedom that tests it.
+pub fn checkable_degree_text(set_points: usize) -> String {
+    match set_points {
+        0 | 1 => format!(
+            "{set_points} set point: no temperature model (it needs 2 set points, and 3 to be \
+             checked)"
+        ),
+        2 => "2 set points: a degree-1 temperature model, unchecked (3 set points check degree \
+              1, 4 check degree 2)"
+            .to_string(),
+        n => format!(
+            "{n} set points: temperature models up to degree {} can be checked against the set \
+             points' own uncertainties (degree d needs d + 2 set points)",
+            (n - 2).min(3)
+        ),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -176,5 +201,14 @@ mod tests {
             plan_argument(path.to_str().unwrap()),
             Err(CliError::Input(m)) if m.contains("no mountings")
         ));
+    }
+
+    #[test]
+    fn the_set_points_say_what_degree_they_can_check() {
+        assert!(checkable_degree_text(3).contains("up to degree 1 can be checked"));
+        assert!(checkable_degree_text(4).contains("up to degree 2"));
+        assert!(checkable_degree_text(9).contains("up to degree 3"));
+        assert!(checkable_degree_text(2).contains("unchecked"));
+        assert!(checkable_degree_text(1).contains("no temperature model"));
     }
 }

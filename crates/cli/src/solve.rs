@@ -51,6 +51,11 @@ pub struct Args {
     /// Default: the seed's bench, a 1" encoder read to 0.36" and a 34401A per channel.
     #[arg(long)]
     pub tolerances: Option<PathBuf>,
+    /// The model: linear (the 12 coefficients), second-order (and the quadratic terms the plan
+    /// determines; least-squares and mounting-aware) or auto (second-order when an F-test at
+    /// 0.001 finds its terms significant).
+    #[arg(long, default_value = "linear", value_parser = ["linear", "second-order", "auto"])]
+    pub model: String,
     /// One voltmeter (a scanner) reads every channel: its errors are common to them.
     #[arg(long)]
     pub shared_voltmeter: bool,
@@ -119,6 +124,7 @@ pub fn run(args: Args) -> Result<(), CliError> {
         outlier_threshold_sigma: args.outlier_sigma,
         exclude_outliers: args.exclude_outliers,
         tolerances: tolerances(&args)?,
+        model: args.model.parse().map_err(CliError::Input)?,
     };
     let solve_with = |readings: &[Reading]| match kind {
         SolverKind::MountingAware => {

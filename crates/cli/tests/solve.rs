@@ -341,10 +341,11 @@ fn solve_fits_temperature_models_to_a_sweep() {
     let kyy = coefficient("Kyy");
     assert_eq!(kyy["degree"], 2, "the quadratic term is needed: {kyy}");
     // Three temperatures and a quadratic: exactly determined, which the model says.
-    assert!(kyy["warnings"][0]
-        .as_str()
-        .unwrap()
-        .contains("cannot be checked"));
+    let warning = kyy["warnings"][0].as_str().unwrap();
+    assert!(
+        warning.contains("unchecked") && warning.contains("degree 2 needs 4 set points"),
+        "{warning}"
+    );
     let kyy_at_ref = kyy["terms"][0].as_f64().unwrap();
     assert!((kyy_at_ref - base.k_rows()[1][1]).abs() < 1e-5);
 

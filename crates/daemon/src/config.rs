@@ -802,6 +802,9 @@ pub struct PlanDefaults {
     pub check_beta_deg: f64,
     /// Number of check angles of a check run. Default 4.
     pub check_angles: u32,
+    /// The model of the coefficients when StartRun names none: `linear`, `second-order` or
+    /// `auto`. Default linear.
+    pub model: trical_solver::ModelKind,
 }
 
 impl Default for PlanDefaults {
@@ -814,6 +817,7 @@ impl Default for PlanDefaults {
             max_remeasure: 3,
             check_beta_deg: 30.0,
             check_angles: 4,
+            model: trical_solver::ModelKind::Linear,
         }
     }
 }

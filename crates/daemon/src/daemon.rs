@@ -56,6 +56,13 @@ pub struct PlanDefaults {
     pub passes: u32,
     /// The gravity check's platform angles, degrees.
     pub check_angles_deg: Vec<f64>,
+    /// The model of a run whose StartRun names none (`[plan] model`).
+    pub model: trical_solver::ModelKind,
+}
+
+/// The model a run asked for (`linear` for runs made before the model existed).
+pub fn run_model(meta: &trical_journal::RunMeta) -> trical_solver::ModelKind {
+    meta.model.parse().unwrap_or_default()
 }
 
 /// The plan of a check run: the block in the check attitude (based on M1) at each angle.
@@ -499,6 +506,21 @@ impl Daemon {
                 .name()
                 .to_string(),
         };
+        check_text("model", &request.model, MAX_NAME_CHARS, false)?;
+        let model = match request.model.trim() {
+            "" => self.defaults.model,
+            name => name
+                .parse::<trical_solver::ModelKind>()
+                .map_err(|e| invalid("model", e))?,
+        };
+        if model == trical_solver::ModelKind::SecondOrder && solver == "closed-form" {
+            return Err(invalid(
+                "model",
+                "second-order needs the least-squares or mounting-aware solver: the closed form \
+                 is linear"
+                    .to_string(),
+            ));
+        }
         let sweep = self.parse_sweep(request, check_source.is_some())?;
         if let Some(active) = self.active_run() {
             return Err(ApiError::FailedPrecondition(format!(
@@ -522,6 +544,7 @@ impl Daemon {
             },
             plan,
             solver,
+            model: model.name().to_string(),
             notes: request.notes.clone(),
             created_utc: now,
             state: RunState::Paused,
@@ -947,10 +970,18 @@ impl Daemon {
     }
 
     /// Solves a run's journalled readings again with another estimator and stores that result.
-    pub fn resolve(&self, id: &str, solver: &str) -> Result<pb::RunResult, ApiError> {
+    /// `model` empty: the run's own.
+    pub fn resolve(&self, id: &str, solver: &str, model: &str) -> Result<pb::RunResult, ApiError> {
         crate::limits::check_text("solver", solver, crate::limits::MAX_NAME_CHARS, false)?;
+        crate::limits::check_text("model", model, crate::limits::MAX_NAME_CHARS, false)?;
         let run = self.run(id)?;
         let kind: SolverKind = solver.parse().map_err(|e| invalid("solver", e))?;
+        let model = match model.trim() {
+            "" => run_model(&run.view().meta),
+            name => name
+                .parse::<trical_solver::ModelKind>()
+                .map_err(|e| invalid("model", e))?,
+        };
         if run.state() != RunState::Completed {
             return Err(ApiError::FailedPrecondition(format!(
                 "run {id} is {:?}, not completed",
@@ -973,12 +1004,15 @@ impl Daemon {
             kind.name(),
             self.settings.g_mps2,
             &models,
-            &self.settings.tolerances,
+            &crate::results::solve_options(&self.settings.tolerances, model),
         )
         .map_err(ApiError::FailedPrecondition)?;
         run.store_result(&json)
             .map_err(|e| ApiError::Internal(e.to_string()))?;
-        run.update(|v| v.meta.solver = kind.name().to_string());
+        run.update(|v| {
+            v.meta.solver = kind.name().to_string();
+            v.meta.model = model.name().to_string();
+        });
         let meta = run.view().meta;
         run.with_journal(|j| j.write_meta(&meta))
             .map_err(|e| ApiError::Internal(e.to_string()))?;

@@ -444,7 +444,10 @@ impl Engine {
                     &solver,
                     self.settings.g_mps2,
                     &options,
-                    &self.settings.tolerances,
+                    &crate::results::solve_options(
+                        &self.settings.tolerances,
+                        crate::daemon::run_model(&meta),
+                    ),
                 )
             }
         }

@@ -22,11 +22,11 @@ pub fn solve_run(
     readings: &[Reading],
     solver: &str,
     g_mps2: f64,
-    tolerances: &BenchTolerances,
+    options: &SolveOptions,
 ) -> Result<serde_json::Value, String> {
     let kind: SolverKind = solver.parse()?;
-    let solution = solve(kind.estimator().as_ref(), readings, &options(tolerances))
-        .map_err(|e| e.to_string())?;
+    let solution =
+        solve(kind.estimator().as_ref(), readings, options).map_err(|e| e.to_string())?;
     let report = SolutionReport::new(&solution, readings, g_mps2).map_err(|e| e.to_string())?;
     let mut json = serde_json::to_value(&report).map_err(|e| e.to_string())?;
     json["run_id"] = serde_json::json!(run_id);
@@ -41,10 +41,10 @@ pub fn solve_journalled(
     solver: &str,
     g_mps2: f64,
     models: &trical_solver::thermal::ThermalOptions,
-    tolerances: &BenchTolerances,
+    options: &SolveOptions,
 ) -> Result<serde_json::Value, String> {
     let Some(sweep) = &meta.sweep else {
-        return solve_run(&meta.id, readings, solver, g_mps2, tolerances);
+        return solve_run(&meta.id, readings, solver, g_mps2, options);
     };
     let mut groups: Vec<(f64, Vec<Reading>)> = sweep
         .set_points_c
@@ -54,13 +54,23 @@ pub fn solve_journalled(
     for (reading, stop) in readings.iter().zip(meta.sequence()) {
         groups[stop.set_point].1.push(reading.clone());
     }
-    solve_thermal_run(&meta.id, &groups, solver, g_mps2, models, tolerances)
+    // Mounting-major: the block stays in each mounting through every set point, so the
+    // brackets' errors are common to the set points and must not hide a curvature.
+    let models = trical_solver::thermal::ThermalOptions {
+        bracket_common: sweep.order == trical_solver::sweep::SweepOrder::MountingMajor,
+        ..*models
+    };
+    solve_thermal_run(&meta.id, &groups, solver, g_mps2, &models, options)
 }
 
-/// The solver's options with the bench's tolerances.
-fn options(tolerances: &BenchTolerances) -> SolveOptions {
+/// The solver's options for a run: the bench's tolerances and the run's model.
+pub fn solve_options(
+    tolerances: &BenchTolerances,
+    model: trical_solver::ModelKind,
+) -> SolveOptions {
     SolveOptions {
         tolerances: *tolerances,
+        model,
         ..SolveOptions::default()
     }
 }
@@ -75,18 +85,14 @@ pub fn solve_thermal_run(
     solver: &str,
     g_mps2: f64,
     options: &trical_solver::thermal::ThermalOptions,
-    tolerances: &BenchTolerances,
+    solve_options: &SolveOptions,
 ) -> Result<serde_json::Value, String> {
     let kind: SolverKind = solver.parse()?;
     let mut temperatures = Vec::new();
     for (set_point_c, readings) in groups {
         let at = |e: String| format!("at the set point {set_point_c} C: {e}");
-        let solution = solve(
-            kind.estimator().as_ref(),
-            readings,
-            &self::options(tolerances),
-        )
-        .map_err(|e| at(e.to_string()))?;
+        let solution = solve(kind.estimator().as_ref(), readings, solve_options)
+            .map_err(|e| at(e.to_string()))?;
         let report =
             SolutionReport::new(&solution, readings, g_mps2).map_err(|e| at(e.to_string()))?;
         let measured: Vec<f64> = readings.iter().filter_map(|r| r.temperature_c).collect();

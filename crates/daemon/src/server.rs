@@ -117,6 +117,7 @@ pub async fn start(config: &Config, options: StartOptions) -> Result<RunningDaem
         PlanDefaults {
             passes: config.plan.passes,
             check_angles_deg: config.plan.check_angles_deg(),
+            model: config.plan.model,
         },
         config.snapshot_json(),
         hook,

@@ -309,7 +309,7 @@ impl Bench for BenchService {
         self.tokens.check(&request, Access::Write)?;
         let b = request.into_inner();
         Ok(Response::new(
-            self.blocking(move |d| d.resolve(&b.run_id, &b.solver))
+            self.blocking(move |d| d.resolve(&b.run_id, &b.solver, &b.model))
                 .await?,
         ))
     }

@@ -173,6 +173,7 @@ async fn bad_arguments_are_refused_with_the_field_named() {
         .resolve(pb::ResolveRequest {
             run_id: "nope".into(),
             solver: "closed-form".into(),
+            model: String::new(),
         })
         .await
         .unwrap_err();

@@ -888,3 +888,46 @@ fn bench_and_store_sections_are_checked_with_file_and_line() {
     assert!(!snapshot.contains("s3cret") && !format!("{config:?}").contains("s3cret"));
     assert_eq!(parse(MINIMAL).unwrap().bench.id, "local");
 }
+
+#[test]
+fn uncertainty_and_model_load_and_bad_values_are_named_with_file_and_line() {
+    // The defaults: the seed's bench, a 1" encoder at 0.36", a 34401A on 10 V; linear model.
+    let config = parse(MINIMAL).unwrap();
+    let t = config.uncertainty.tolerances(false);
+    assert_eq!(
+        (
+            t.shaft_tilt_arcsec,
+            t.phi_zero_arcsec,
+            t.bracket_arcsec,
+            t.angle_setting_arcsec
+        ),
+        (5.0, 5.0, 90.0, 10.0)
+    );
+    assert_eq!(t.voltmeters[2].reading_ppm, 35.0);
+    assert_eq!(config.plan.model, trical_solver::ModelKind::Linear);
+    // Both lab examples set them.
+    let example = load_file_with_env(&repo_config("examples/lab-34970a-smc100.toml"), &lab_env);
+    assert_eq!(example.plan.model, trical_solver::ModelKind::Auto);
+    assert_eq!(example.uncertainty.encoder_resolution_arcsec, 0.36);
+
+    let text = format!("{MINIMAL}[uncertainty]\nbracket_arcsec = 60\nvoltmeter_reading_ppm = 20\n");
+    let config = parse(&text).unwrap();
+    assert_eq!(config.uncertainty.tolerances(true).bracket_arcsec, 60.0);
+    assert!(config.uncertainty.tolerances(true).shared_voltmeter);
+    let message = parse_err(&text.replace("bracket_arcsec = 60", "bracket_arcsec = -60"));
+    assert!(
+        message.contains("[uncertainty] bracket_arcsec = -60 must be zero or a positive number"),
+        "{message}"
+    );
+    assert!(message.starts_with("cfg/lab.toml:"), "{message}");
+    let message = parse_err(&format!("{MINIMAL}[uncertainty]\nvoltmeter_range_v = 0\n"));
+    assert!(
+        message.contains("voltmeter_range_v = 0 must be a positive range"),
+        "{message}"
+    );
+    let message = parse_err(&format!("{MINIMAL}[uncertainty]\nbraket_arcsec = 60\n"));
+    assert!(message.contains("braket_arcsec"), "{message}");
+    let message =
+        parse_err(&text.replace("[uncertainty]", "[plan]\nmodel = \"cubic\"\n[uncertainty]"));
+    assert!(message.contains("cubic"), "{message}");
+}

@@ -127,12 +127,48 @@ async fn full_standard_run(stand: Stand) {
         .resolve(pb::ResolveRequest {
             run_id: run.id.clone(),
             solver: "least-squares".into(),
+            model: String::new(),
         })
         .await
         .unwrap()
         .into_inner();
     assert_eq!(resolved.solver, "least-squares");
     assert!(resolved.std.unwrap().k_v_per_g[0] > 0.0);
+    // The second-order model: refused by the closed form with the reason, solved by least
+    // squares.
+    let refused = api
+        .resolve(pb::ResolveRequest {
+            run_id: run.id.clone(),
+            solver: "closed-form".into(),
+            model: "second-order".into(),
+        })
+        .await
+        .unwrap_err();
+    assert!(
+        refused
+            .message()
+            .contains("closed-form estimator has the linear model only"),
+        "{refused:?}"
+    );
+    let second = api
+        .resolve(pb::ResolveRequest {
+            run_id: run.id.clone(),
+            solver: "least-squares".into(),
+            model: "second-order".into(),
+        })
+        .await
+        .unwrap()
+        .into_inner();
+    assert_eq!(second.solver, "least-squares");
+    let bad = api
+        .resolve(pb::ResolveRequest {
+            run_id: run.id.clone(),
+            solver: "least-squares".into(),
+            model: "cubic".into(),
+        })
+        .await
+        .unwrap_err();
+    assert!(bad.message().contains("model"), "{bad:?}");
     daemon.shutdown().await;
 }
 

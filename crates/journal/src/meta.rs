@@ -100,6 +100,10 @@ pub struct RunMeta {
     pub plan_name: String,
     /// The solver asked for.
     pub solver: String,
+    /// The model asked for (`linear`, `second-order`, `auto`); empty in runs made before it
+    /// existed, which were linear.
+    #[serde(default)]
+    pub model: String,
     /// Free-text notes.
     #[serde(default)]
     pub notes: String,

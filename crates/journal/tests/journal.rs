@@ -16,6 +16,7 @@ fn meta(id: &str) -> RunMeta {
         plan: TestPlan::standard(),
         plan_name: "standard".to_string(),
         solver: "least_squares".to_string(),
+        model: "linear".to_string(),
         notes: "first article".to_string(),
         created_utc: "2026-12-13T16:31:02Z".to_string(),
         state: RunState::Running,

@@ -252,6 +252,28 @@ pub(crate) fn worst_drift(report: &SolutionReport) -> Option<(f64, String, u32, 
 /// `x`, `y`, `z`.
 pub(crate) const CHANNELS: [&str; 3] = ["x", "y", "z"];
 
+/// The second-order terms as rows `(name, value, u)` (`u` `None` where the convention or the
+/// plan fixes the term), when the model is second-order.
+pub(crate) fn second_order_rows(
+    report: &SolutionReport,
+) -> Option<Vec<(String, f64, Option<f64>)>> {
+    let q = report.coefficients.second_order_v_per_g2?;
+    let names = trical_solver::second_order::term_names();
+    let budget = report.uncertainty.as_ref().map(|u| &u.budget);
+    Some(
+        (0..18)
+            .map(|k| {
+                let value = q[k / 6][k % 6];
+                let u = budget
+                    .and_then(|b| b.get(12 + k))
+                    .map(|b| b.standard_uncertainty)
+                    .filter(|u| *u > 0.0);
+                (names[k].clone(), value, u)
+            })
+            .collect(),
+    )
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -6,6 +6,7 @@ use trical_solver::report::SolutionReport;
 use trical_solver::thermal::CoefficientModel;
 use trical_solver::Reading;
 
+use crate::format::second_order_rows;
 use crate::format::{
     budget_rows, coefficient_rows, coefficient_values, dof_text, expanded_statement,
     matched_readings, sci, stop_label, tolerances_statement, worst_drift, BUDGET_COLUMNS, CHANNELS,
@@ -359,6 +360,25 @@ fn coefficients(h: &mut Html, cert: &Certificate) {
         ));
     }
     h.raw("</p>\n");
+    if let Some(rows) = second_order_rows(report) {
+        h.raw("<h3>Second-order terms (V/g<sup>2</sup>)</h3>\n<table id=\"second-order\">\n");
+        h.raw("<tr><th>Term</th><th class=\"num\">Value</th><th class=\"num\">u</th></tr>\n");
+        for (name, value, u) in rows {
+            h.raw("<tr>");
+            h.cell(&name);
+            h.num(&format!("{value:+.3e}"));
+            h.num(&u.map(sci).unwrap_or_else(|| "fixed".to_string()));
+            h.raw("</tr>\n");
+        }
+        h.raw("</table>\n<p class=\"muted\">");
+        h.text(trical_solver::second_order::CONVENTION);
+        h.raw("</p>\n");
+    }
+    if let Some(selection) = &report.model_selection {
+        h.raw("<p class=\"muted\">");
+        h.text(&selection.describe());
+        h.raw("</p>\n");
+    }
     budget(h, report);
     h.raw("<h3>K matrix (V/g)</h3>\n<table id=\"k-matrix\">\n<tr><th></th>");
     for a in CHANNELS {

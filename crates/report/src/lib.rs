@@ -105,6 +105,44 @@ pub struct Certificate {
     pub thermal: Option<ThermalSection>,
 }
 
+/// Each coefficient's uncertainty split into the part of its own set point (type A, the angle
+/// readings, and the brackets when every set point remounts the block) and the part common to
+/// every set point of the run (the levelling, the voltmeters, the brackets of a mounting-major
+/// run), from the solution's GUM budget; `(None, None)` without a budget.
+#[allow(clippy::type_complexity)]
+fn split_uncertainty(
+    report: &SolutionReport,
+    bracket_common: bool,
+) -> (Option<[f64; 12]>, Option<[f64; 12]>) {
+    use trical_solver::uncertainty::UncertaintySource as S;
+    let Some(u) = &report.uncertainty else {
+        return (None, None);
+    };
+    let mut own = [0.0; 12];
+    let mut common = [0.0; 12];
+    for (i, b) in u.budget.iter().take(12).enumerate() {
+        let (mut o, mut c) = (0.0, 0.0);
+        for part in &b.contributions {
+            let v = part.standard_uncertainty.powi(2);
+            let is_common = match part.source {
+                S::Repeatability | S::AngleReading => false,
+                S::Bracket => bracket_common,
+                S::ShaftTilt | S::AngleZero | S::VoltmeterX | S::VoltmeterY | S::VoltmeterZ => true,
+            };
+            if is_common {
+                c += v;
+            } else {
+                o += v;
+            }
+        }
+        // A point's own uncertainty is never zero (a noiseless simulation): floor it at a
+        // millionth of the total so that the weights stay finite.
+        own[i] = o.sqrt().max(1e-6 * b.standard_uncertainty).max(1e-15);
+        common[i] = c.sqrt();
+    }
+    (Some(own), Some(common))
+}
+
 impl Certificate {
     /// The verdict: true when the gravity check passed at every attitude and at least one
     /// attitude was checked (an empty check proves nothing, so it is not a pass).
@@ -151,10 +189,14 @@ impl ThermalSection {
         temperatures.sort_by(|a, b| a.temperature_c.total_cmp(&b.temperature_c));
         let points: Vec<TemperaturePoint> = temperatures
             .iter()
-            .map(|t| TemperaturePoint {
-                temperature_c: t.temperature_c,
-                coefficients: format::coefficient_values(&t.report.coefficients),
-                std: t.report.std.as_ref().map(format::coefficient_values),
+            .map(|t| {
+                let (own, common) = split_uncertainty(&t.report, options.bracket_common);
+                TemperaturePoint {
+                    temperature_c: t.temperature_c,
+                    coefficients: format::coefficient_values(&t.report.coefficients),
+                    std: own.or_else(|| t.report.std.as_ref().map(format::coefficient_values)),
+                    common_std: common,
+                }
             })
             .collect();
         let model = ThermalModel::fit(&points, options)?;

@@ -5,6 +5,7 @@ use std::fmt::Write as _;
 use trical_solver::model::COEFFICIENT_NAMES;
 use trical_solver::report::SolutionReport;
 
+use crate::format::second_order_rows;
 use crate::format::{
     budget_rows, coefficient_rows, coefficient_values, dof_text, expanded_statement,
     matched_readings, sci, stop_label, tolerances_statement, worst_drift, BUDGET_COLUMNS, CHANNELS,
@@ -202,6 +203,21 @@ pub fn passport_text(cert: &Certificate) -> String {
             "u, U: {NOT_AVAILABLE}: the {} estimator gives no covariance, so no uncertainty.",
             report.solver
         ));
+    }
+    if let Some(rows) = second_order_rows(report) {
+        out.blank();
+        out.line("  Second-order terms (V/g^2), model second-order".to_string());
+        out.line(format!("  {:<6} {:>14} {:>14}", "term", "value", "u"));
+        for (name, value, u) in rows {
+            out.line(format!(
+                "  {name:<6} {value:>+14.3e} {:>14}",
+                u.map(sci).unwrap_or_else(|| "fixed".to_string())
+            ));
+        }
+        out.para(trical_solver::second_order::CONVENTION);
+    }
+    if let Some(selection) = &report.model_selection {
+        out.para(&selection.describe());
     }
     out.blank();
     out.line("  K matrix (V/g): row = channel, column = block axis".to_string());

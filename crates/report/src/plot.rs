@@ -727,6 +727,7 @@ mod tests {
                     temperature_c: t,
                     coefficients,
                     std: Some([1e-7; 12]),
+                    common_std: None,
                 }
             })
             .collect();

@@ -21,6 +21,8 @@ pub fn solution_report_from_result_json(
     }
     Ok(SolutionReport {
         solver: "check".to_string(),
+        model: "linear".to_string(),
+        model_selection: None,
         g_mps2: field(json, "g_mps2")?,
         coefficients: field(json, "coefficients")?,
         std: None,

@@ -537,6 +537,8 @@ fn a_check_run_renders_without_a_fit() {
     cert.run_id = "20250302-080000-cc01".into();
     cert.report = SolutionReport {
         solver: "check".into(),
+        model: "linear".into(),
+        model_selection: None,
         g_mps2: STANDARD_GRAVITY_MPS2,
         coefficients: c.clone(),
         std: None,

@@ -382,3 +382,96 @@ fn thermal_section_fit_sorts_and_fits_every_coefficient() {
     // The model is not extrapolated.
     assert!(section.model.evaluate(80.0).is_err());
 }
+
+/// Issue 11's temperature run: three set points (0, 20, 40 C) of a block with second-order
+/// temperature terms on one stand (a mounting-major run: the same bracket errors at every set
+/// point), solved by the default closed form with its GUM budget. Every model reproduces every
+/// set point's own solution within 3 of the point's own u, or its warnings say it is
+/// unchecked and what it needs; a curved coefficient is never fitted by a line silently.
+#[test]
+fn temperature_models_are_judged_by_the_set_points_own_uncertainties() {
+    use rand_chacha::rand_core::SeedableRng;
+    use trical_solver::simulate::{typical_block, BenchErrorMagnitudes};
+    use trical_solver::{solve, Coefficients, SolveOptions, SolverKind, TestPlan};
+    let plan = TestPlan::standard();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(41);
+    // One stand for the whole run: its errors are drawn once.
+    let bench = BenchErrorMagnitudes::seed().sample_test(
+        typical_block(),
+        &plan.mountings(),
+        true,
+        &mut rng,
+    );
+    let block_at = |t: f64| {
+        let base = typical_block();
+        let dt = t - 20.0;
+        let mut u0 = base.u0_array();
+        let mut k = base.k_rows();
+        // Offsets and scale factors with second-order temperature terms (the simulated
+        // block's magnitudes: tens of uV/C, tenths of uV/C^2).
+        u0[0] += 30e-6 * dt + 5e-7 * dt * dt;
+        u0[1] += -25e-6 * dt - 3e-7 * dt * dt;
+        k[0][0] += 1e-4 * dt + 4e-7 * dt * dt;
+        k[2][2] += 1.2e-4 * dt + 3e-7 * dt * dt;
+        Coefficients::new(u0, k)
+    };
+    let results: Vec<trical_report::TemperatureResult> = [0.0, 20.0, 40.0]
+        .into_iter()
+        .map(|t| {
+            let mut test = bench.clone();
+            test.truth = block_at(t);
+            let readings = test.readings(&plan, &mut rng);
+            let solution = solve(
+                SolverKind::ClosedForm.estimator().as_ref(),
+                &readings,
+                &SolveOptions::default(),
+            )
+            .unwrap();
+            trical_report::TemperatureResult {
+                set_point_c: t,
+                temperature_c: t,
+                report: trical_solver::report::SolutionReport::new(&solution, &readings, 9.80665)
+                    .unwrap(),
+            }
+        })
+        .collect();
+    let section = ThermalSection::fit(results, &ThermalOptions::default()).unwrap();
+    assert_eq!(section.model.models.len(), 12);
+    for (i, m) in section.model.models.iter().enumerate() {
+        let worst = m
+            .residuals
+            .iter()
+            .zip(&section.model.points)
+            .map(|(e, p)| (e / p.std.unwrap()[i]).abs())
+            .fold(0.0, f64::max);
+        assert!(
+            worst <= 3.0 || !m.warnings.is_empty(),
+            "{}: misses a set point by {worst:.1} u with no warning ({})",
+            m.name,
+            m.choice
+        );
+        // The common part (the brackets, the levelling, the voltmeters) is in c0's u.
+        let common = section.model.points[0].common_std.unwrap()[i];
+        assert!(
+            m.terms_std.as_ref().unwrap()[0] >= common * 0.999,
+            "{}",
+            m.name
+        );
+    }
+    // The curved offset takes degree 2, which three set points cannot check: it says so.
+    let u0x = &section.model.models[0];
+    assert_eq!(u0x.degree, 2, "{}", u0x.choice);
+    assert!(
+        u0x.warnings
+            .iter()
+            .any(|w| w.contains("unchecked") && w.contains("degree 2 needs 4 set points")),
+        "{:?}",
+        u0x.warnings
+    );
+    // Its line would have missed the 20 C solution by far more than 3 u: that is why.
+    assert!(
+        u0x.warnings[0].contains("degree 1 misses a set point by"),
+        "{:?}",
+        u0x.warnings
+    );
+}

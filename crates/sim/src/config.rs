@@ -82,8 +82,12 @@ pub struct BlockConfig {
     pub k_v_per_g: [[f64; 3]; 3],
     /// One-sigma white noise of every reading of every channel, volts.
     pub noise_v: f64,
-    /// Second-order terms: `U_i += sum_j second_order[i][j] * a_j^2`, V/g^2.
+    /// Second-order terms, the squares: `U_i += sum_j second_order[i][j] * a_j^2`, V/g^2 (the
+    /// channel's own square is IEEE 1293's K2 times K_ii).
     pub second_order_v_per_g2: [[f64; 3]; 3],
+    /// Second-order terms, the cross-coupling products: `U_i += p[i][0] a_x a_y + p[i][1] a_x
+    /// a_z + p[i][2] a_y a_z`, V/g^2. With the squares, all six terms of each channel.
+    pub second_order_products_v_per_g2: [[f64; 3]; 3],
     /// Drift of each zero offset, volts per simulated hour since the bench started.
     pub bias_drift_v_per_h: [f64; 3],
     /// First-order temperature coefficient of each of the 12 coefficients, per degree C, in the
@@ -107,6 +111,7 @@ impl Default for BlockConfig {
             k_v_per_g: typical.k_rows(),
             noise_v: 2e-6,
             second_order_v_per_g2: [[0.0; 3]; 3],
+            second_order_products_v_per_g2: [[0.0; 3]; 3],
             bias_drift_v_per_h: [0.0; 3],
             temperature_coefficients_per_c: [0.0; 12],
             temperature_coefficients_per_c2: [0.0; 12],
@@ -472,6 +477,7 @@ impl SimConfig {
             .iter()
             .chain(b.k_v_per_g.iter().flatten())
             .chain(b.second_order_v_per_g2.iter().flatten())
+            .chain(b.second_order_products_v_per_g2.iter().flatten())
             .chain(b.bias_drift_v_per_h.iter())
             .chain(b.temperature_coefficients_per_c.iter())
             .chain(b.temperature_coefficients_per_c2.iter())

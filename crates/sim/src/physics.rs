@@ -81,6 +81,7 @@ pub struct TrueBlock {
     thermal: TemperatureModel,
     temperature_c: f64,
     second_order_v_per_g2: Matrix3<f64>,
+    second_order_products_v_per_g2: Matrix3<f64>,
     bias_drift_v_per_h: Vector3<f64>,
     noise: Option<Normal<f64>>,
     noise_v: f64,
@@ -103,6 +104,9 @@ impl TrueBlock {
             },
             temperature_c: config.temperature_c,
             second_order_v_per_g2: Matrix3::from_fn(|i, j| config.second_order_v_per_g2[i][j]),
+            second_order_products_v_per_g2: Matrix3::from_fn(|i, j| {
+                config.second_order_products_v_per_g2[i][j]
+            }),
             bias_drift_v_per_h: Vector3::from(config.bias_drift_v_per_h),
             noise: (noise_v > 0.0)
                 .then(|| Normal::new(0.0, noise_v).ok())
@@ -149,7 +153,10 @@ impl TrueBlock {
     /// [`TrueBlock::coefficients_at`] plus the second-order terms.
     pub fn clean_voltages(&self, a_g: &Vector3<f64>, sim_time_s: f64) -> Vector3<f64> {
         let squares = a_g.component_mul(a_g);
-        self.coefficients_at(sim_time_s).voltages(a_g) + self.second_order_v_per_g2 * squares
+        let products = Vector3::new(a_g[0] * a_g[1], a_g[0] * a_g[2], a_g[1] * a_g[2]);
+        self.coefficients_at(sim_time_s).voltages(a_g)
+            + self.second_order_v_per_g2 * squares
+            + self.second_order_products_v_per_g2 * products
     }
 
     /// One noisy reading of channel `channel` (0..3) for specific force `a_g`.

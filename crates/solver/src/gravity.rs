@@ -47,18 +47,21 @@ pub struct GravityCheck {
 }
 
 /// Checks a calibration against gravity: for each voltage triple measured with the block at
-/// rest, `|K^-1 (U - U0)|` must be within `g_admissible_g` of 1.
+/// rest, `|a|` by model 2 (`K^-1 (U - U0)`, or the second-order model's inverse) must be within
+/// `g_admissible_g` of 1.
 pub fn gravity_check(
     coefficients: &Coefficients,
     voltages_v: &[Vector3<f64>],
     g_mps2: f64,
     g_admissible_g: f64,
 ) -> Result<GravityCheck, ModelError> {
-    let inverse = coefficients.k_inverse()?;
-    let attitudes: Vec<AttitudeCheck> = voltages_v
+    let magnitudes = voltages_v
         .iter()
-        .map(|u| {
-            let magnitude_g = (inverse * (u - coefficients.u0_v)).norm();
+        .map(|u| coefficients.acceleration(u).map(|a| a.norm()))
+        .collect::<Result<Vec<f64>, ModelError>>()?;
+    let attitudes: Vec<AttitudeCheck> = magnitudes
+        .into_iter()
+        .map(|magnitude_g| {
             let deviation_g = magnitude_g - 1.0;
             AttitudeCheck {
                 magnitude_g,
@@ -102,6 +105,14 @@ pub fn worst_gravity_error_g(
     estimate: &Coefficients,
     directions: &[Vector3<f64>],
 ) -> Result<f64, ModelError> {
+    if truth.second_order.is_some() || estimate.second_order.is_some() {
+        let mut worst = 0.0f64;
+        for d in directions {
+            let a = estimate.acceleration(&truth.voltages(d))?;
+            worst = worst.max((a.norm() - 1.0).abs());
+        }
+        return Ok(worst);
+    }
     let inverse = estimate.k_inverse()?;
     let gain = inverse * truth.k_v_per_g;
     let offset = inverse * (truth.u0_v - estimate.u0_v);
@@ -119,6 +130,17 @@ pub fn worst_acceleration_error_g(
     directions: &[Vector3<f64>],
     range_g: f64,
 ) -> Result<f64, ModelError> {
+    if truth.second_order.is_some() || estimate.second_order.is_some() {
+        let zero = estimate
+            .acceleration(&truth.voltages(&Vector3::zeros()))?
+            .norm();
+        let mut worst = zero;
+        for d in directions {
+            let a = d * range_g;
+            worst = worst.max((estimate.acceleration(&truth.voltages(&a))? - a).norm());
+        }
+        return Ok(worst);
+    }
     let inverse = estimate.k_inverse()?;
     let gain_error = inverse * truth.k_v_per_g - nalgebra::Matrix3::identity();
     let offset = inverse * (truth.u0_v - estimate.u0_v);

@@ -33,11 +33,12 @@ pub mod uncertainty;
 pub mod units;
 
 pub use estimate::{
-    solve, BenchEstimate, ClosedForm, Estimator, LeastSquares, MountingAware, Solution, SolveError,
-    SolveOptions, SolverKind,
+    solve, BenchEstimate, ClosedForm, Estimator, LeastSquares, ModelSelection, MountingAware,
+    Solution, SolveError, SolveOptions, SolverKind,
 };
 pub use geometry::{BenchErrors, Mounting};
 pub use linalg::Singular;
 pub use model::{Axis, Coefficients, NonOrthogonality};
 pub use plan::{Stop, TestPlan};
 pub use reading::Reading;
+pub use second_order::{ModelKind, SecondOrder};

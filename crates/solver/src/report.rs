@@ -6,7 +6,7 @@ use std::collections::BTreeMap;
 use serde::{Deserialize, Serialize};
 
 use crate::estimate::diagnosis::FitDiagnosis;
-use crate::estimate::{PassDrift, Solution};
+use crate::estimate::{ModelSelection, PassDrift, Solution};
 use crate::gravity::{gravity_check, GravityCheck, DEFAULT_G_ADMISSIBLE_G};
 use crate::model::{Coefficients, ModelError};
 use crate::reading::Reading;
@@ -19,6 +19,10 @@ pub struct CoefficientsReport {
     pub u0_v: [f64; 3],
     /// `K` row by row, V/g.
     pub k_v_per_g: [[f64; 3]; 3],
+    /// The second-order model's terms, one row of six per channel in the order `xx, yy, zz,
+    /// xy, xz, yz` (V/g^2); absent for the linear model.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub second_order_v_per_g2: Option<[[f64; 6]; 3]>,
 }
 
 impl From<&Coefficients> for CoefficientsReport {
@@ -26,7 +30,19 @@ impl From<&Coefficients> for CoefficientsReport {
         CoefficientsReport {
             u0_v: c.u0_array(),
             k_v_per_g: c.k_rows(),
+            second_order_v_per_g2: c.second_order.map(|q| q.q_v_per_g2),
         }
+    }
+}
+
+impl CoefficientsReport {
+    /// The coefficients back (with their second-order terms).
+    pub fn coefficients(&self) -> Coefficients {
+        let mut c = Coefficients::new(self.u0_v, self.k_v_per_g);
+        c.second_order = self
+            .second_order_v_per_g2
+            .map(|q| crate::second_order::SecondOrder { q_v_per_g2: q });
+        c
     }
 }
 
@@ -46,6 +62,12 @@ pub struct ResidualReport {
 pub struct SolutionReport {
     /// `closed-form`, `least-squares` or `mounting-aware`.
     pub solver: String,
+    /// `linear` or `second-order`: the model of the coefficients.
+    #[serde(default = "linear_model")]
+    pub model: String,
+    /// The `auto` model's nested-model test, when the model was chosen by it.
+    #[serde(default)]
+    pub model_selection: Option<ModelSelection>,
     /// Local g used, m/s^2.
     pub g_mps2: f64,
     /// The coefficients.
@@ -113,6 +135,13 @@ impl SolutionReport {
         let bench = solution.bench.as_ref();
         Ok(SolutionReport {
             solver: solution.solver.to_string(),
+            model: if solution.coefficients.second_order.is_some() {
+                "second-order"
+            } else {
+                "linear"
+            }
+            .to_string(),
+            model_selection: solution.model_selection,
             g_mps2,
             coefficients: (&solution.coefficients).into(),
             std: solution.std().as_ref().map(CoefficientsReport::from),
@@ -153,4 +182,8 @@ impl SolutionReport {
             notes: solution.notes.clone(),
         })
     }
+}
+
+fn linear_model() -> String {
+    "linear".to_string()
 }

@@ -3,10 +3,12 @@
 //! temperature sweep, with the degree chosen by the data.
 //!
 //! How the degree is chosen:
-//! - With standard uncertainties at every temperature (least squares, mounting-aware), the fit is
-//!   weighted and the lowest degree whose chi-square is consistent with those uncertainties
-//!   (p >= `significance`) is taken. An exactly determined fit (as many temperatures as terms)
-//!   cannot be checked and says so.
+//! - With standard uncertainties at every temperature (every estimator's GUM budget), the fit is
+//!   weighted by each point's own uncertainty (the part that differs between points; the common
+//!   part goes into `c0` only) and the lowest degree whose chi-square is consistent with those
+//!   uncertainties (p >= `significance`) and that misses no point by more than 3 u is taken.
+//!   An exactly determined fit (as many temperatures as terms) cannot be checked and says so,
+//!   with the number of set points its degree needs.
 //! - Without uncertainties (closed form), the fit is unweighted and a higher degree is taken only
 //!   while an F-test says the extra term explains significantly more (p < `significance`); the
 //!   standard deviations then come from the scatter about the fit.
@@ -29,8 +31,15 @@ pub struct TemperaturePoint {
     pub temperature_c: f64,
     /// `U0x..U0z, Kxx..Kzz` (V, V/g).
     pub coefficients: [f64; COEFFICIENT_COUNT],
-    /// Their standard uncertainties, when the estimator gives them.
+    /// Their standard uncertainties *of this point alone*, when the estimator gives them: the
+    /// part that differs between the points (type A, the angle readings, and what a remount
+    /// changes), against which the temperature dependence is judged.
     pub std: Option<[f64; COEFFICIENT_COUNT]>,
+    /// The part of the uncertainty common to every point (the levelling, the voltmeters, in a
+    /// mounting-major run the brackets): it cancels in the temperature dependence and goes
+    /// into the value at `T_ref` (`c0`) only. `None`: nothing common.
+    #[serde(default)]
+    pub common_std: Option<[f64; COEFFICIENT_COUNT]>,
 }
 
 /// How temperature models are fitted.
@@ -45,7 +54,18 @@ pub struct ThermalOptions {
     /// How far outside the calibrated range [`ThermalModel::evaluate`] still accepts a
     /// temperature (sensor noise at the end points), degrees Celsius.
     pub range_margin_c: f64,
+    /// Whether the block stays in each mounting through every set point (mounting-major): the
+    /// brackets' errors are then common to the points; otherwise every set point remounts it.
+    #[serde(default = "yes")]
+    pub bracket_common: bool,
 }
+
+fn yes() -> bool {
+    true
+}
+
+/// A model may miss no point by more than this many of its standard uncertainties.
+pub const MAX_POINT_MISS_SIGMA: f64 = 3.0;
 
 impl Default for ThermalOptions {
     fn default() -> Self {
@@ -54,6 +74,7 @@ impl Default for ThermalOptions {
             max_degree: 3,
             significance: 0.05,
             range_margin_c: 0.5,
+            bracket_common: true,
         }
     }
 }
@@ -318,15 +339,45 @@ fn fit_one(
     let alpha = options.significance;
     let mut warnings = Vec::new();
     let (chosen, choice) = if weighted {
+        let sigma = sigma.as_deref().expect("weighted");
+        // A degree is accepted when its chi-square is consistent with the points' own
+        // uncertainties and it misses no point by more than 3 u.
+        let worst_miss = |f: &Fit| -> f64 {
+            f.residuals
+                .iter()
+                .zip(sigma)
+                .map(|(e, s)| (e / s).abs())
+                .fold(0.0, f64::max)
+        };
         let accepted = fits.iter().position(|f| {
             f.dof == 0
-                || ChiSquared::new(f.dof as f64).is_ok_and(|d| 1.0 - d.cdf(f.misfit) >= alpha)
+                || (ChiSquared::new(f.dof as f64).is_ok_and(|d| 1.0 - d.cdf(f.misfit) >= alpha)
+                    && worst_miss(f) <= MAX_POINT_MISS_SIGMA)
         });
         match accepted {
             Some(k) if fits[k].dof == 0 => {
+                let below: Vec<String> = fits[..k]
+                    .iter()
+                    .enumerate()
+                    .map(|(d, f)| {
+                        format!(
+                            "degree {} misses a set point by {:.1} u",
+                            d + 1,
+                            worst_miss(f)
+                        )
+                    })
+                    .collect();
                 warnings.push(format!(
-                    "degree {} uses every temperature: the fit cannot be checked (add temperatures)",
-                    k + 1
+                    "unchecked: degree {} uses every set point, so nothing is left to check it \
+                     ({}); add a set point (degree {} needs {} set points)",
+                    k + 1,
+                    if below.is_empty() {
+                        "the lowest degree allowed".to_string()
+                    } else {
+                        below.join(", ")
+                    },
+                    k + 1,
+                    k + 3
                 ));
                 (
                     k,
@@ -346,11 +397,24 @@ fn fit_one(
                 ),
             ),
             None => {
+                let misses: Vec<String> = fits[last]
+                    .residuals
+                    .iter()
+                    .zip(sigma)
+                    .zip(points)
+                    .filter(|((e, s), _)| (*e / *s).abs() > MAX_POINT_MISS_SIGMA)
+                    .map(|((e, s), p)| format!("{} C by {:.1} u", p.temperature_c, (e / s).abs()))
+                    .collect();
                 warnings.push(format!(
-                    "not explained by a polynomial of degree <= {}: chi-square {:.2} for {} dof",
+                    "not explained by a polynomial of degree <= {}: chi-square {:.2} for {} dof{}",
                     last + 1,
                     fits[last].misfit,
-                    fits[last].dof
+                    fits[last].dof,
+                    if misses.is_empty() {
+                        String::new()
+                    } else {
+                        format!("; it misses {}", misses.join(", "))
+                    }
                 ));
                 (last, format!("degree {} (the highest allowed)", last + 1))
             }
@@ -390,13 +454,32 @@ fn fit_one(
     } else {
         None
     };
+    // The uncertainty common to every point moves them all together: it adds to c0 only.
+    let common: f64 = {
+        let values: Vec<f64> = points
+            .iter()
+            .filter_map(|p| p.common_std.map(|c| c[index]))
+            .collect();
+        if values.is_empty() {
+            0.0
+        } else {
+            values.iter().sum::<f64>() / values.len() as f64
+        }
+    };
     CoefficientModel {
         name,
         degree: chosen + 1,
         terms: fit.terms.clone(),
         terms_std: scale.map(|s| {
             (0..fit.terms.len())
-                .map(|c| (fit.covariance[(c, c)] * s).sqrt())
+                .map(|c| {
+                    let var = fit.covariance[(c, c)] * s;
+                    if c == 0 {
+                        (var + common * common).sqrt()
+                    } else {
+                        var.sqrt()
+                    }
+                })
                 .collect()
         }),
         residuals: fit.residuals.clone(),
@@ -474,6 +557,7 @@ mod tests {
                     temperature_c: t,
                     coefficients: c,
                     std: std.map(|s| [s; COEFFICIENT_COUNT]),
+                    common_std: None,
                 }
             })
             .collect()

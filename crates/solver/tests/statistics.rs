@@ -192,3 +192,98 @@ fn expanded_uncertainties_cover_95_percent_when_the_errors_are_normal() {
         }
     }
 }
+
+/// A navigation-grade block with second-order terms: K2 = 20 ug/g^2 on each channel's own
+/// axis (times its scale factor), cross-axis squares and products of a few ug/g^2.
+fn nonlinear_block() -> trical_solver::Coefficients {
+    let mut block = typical_block();
+    let k = block.k_v_per_g;
+    let mut q = [[0.0; 6]; 3];
+    let others = [
+        [3e-6, -2e-6, 4e-6, -3e-6, 2e-6],
+        [2e-6, 3e-6, -4e-6, 2e-6, -3e-6],
+        [-3e-6, 2e-6, 3e-6, 4e-6, -2e-6],
+    ];
+    for i in 0..3 {
+        let mut rest = others[i].iter();
+        for (t, slot) in q[i].iter_mut().enumerate() {
+            *slot = if t == i {
+                20e-6 * k[(i, i)]
+            } else {
+                *rest.next().unwrap() * k[(i, i)]
+            };
+        }
+    }
+    block.second_order = Some(trical_solver::SecondOrder { q_v_per_g2: q });
+    block
+}
+
+/// `--model auto` with the mounting-aware estimator on the extended plan, over seeded benches
+/// with the seed's tolerances: returns the median worst |g_p - g| over all attitudes in 1 g
+/// against the true block and the share of benches on which the second-order model was chosen.
+fn auto_on_extended(truth: trical_solver::Coefficients, benches: u64) -> (f64, f64) {
+    // The seed's error magnitudes (method.md section 4: its stand, its noise, an encoder read
+    // to 0.36"); ideal voltmeters, as the voltmeters' own calibration errors (tens of ppm) are
+    // the same whatever the model and would hide its effect. (With a 1" noisy encoder the
+    // medians are 2.0e-6 g linear and 3.2e-6 g second-order: the encoder's noise enters every
+    // stop until the angles are estimated too, issue 17.)
+    let tolerances = BenchTolerances {
+        encoder_resolution_arcsec: 0.36,
+        voltmeters: [trical_solver::uncertainty::VoltmeterAccuracy::ideal(); 3],
+        ..BenchTolerances::seed()
+    };
+    let plan = TestPlan::extended();
+    let options = SolveOptions {
+        tolerances,
+        model: trical_solver::ModelKind::Auto,
+        ..SolveOptions::default()
+    };
+    let directions = trical_solver::gravity::sphere_directions(400);
+    let mut worst = Vec::new();
+    let mut second = 0;
+    for bench in 0..benches {
+        let mut rng = ChaCha8Rng::seed_from_u64(77);
+        rng.set_stream(bench);
+        let test = sample_from_tolerances(truth, &plan.mountings(), &tolerances, 2e-6, &mut rng);
+        let readings = test.readings(&plan, &mut rng);
+        let solution = solve(
+            SolverKind::MountingAware.estimator().as_ref(),
+            &readings,
+            &options,
+        )
+        .unwrap();
+        if solution.coefficients.second_order.is_some() {
+            second += 1;
+        }
+        worst.push(
+            trical_solver::gravity::worst_gravity_error_g(
+                &truth,
+                &solution.coefficients,
+                &directions,
+            )
+            .unwrap(),
+        );
+    }
+    worst.sort_by(|a, b| a.total_cmp(b));
+    (worst[worst.len() / 2], second as f64 / benches as f64)
+}
+
+/// Issue 11's measure of the second-order model: with K2 = 20 ug/g^2 and cross terms of a few
+/// ug/g^2, `auto` chooses second-order on at least 90 % of 60 benches and reaches a median
+/// worst |g_p - g| of at most 3e-6 g; on a linear block it chooses linear on at least 90 %.
+#[test]
+fn auto_model_finds_second_order_terms_and_only_when_they_are_there() {
+    let (worst, chosen) = auto_on_extended(nonlinear_block(), 60);
+    eprintln!(
+        "with K2: median worst |g_p - g| {worst:.3e} g, second-order chosen on {:.0} %",
+        chosen * 100.0
+    );
+    assert!(worst <= 3e-6, "{worst:e}");
+    assert!(chosen >= 0.9, "{chosen}");
+    let (worst, chosen) = auto_on_extended(typical_block(), 60);
+    eprintln!(
+        "linear block: median worst {worst:.3e} g, second-order chosen on {:.0} %",
+        chosen * 100.0
+    );
+    assert!(chosen <= 0.1, "{chosen}");
+}

@@ -21,7 +21,9 @@ use crate::geometry::Mounting;
 use crate::model::{Coefficients, ModelError, COEFFICIENT_COUNT};
 use crate::observability::Unobservable;
 use crate::reading::Reading;
+use crate::second_order::{ModelKind, AUTO_SIGNIFICANCE};
 use crate::uncertainty::{BenchTolerances, Uncertainty};
+use statrs::distribution::{ContinuousCDF, FisherSnedecor};
 
 /// A 12x12 covariance in the order of [`crate::model::COEFFICIENT_NAMES`].
 pub type Covariance12 = SMatrix<f64, COEFFICIENT_COUNT, COEFFICIENT_COUNT>;
@@ -249,6 +251,8 @@ pub struct SolveOptions {
     /// The bench's tolerances, for the type B uncertainty of every estimator. Default: a lab's
     /// bench ([`BenchTolerances::default`]).
     pub tolerances: BenchTolerances,
+    /// The model: linear (default), second-order or auto.
+    pub model: ModelKind,
 }
 
 impl Default for SolveOptions {
@@ -257,6 +261,7 @@ impl Default for SolveOptions {
             outlier_threshold_sigma: 5.0,
             exclude_outliers: false,
             tolerances: BenchTolerances::default(),
+            model: ModelKind::Linear,
         }
     }
 }
@@ -293,6 +298,8 @@ pub struct Solution {
     pub drift: Vec<PassDrift>,
     /// What the residuals look like, when there is a chi-square ([`diagnosis`]).
     pub fit_diagnosis: Option<diagnosis::FitDiagnosis>,
+    /// The `auto` model's test, when the model was `auto`.
+    pub model_selection: Option<ModelSelection>,
     /// Remarks.
     pub notes: Vec<String>,
 }
@@ -323,7 +330,124 @@ pub fn solve(
     readings: &[Reading],
     options: &SolveOptions,
 ) -> Result<Solution, SolveError> {
+    match options.model {
+        ModelKind::Linear => solve_model(estimator, readings, options, false),
+        ModelKind::SecondOrder => solve_model(estimator, readings, options, true),
+        ModelKind::Auto => solve_auto(estimator, readings, options),
+    }
+}
+
+/// The `auto` model: the linear and the second-order solutions, and the nested-model F-test
+/// between them at [`AUTO_SIGNIFICANCE`]; the second-order one is chosen only when its terms
+/// are significant.
+fn solve_auto(
+    estimator: &dyn Estimator,
+    readings: &[Reading],
+    options: &SolveOptions,
+) -> Result<Solution, SolveError> {
+    let mut linear = solve_model(estimator, readings, options, false)?;
+    let second = match solve_model(estimator, readings, options, true) {
+        Ok(second) => second,
+        Err(e) => {
+            linear.notes.push(format!(
+                "model auto: linear (the second-order model cannot be solved: {e})"
+            ));
+            return Ok(linear);
+        }
+    };
+    let misfit = |s: &Solution| -> f64 {
+        s.chi_square
+            .unwrap_or_else(|| s.residual_rms_v.powi(2) * (3 * s.residuals.len()) as f64)
+    };
+    let df1 = linear
+        .degrees_of_freedom
+        .saturating_sub(second.degrees_of_freedom);
+    let df2 = second.degrees_of_freedom;
+    let (s_lin, s_sec) = (misfit(&linear), misfit(&second));
+    let (f, p) = if df1 == 0 || df2 == 0 || s_sec <= 0.0 {
+        (0.0, 1.0)
+    } else {
+        let f = ((s_lin - s_sec).max(0.0) / df1 as f64) / (s_sec / df2 as f64);
+        let p = FisherSnedecor::new(df1 as f64, df2 as f64)
+            .map(|d| 1.0 - d.cdf(f))
+            .unwrap_or(1.0);
+        (f, p)
+    };
+    let chosen = if p < AUTO_SIGNIFICANCE {
+        ModelKind::SecondOrder
+    } else {
+        ModelKind::Linear
+    };
+    let selection = ModelSelection {
+        chosen,
+        f_statistic: f,
+        p_value: p,
+        df1,
+        df2,
+        significance: AUTO_SIGNIFICANCE,
+    };
+    let mut out = if chosen == ModelKind::SecondOrder {
+        second
+    } else {
+        linear
+    };
+    out.notes.push(selection.describe());
+    out.model_selection = Some(selection);
+    Ok(out)
+}
+
+/// The outcome of the `auto` model's nested-model test.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ModelSelection {
+    /// The model chosen.
+    pub chosen: ModelKind,
+    /// `F = ((S_linear - S_second) / df1) / (S_second / df2)`, S the chi-square (or the
+    /// residual sum of squares without stds).
+    pub f_statistic: f64,
+    /// `P(F' > F)` under the linear model.
+    pub p_value: f64,
+    /// The second-order terms the test estimated (degrees of freedom of the numerator).
+    pub df1: usize,
+    /// The second-order fit's residual degrees of freedom.
+    pub df2: usize,
+    /// The significance level.
+    pub significance: f64,
+}
+
+impl ModelSelection {
+    /// The test in one sentence.
+    pub fn describe(&self) -> String {
+        format!(
+            "model auto: {} (nested-model F-test of the second-order terms: F = {:.2} on {} and \
+             {} degrees of freedom, p = {:.2e}, {} the significance level {})",
+            self.chosen,
+            self.f_statistic,
+            self.df1,
+            self.df2,
+            self.p_value,
+            if self.p_value < self.significance {
+                "below"
+            } else {
+                "not below"
+            },
+            self.significance
+        )
+    }
+}
+
+/// [`solve`] with one model.
+fn solve_model(
+    estimator: &dyn Estimator,
+    readings: &[Reading],
+    options: &SolveOptions,
+    second_order: bool,
+) -> Result<Solution, SolveError> {
     check_finite(readings)?;
+    if second_order && estimator.kind() == SolverKind::ClosedForm {
+        return Err(SolveError::LinearOnly {
+            solver: SolverKind::ClosedForm,
+        });
+    }
     let missing = missing_stops(readings);
     if !missing.is_empty() && estimator.kind() == SolverKind::ClosedForm {
         {
@@ -341,7 +465,7 @@ pub fn solve(
             }
         }
     }
-    let mut full = solve_subset(estimator, readings, &[], &options.tolerances)?;
+    let mut full = solve_subset(estimator, readings, &[], &options.tolerances, second_order)?;
     let limit = readings.len() / 10;
     let mut flagged: Vec<usize> = Vec::new();
     let mut current = full.clone();
@@ -350,7 +474,13 @@ pub fn solve(
             break;
         };
         flagged.push(worst);
-        match solve_subset(estimator, readings, &flagged, &options.tolerances) {
+        match solve_subset(
+            estimator,
+            readings,
+            &flagged,
+            &options.tolerances,
+            second_order,
+        ) {
             Ok(next) => current = next,
             // Setting the row aside made the rest unsolvable (e.g. a position the closed form
             // needs): keep it flagged, and stop looking.
@@ -368,7 +498,13 @@ pub fn solve(
         full.notes.push(note);
     }
     if options.exclude_outliers && !flagged.is_empty() {
-        if let Ok(mut cleaned) = solve_subset(estimator, readings, &flagged, &options.tolerances) {
+        if let Ok(mut cleaned) = solve_subset(
+            estimator,
+            readings,
+            &flagged,
+            &options.tolerances,
+            second_order,
+        ) {
             cleaned.outliers = flagged.clone();
             cleaned.excluded = flagged;
             cleaned.notes.push(format!(
@@ -491,6 +627,7 @@ fn solve_subset(
     readings: &[Reading],
     excluded: &[usize],
     tolerances: &BenchTolerances,
+    second_order: bool,
 ) -> Result<Solution, SolveError> {
     let kept: Vec<usize> = (0..readings.len())
         .filter(|i| !excluded.contains(i))
@@ -499,7 +636,11 @@ fn solve_subset(
     if subset.is_empty() {
         return Err(SolveError::Empty);
     }
-    let fit = estimator.fit(&subset)?;
+    let fit = if second_order {
+        estimator.fit_second_order(&subset)?
+    } else {
+        estimator.fit(&subset)?
+    };
     let uncertainty = crate::uncertainty::evaluate(estimator, &subset, &fit, tolerances)?;
     let mut raw: Vec<RawResidual> = Vec::new();
     for (k, predicted) in fit.predicted_v.iter().enumerate() {
@@ -543,6 +684,7 @@ fn solve_subset(
         bench: fit.bench,
         drift: pass_drift(readings),
         fit_diagnosis: None,
+        model_selection: None,
         notes: fit.notes,
     })
 }
