@@ -7,7 +7,7 @@
 //!   that mounting (bracket, levelling), which an estimator without them cannot take up;
 //! - a second harmonic (`cos 2phi`, `sin 2phi`): a second-order term of the block (`K2 a^2`,
 //!   cross-coupling), which the linear model does not have;
-//! - each pass's own offset and slope along its stops: drift;
+//! - each pass's own offset and slope along its stops, beyond what the harmonics explain: drift;
 //! - the largest single stop: an outlier.
 //!
 //! Each share is that pattern's part of the chi-square; the warning names the largest.
@@ -125,9 +125,16 @@ pub fn diagnose(solution: &Solution, readings: &[Reading]) -> Option<FitDiagnosi
                 ));
                 drift_columns.push(Box::new(move |i| slope.get(&i).copied().unwrap_or(0.0)));
             }
-            let refs: Vec<&dyn Fn(usize) -> f64> =
-                drift_columns.iter().map(|f| f.as_ref()).collect();
-            trend += explained(&refs);
+            // Counted beyond what the harmonics explain, since a pass's slope also catches part
+            // of a harmonic of the angle.
+            let cos1 = |i: usize| phi[i].cos();
+            let sin1 = |i: usize| phi[i].sin();
+            let cos2 = |i: usize| (2.0 * phi[i]).cos();
+            let sin2 = |i: usize| (2.0 * phi[i]).sin();
+            let harmonics: [&dyn Fn(usize) -> f64; 4] = [&cos1, &sin1, &cos2, &sin2];
+            let mut with_drift: Vec<&dyn Fn(usize) -> f64> = harmonics.to_vec();
+            with_drift.extend(drift_columns.iter().map(|f| f.as_ref()));
+            trend += (explained(&with_drift) - explained(&harmonics)).max(0.0);
             for (i, r) in rows.iter().enumerate() {
                 let v = weighted[i].powi(2);
                 if v > largest.0 {
