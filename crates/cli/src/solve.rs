@@ -131,7 +131,7 @@ pub fn run(args: Args) -> Result<(), CliError> {
             let estimator = MountingAware {
                 bracket_prior_arcsec: args.bracket_prior_arcsec,
                 tilt_prior_arcsec: args.tilt_prior_arcsec,
-                estimate_tilt: true,
+                ..MountingAware::for_tolerances(&options.tolerances)
             };
             solve(&estimator, readings, &options)
         }

@@ -25,8 +25,12 @@ pub fn solve_run(
     options: &SolveOptions,
 ) -> Result<serde_json::Value, String> {
     let kind: SolverKind = solver.parse()?;
-    let solution =
-        solve(kind.estimator().as_ref(), readings, options).map_err(|e| e.to_string())?;
+    let solution = solve(
+        kind.estimator_for(&options.tolerances).as_ref(),
+        readings,
+        options,
+    )
+    .map_err(|e| e.to_string())?;
     let report = SolutionReport::new(&solution, readings, g_mps2).map_err(|e| e.to_string())?;
     let mut json = serde_json::to_value(&report).map_err(|e| e.to_string())?;
     json["run_id"] = serde_json::json!(run_id);
@@ -91,8 +95,12 @@ pub fn solve_thermal_run(
     let mut temperatures = Vec::new();
     for (set_point_c, readings) in groups {
         let at = |e: String| format!("at the set point {set_point_c} C: {e}");
-        let solution = solve(kind.estimator().as_ref(), readings, solve_options)
-            .map_err(|e| at(e.to_string()))?;
+        let solution = solve(
+            kind.estimator_for(&solve_options.tolerances).as_ref(),
+            readings,
+            solve_options,
+        )
+        .map_err(|e| at(e.to_string()))?;
         let report =
             SolutionReport::new(&solution, readings, g_mps2).map_err(|e| at(e.to_string()))?;
         let measured: Vec<f64> = readings.iter().filter_map(|r| r.temperature_c).collect();

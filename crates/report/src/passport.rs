@@ -522,6 +522,7 @@ fn mounting_section(out: &mut Text, report: &SolutionReport) {
             .unwrap_or_else(|| NOT_AVAILABLE.into());
         out.kv("Shaft tilt (\")", &format!("{tilt:+.2}, u {u}"));
     }
+    angle_lines(out, report);
     if !report.undetermined.is_empty() {
         out.para("Held by the priors alone (the data do not determine them):");
         for u in &report.undetermined {
@@ -529,6 +530,62 @@ fn mounting_section(out: &mut Text, report: &SolutionReport) {
         }
     }
     out.blank();
+}
+
+/// The stops' angle corrections (errors in variables): their spread against the encoder's
+/// prior, the largest, and every suspect stop.
+fn angle_lines(out: &mut Text, report: &SolutionReport) {
+    let corrections = &report.angle_corrections;
+    if corrections.is_empty() {
+        return;
+    }
+    let n = corrections.len() as f64;
+    let rms = (corrections
+        .iter()
+        .map(|c| c.correction_arcsec.powi(2))
+        .sum::<f64>()
+        / n)
+        .sqrt();
+    let prior = corrections.iter().map(|c| c.prior_arcsec).sum::<f64>() / n;
+    let std = corrections.iter().map(|c| c.std_arcsec).sum::<f64>() / n;
+    out.kv(
+        "Stop angles (\")",
+        &format!(
+            "{} corrected from the voltages: RMS {rms:.2}, prior {prior:.2}, u after {std:.2}",
+            corrections.len()
+        ),
+    );
+    let largest = corrections
+        .iter()
+        .max_by(|a, b| a.normalized.abs().total_cmp(&b.normalized.abs()))
+        .expect("not empty");
+    out.kv(
+        "Largest correction",
+        &format!(
+            "row {}: {:+.2}\" ({:.1} sigma of the encoder's noise)",
+            largest.row,
+            largest.correction_arcsec,
+            largest.normalized.abs()
+        ),
+    );
+    let suspect: Vec<_> = corrections.iter().filter(|c| c.suspect).collect();
+    if suspect.is_empty() {
+        out.para("No stop's angle is beyond the encoder's noise.");
+    } else {
+        out.para(&format!(
+            "Suspect angles (correction beyond {} sigma of the encoder's noise: a slipped \
+             head or a misread encoder):",
+            trical_solver::estimate::ANGLE_SUSPECT_SIGMA
+        ));
+        for c in suspect {
+            out.bullet(&format!(
+                "row {}: {:+.2}\" ({:.1} sigma)",
+                c.row,
+                c.correction_arcsec,
+                c.normalized.abs()
+            ));
+        }
+    }
 }
 
 fn residual_section(out: &mut Text, cert: &Certificate) {

@@ -40,6 +40,8 @@ pub fn solution_report_from_result_json(
         shaft_tilt_arcsec: None,
         shaft_tilt_std_arcsec: None,
         undetermined: Vec::new(),
+        angle_corrections: Vec::new(),
+        suspect_angles: Vec::new(),
         drift: Vec::new(),
         fit_diagnosis: None,
         gravity_check: field(json, "gravity_check")?,

@@ -564,6 +564,8 @@ fn a_check_run_renders_without_a_fit() {
         shaft_tilt_arcsec: None,
         shaft_tilt_std_arcsec: None,
         undetermined: vec![],
+        angle_corrections: vec![],
+        suspect_angles: vec![],
         drift: vec![],
         fit_diagnosis: None,
         gravity_check: check.clone(),

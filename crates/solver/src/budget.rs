@@ -47,6 +47,18 @@ impl BudgetSpec {
             directions: 300,
         }
     }
+
+    /// The estimator, with the mounting-aware one's angle priors from the simulated bench: the
+    /// budget's encoder reads the shaft exactly, and without it each angle is known to alpha4.
+    pub fn estimator(&self) -> Box<dyn crate::Estimator + Send + Sync> {
+        let tolerances = crate::uncertainty::BenchTolerances {
+            encoder_noise_arcsec: 0.0,
+            encoder_resolution_arcsec: 0.0,
+            angle_setting_arcsec: self.magnitudes.alpha4_arcsec,
+            ..crate::uncertainty::BenchTolerances::none()
+        };
+        self.solver.estimator_for(&tolerances)
+    }
 }
 
 /// Median, 95th percentile and maximum of a sample.
@@ -145,7 +157,7 @@ pub fn monte_carlo_with(
             .map(|t| {
                 let directions = &directions;
                 scope.spawn(move || {
-                    let estimator = spec.solver.estimator();
+                    let estimator = spec.estimator();
                     (t..trials)
                         .step_by(threads)
                         .map(|i| {
@@ -314,7 +326,7 @@ pub fn linearised(spec: &BudgetSpec) -> Result<LinearisedBudget, SolveError> {
             });
         }
     }
-    let estimator = spec.solver.estimator();
+    let estimator = spec.estimator();
     let evaluate = |p: &Perturbation, h: f64| -> Result<[f64; COEFFICIENT_COUNT], SolveError> {
         let mut errors = BenchErrors::default();
         let mut angles = vec![0.0; stops];

@@ -34,8 +34,8 @@ pub mod uncertainty;
 pub mod units;
 
 pub use estimate::{
-    solve, BenchEstimate, ClosedForm, Estimator, LeastSquares, ModelSelection, MountingAware,
-    Solution, SolveError, SolveOptions, SolverKind,
+    solve, AngleCorrection, AnglePriors, BenchEstimate, ClosedForm, Estimator, LeastSquares,
+    ModelSelection, MountingAware, Solution, SolveError, SolveOptions, SolverKind,
 };
 pub use geometry::{BenchErrors, Mounting};
 pub use linalg::Singular;

@@ -6,7 +6,7 @@ use std::collections::BTreeMap;
 use serde::{Deserialize, Serialize};
 
 use crate::estimate::diagnosis::FitDiagnosis;
-use crate::estimate::{ModelSelection, PassDrift, Solution};
+use crate::estimate::{AngleCorrection, ModelSelection, PassDrift, Solution};
 use crate::gravity::{gravity_check, GravityCheck, DEFAULT_G_ADMISSIBLE_G};
 use crate::model::{Coefficients, ModelError};
 use crate::reading::Reading;
@@ -105,6 +105,14 @@ pub struct SolutionReport {
     pub shaft_tilt_std_arcsec: Option<f64>,
     /// Directions held by the priors alone.
     pub undetermined: Vec<String>,
+    /// Each stop's estimated angle correction against its recorded angle (mounting-aware
+    /// only; `row` is the 1-based data row), with its residual against the encoder in sigma.
+    #[serde(default)]
+    pub angle_corrections: Vec<AngleCorrection>,
+    /// The rows (1-based) whose angle correction is far beyond the encoder's noise
+    /// ([`crate::estimate::ANGLE_SUSPECT_SIGMA`]): a slipped head, a misread encoder.
+    #[serde(default)]
+    pub suspect_angles: Vec<usize>,
     /// Full-turn difference of each pass.
     pub drift: Vec<PassDrift>,
     /// What the residuals look like (chi-square against its 99.9 % quantile, the patterns).
@@ -176,6 +184,26 @@ impl SolutionReport {
             shaft_tilt_arcsec: bench.map(|b| b.shaft_tilt_arcsec),
             shaft_tilt_std_arcsec: bench.map(|b| b.shaft_tilt_std_arcsec),
             undetermined: bench.map(|b| b.undetermined.clone()).unwrap_or_default(),
+            angle_corrections: bench
+                .map(|b| {
+                    b.angle_corrections
+                        .iter()
+                        .map(|c| AngleCorrection {
+                            row: c.row + 1,
+                            ..*c
+                        })
+                        .collect()
+                })
+                .unwrap_or_default(),
+            suspect_angles: bench
+                .map(|b| {
+                    b.angle_corrections
+                        .iter()
+                        .filter(|c| c.suspect)
+                        .map(|c| c.row + 1)
+                        .collect()
+                })
+                .unwrap_or_default(),
             drift: solution.drift.clone(),
             fit_diagnosis: solution.fit_diagnosis.clone(),
             gravity_check: check,

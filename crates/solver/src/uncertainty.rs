@@ -13,9 +13,11 @@
 //! true voltages by `dU/de`, computed from the solved coefficients with the stand's geometry
 //! ([`BenchErrors::specific_force`]); its effect on the coefficients is `G dU/de`, and its
 //! variance that times the error's own (GUM 5.1.2, the law of propagation). An angle error is
-//! the difference between the angle the shaft truly had and the angle the estimator used: for
-//! an estimator that uses the encoder's reading it is the encoder's noise and resolution, else
-//! the dividing head's setting error (alpha4).
+//! the difference between the angle the shaft truly had and the angle the estimator was given:
+//! for an estimator that uses the encoder's reading it is the encoder's noise and resolution,
+//! else the dividing head's setting error (alpha4). The mounting-aware estimator also corrects
+//! each angle from the voltages (errors in variables); its influence matrix already carries that
+//! correction, so the same propagation gives its smaller angle contribution.
 //!
 //! Type A: each row's standard error of the mean (its sample std over `sqrt(n)`, `n - 1`
 //! degrees of freedom), or, when the rows carry no stds, each channel's residual scatter with
@@ -148,12 +150,7 @@ impl BenchTolerances {
     /// The standard uncertainty of an angle the estimator uses, arc-seconds: the encoder's
     /// noise and quantisation when it uses an encoder reading, else the setting error.
     fn angle_sigma_arcsec(&self, encoder_used: bool) -> f64 {
-        if encoder_used {
-            (self.encoder_noise_arcsec.powi(2) + self.encoder_resolution_arcsec.powi(2) / 12.0)
-                .sqrt()
-        } else {
-            self.angle_setting_arcsec / 3.0
-        }
+        crate::estimate::AnglePriors::from_tolerances(self).sigma_arcsec(encoder_used)
     }
 }
 

@@ -87,7 +87,7 @@ fn honesty_z(
         tolerances: *tolerances,
         ..SolveOptions::default()
     };
-    let estimator = solver.estimator();
+    let estimator = solver.estimator_for(tolerances);
     (0..benches)
         .map(|bench| {
             let mut rng = ChaCha8Rng::seed_from_u64(seed);
@@ -295,4 +295,334 @@ fn auto_model_finds_second_order_terms_and_only_when_they_are_there() {
         chosen * 100.0
     );
     assert!(chosen <= 0.1, "{chosen}");
+}
+
+/// The peer a user would pick instead of a dividing head (imu_tk; ArduPilot's and PX4's
+/// accelerometer calibration): bias, three scale factors and three non-orthogonality terms
+/// fitted so that `|a| = 1 g` at every static attitude, with no angle at all. The model is
+/// `a = L (U - U0)` with `L` upper triangular (a rotation of `K` is what the magnitudes cannot
+/// see, so nine parameters); Gauss-Newton on `|a_k| - 1`, started from the least-squares
+/// solution (the minimum does not depend on the start: the start only saves iterations).
+fn magnitude_only_fit(readings: &[trical_solver::Reading]) -> trical_solver::Coefficients {
+    use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
+    use trical_solver::Estimator;
+    let start = LeastSquares.fit(readings).unwrap().coefficients;
+    let r0 = start.k_inverse().unwrap().qr().r();
+    // Positive diagonal: flip the rows whose diagonal is negative (a reflection the norm ignores).
+    let mut l = Matrix3::zeros();
+    for i in 0..3 {
+        let sign = r0[(i, i)].signum();
+        for j in i..3 {
+            l[(i, j)] = r0[(i, j)] * sign;
+        }
+    }
+    let mut u0 = start.u0_v;
+    let slots = [(0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2)];
+    for _ in 0..50 {
+        let mut jac = DMatrix::zeros(readings.len(), 9);
+        let mut res = DVector::zeros(readings.len());
+        for (k, r) in readings.iter().enumerate() {
+            let v = Vector3::from(r.u_v) - u0;
+            let a = l * v;
+            let n = a.norm();
+            res[k] = 1.0 - n;
+            for (p, &(i, j)) in slots.iter().enumerate() {
+                jac[(k, p)] = a[i] / n * v[j];
+            }
+            let d_u0 = -(a.transpose() * l) / n;
+            for j in 0..3 {
+                jac[(k, 6 + j)] = d_u0[j];
+            }
+        }
+        let step = jac.svd(true, true).solve(&res, 1e-14).unwrap();
+        assert!(
+            step.iter().all(|s| s.is_finite()),
+            "the peer's fit diverged"
+        );
+        for (p, &(i, j)) in slots.iter().enumerate() {
+            l[(i, j)] += step[p];
+        }
+        for j in 0..3 {
+            u0[j] += step[6 + j];
+        }
+        if step.amax() < 1e-13 {
+            break;
+        }
+    }
+    let k = l.try_inverse().unwrap();
+    trical_solver::Coefficients::new(
+        [u0[0], u0[1], u0[2]],
+        [
+            [k[(0, 0)], k[(0, 1)], k[(0, 2)]],
+            [k[(1, 0)], k[(1, 1)], k[(1, 2)]],
+            [k[(2, 0)], k[(2, 1)], k[(2, 2)]],
+        ],
+    )
+}
+
+/// Issue 17's bench: the seed's error magnitudes, an encoder of 1" noise read to 0.36",
+/// readings' noise 2e-6 V, ideal voltmeters (their calibration errors are the same whatever the
+/// estimator and would hide the angles' effect).
+fn issue_17_tolerances() -> BenchTolerances {
+    BenchTolerances {
+        encoder_noise_arcsec: 1.0,
+        encoder_resolution_arcsec: 0.36,
+        voltmeters: [trical_solver::uncertainty::VoltmeterAccuracy::ideal(); 3],
+        ..BenchTolerances::seed()
+    }
+}
+
+/// Medians of the worst |g_p - g| over 2000 attitudes against the true block.
+#[derive(Debug)]
+struct WorstG {
+    /// The mounting-aware estimator with the angles as measurements (the default).
+    angles_estimated: f64,
+    /// The same estimator taking the recorded angles as exact (before issue 17).
+    angles_exact: f64,
+    /// The magnitude-only peer (NaN on a plan it cannot solve).
+    peer: f64,
+}
+
+/// [`WorstG`] over `benches` seeded benches drawn from `tolerances` (noise 2e-6 V), the
+/// estimator's priors from `stated`.
+fn worst_g_medians(
+    plan: &TestPlan,
+    tolerances: &BenchTolerances,
+    stated: &BenchTolerances,
+    benches: u64,
+) -> WorstG {
+    let truth = typical_block();
+    let directions = trical_solver::gravity::sphere_directions(2000);
+    let options = SolveOptions {
+        tolerances: *tolerances,
+        ..SolveOptions::default()
+    };
+    let estimator = SolverKind::MountingAware.estimator_for(stated);
+    let exact = trical_solver::MountingAware {
+        angles: None,
+        ..trical_solver::MountingAware::default()
+    };
+    let mut ours = Vec::new();
+    let mut exact_angles = Vec::new();
+    let mut peer = Vec::new();
+    for bench in 0..benches {
+        let mut rng = ChaCha8Rng::seed_from_u64(1717);
+        rng.set_stream(bench);
+        let test = sample_from_tolerances(truth, &plan.mountings(), tolerances, 2e-6, &mut rng);
+        let readings = test.readings(plan, &mut rng);
+        let solution = solve(estimator.as_ref(), &readings, &options).unwrap();
+        let worst = |c: &trical_solver::Coefficients| {
+            trical_solver::gravity::worst_gravity_error_g(&truth, c, &directions).unwrap()
+        };
+        ours.push(worst(&solution.coefficients));
+        exact_angles.push(worst(
+            &solve(&exact, &readings, &options).unwrap().coefficients,
+        ));
+        if plan.mountings().len() > 2 {
+            peer.push(worst(&magnitude_only_fit(&readings)));
+        }
+    }
+    let median = |mut v: Vec<f64>| {
+        v.sort_by(|a, b| a.total_cmp(b));
+        v[v.len() / 2]
+    };
+    WorstG {
+        angles_estimated: median(ours),
+        angles_exact: median(exact_angles),
+        peer: if peer.is_empty() {
+            f64::NAN
+        } else {
+            median(peer)
+        },
+    }
+}
+
+/// Issue 17: on the seed's bench with a 1" encoder (40 benches), the angles estimated as
+/// measurements bring the extended plan's median worst |g_p - g| below both the same estimator
+/// with the angles taken as exact and the magnitude-only peer, and the standard plan is no worse
+/// than the 1.42e-4 g it had. (Measured: 1.7e-6 against 2.5e-6 exact and 1.8e-6 peer; the
+/// issue's 1.0e-6 is the noise floor with an exact encoder, out of reach of 81 readings at
+/// 2e-6 V with 1" angles: see the README.)
+#[test]
+fn angles_as_measurements_beat_exact_angles_and_the_magnitude_only_peer() {
+    let tolerances = issue_17_tolerances();
+    let extended = worst_g_medians(&TestPlan::extended(), &tolerances, &tolerances, 40);
+    let standard = worst_g_medians(&TestPlan::standard(), &tolerances, &tolerances, 40);
+    eprintln!("extended: {extended:?}\nstandard: {standard:?}");
+    assert!(
+        extended.angles_estimated <= 0.75 * extended.angles_exact,
+        "{extended:?}"
+    );
+    assert!(extended.angles_estimated < extended.peer, "{extended:?}");
+    assert!(extended.angles_estimated <= 2.0e-6, "{extended:?}");
+    assert!(standard.angles_estimated <= 1.42e-4, "{standard:?}");
+    assert!(
+        standard.angles_estimated <= standard.angles_exact * 1.02,
+        "{standard:?}"
+    );
+}
+
+/// With an exact encoder the estimator told so (priors of zero) is the exact-angle estimator,
+/// and told 1" it loses only what a 1" prior must: the angles' priors are the stand's setting,
+/// not a constant.
+#[test]
+fn the_angle_priors_follow_the_stated_encoder() {
+    let exact = BenchTolerances {
+        encoder_noise_arcsec: 0.0,
+        encoder_resolution_arcsec: 0.0,
+        ..issue_17_tolerances()
+    };
+    let told_exact = worst_g_medians(&TestPlan::extended(), &exact, &exact, 20);
+    let told_one = worst_g_medians(&TestPlan::extended(), &exact, &issue_17_tolerances(), 20);
+    eprintln!("exact encoder: told exact {told_exact:?}, told 1\" {told_one:?}");
+    assert_eq!(told_exact.angles_estimated, told_exact.angles_exact);
+    assert!(told_exact.angles_exact <= 1.3e-6, "{told_exact:?}");
+    assert!(told_one.angles_estimated > told_exact.angles_estimated);
+    assert!(told_one.angles_estimated < 2.0 * told_exact.angles_estimated);
+}
+
+/// The GUM budget stays honest with the angles as nuisance parameters where they matter most:
+/// ideal voltmeters (so the angles' errors are a large part of every budget), a 1" encoder read
+/// to 0.36", 1000 benches per plan: RMS z within [0.8, 1.25] and U covering 93-97 %.
+#[test]
+fn uncertainties_stay_honest_when_the_angles_are_estimated() {
+    let tolerances = issue_17_tolerances();
+    let mut failures = Vec::new();
+    for plan in [TestPlan::standard(), TestPlan::extended()] {
+        let z = honesty_z(&plan, SolverKind::MountingAware, &tolerances, 1000, 17);
+        let (rms, covered) = z_summary(&z);
+        eprintln!(
+            "{}: rms z {:.2?}\n   share within U {:.3?}",
+            plan.name, rms, covered
+        );
+        for i in 0..12 {
+            if !(0.8..=1.25).contains(&rms[i]) || !(0.93..=0.97).contains(&covered[i]) {
+                failures.push(format!(
+                    "{} {}: rms z {:.2}, share within U {:.3}",
+                    plan.name, COEFFICIENT_NAMES[i], rms[i], covered[i]
+                ));
+            }
+        }
+    }
+    assert!(failures.is_empty(), "{failures:#?}");
+}
+
+/// A stop whose encoder reading is 30" off (a slipped head, a misread) is the one suspect
+/// stop, its correction finds the 30" within a few of its sigma, and the calibration stays good;
+/// on 40 clean benches no stop is suspect.
+#[test]
+fn a_slipped_angle_is_flagged_and_corrected() {
+    let tolerances = issue_17_tolerances();
+    let plan = TestPlan::extended();
+    let truth = typical_block();
+    let options = SolveOptions {
+        tolerances,
+        ..SolveOptions::default()
+    };
+    let estimator = SolverKind::MountingAware.estimator_for(&tolerances);
+    let mut false_alarms = 0;
+    for bench in 0..40 {
+        let mut rng = ChaCha8Rng::seed_from_u64(3030);
+        rng.set_stream(bench);
+        let test = sample_from_tolerances(truth, &plan.mountings(), &tolerances, 2e-6, &mut rng);
+        let mut readings = test.readings(&plan, &mut rng);
+        let clean = solve(estimator.as_ref(), &readings, &options).unwrap();
+        let corrections = &clean.bench.as_ref().unwrap().angle_corrections;
+        assert_eq!(corrections.len(), readings.len());
+        false_alarms += corrections.iter().filter(|c| c.suspect).count();
+        if bench == 0 {
+            let slipped = 40;
+            *readings[slipped].phi_read_deg.as_mut().unwrap() += 30.0 / 3600.0;
+            let solution = solve(estimator.as_ref(), &readings, &options).unwrap();
+            let corrections = &solution.bench.as_ref().unwrap().angle_corrections;
+            let suspect: Vec<usize> = corrections
+                .iter()
+                .filter(|c| c.suspect)
+                .map(|c| c.row)
+                .collect();
+            assert_eq!(suspect, vec![slipped], "{corrections:#?}");
+            let c = corrections[slipped];
+            let before = clean.bench.as_ref().unwrap().angle_corrections[slipped];
+            // The correction undoes the slip: -30" on top of what the clean stop needed.
+            let found = c.correction_arcsec - before.correction_arcsec;
+            eprintln!("slip of 30\": correction {c:?}, found {found:.2}\"");
+            assert!((found + 30.0).abs() < 0.2 * 30.0, "{c:?}");
+            assert!(c.normalized.abs() > 20.0, "{c:?}");
+            let worst = trical_solver::gravity::worst_gravity_error_g(
+                &truth,
+                &solution.coefficients,
+                &trical_solver::gravity::sphere_directions(2000),
+            )
+            .unwrap();
+            assert!(worst < 1e-5, "{worst:e}");
+            let report =
+                trical_solver::report::SolutionReport::new(&solution, &readings, 9.81).unwrap();
+            assert_eq!(report.suspect_angles, vec![slipped + 1]);
+            assert!(
+                solution
+                    .notes
+                    .iter()
+                    .any(|n| n.contains("suspect angles")
+                        && n.contains(&format!("row {}", slipped + 1))),
+                "{:#?}",
+                solution.notes
+            );
+        }
+    }
+    assert!(
+        false_alarms <= 1,
+        "{false_alarms} false alarms on 40 clean benches"
+    );
+}
+
+/// The residual spreads the mounting-aware estimator reports are the residuals' own: over 300
+/// benches, the sum of squared residuals over the rows' noise equals the sum of the spreads
+/// squared (`sum (1 - h)`, the degrees of freedom the angles and the other parameters leave)
+/// within 2 % (its chi-square spread is 0.65 %), and within 8 % on the rows the angles take
+/// most from (spread squared below 0.5).
+#[test]
+fn residual_spreads_match_the_residuals() {
+    let tolerances = issue_17_tolerances();
+    let plan = TestPlan::extended();
+    let estimator = SolverKind::MountingAware.estimator_for(&tolerances);
+    let (mut chi2, mut expected) = (0.0, 0.0);
+    let (mut chi2_low, mut expected_low) = (0.0, 0.0);
+    for bench in 0..300 {
+        let mut rng = ChaCha8Rng::seed_from_u64(6060);
+        rng.set_stream(bench);
+        let test = sample_from_tolerances(
+            typical_block(),
+            &plan.mountings(),
+            &tolerances,
+            2e-6,
+            &mut rng,
+        );
+        let readings = test.readings(&plan, &mut rng);
+        let fit = trical_solver::Estimator::fit(estimator.as_ref(), &readings).unwrap();
+        let spread = fit.residual_spread.as_ref().unwrap();
+        for (k, r) in readings.iter().enumerate() {
+            let predicted = fit.predicted_v[k].unwrap();
+            let sigma = r.std_of_mean_v().unwrap();
+            for c in 0..3 {
+                let z2 = ((r.u_v[c] - predicted[c]) / sigma[c]).powi(2);
+                let s2 = spread[k][c].powi(2);
+                chi2 += z2;
+                expected += s2;
+                if s2 < 0.5 {
+                    chi2_low += z2;
+                    expected_low += s2;
+                }
+            }
+        }
+    }
+    eprintln!(
+        "chi2 {chi2:.0} against {expected:.0}; rows the angles take most from: {chi2_low:.0} \
+         against {expected_low:.0}"
+    );
+    assert!((chi2 / expected - 1.0).abs() < 0.02, "{chi2} {expected}");
+    assert!(expected_low > 1000.0);
+    assert!(
+        (chi2_low / expected_low - 1.0).abs() < 0.08,
+        "{chi2_low} {expected_low}"
+    );
 }

@@ -230,6 +230,7 @@ impl Estimator for ClosedForm {
             parameters: 12,
             bench: None,
             influence: None,
+            residual_spread: None,
             notes,
         })
     }

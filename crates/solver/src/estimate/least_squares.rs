@@ -119,6 +119,7 @@ fn fit_channels(readings: &[Reading], free: Option<[[bool; 6]; 3]>) -> Result<Fi
         parameters: fitted,
         bench: None,
         influence: Some(influence),
+        residual_spread: None,
         notes,
     })
 }

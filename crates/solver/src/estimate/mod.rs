@@ -1,6 +1,7 @@
 //! Estimators of the 12 coefficients from a test's readings, behind one trait, and the
 //! post-processing they share: residuals, outliers, chi-square and the drift of each pass.
 
+pub mod angles;
 mod closed_form;
 pub mod diagnosis;
 mod least_squares;
@@ -13,9 +14,12 @@ use std::str::FromStr;
 use nalgebra::{SMatrix, Vector3};
 use serde::{Deserialize, Serialize};
 
+pub use angles::{AngleCorrection, AnglePriors};
 pub use closed_form::ClosedForm;
 pub use least_squares::LeastSquares;
-pub use mounting_aware::{MountingAware, DEFAULT_BRACKET_PRIOR_ARCSEC, DEFAULT_TILT_PRIOR_ARCSEC};
+pub use mounting_aware::{
+    MountingAware, ANGLE_SUSPECT_SIGMA, DEFAULT_BRACKET_PRIOR_ARCSEC, DEFAULT_TILT_PRIOR_ARCSEC,
+};
 
 use crate::geometry::Mounting;
 use crate::model::{Coefficients, ModelError, COEFFICIENT_COUNT};
@@ -63,6 +67,16 @@ impl SolverKind {
             SolverKind::ClosedForm => Box::new(ClosedForm),
             SolverKind::LeastSquares => Box::new(LeastSquares),
             SolverKind::MountingAware => Box::new(MountingAware::default()),
+        }
+    }
+
+    /// The estimator with its priors taken from the bench's stated tolerances (the
+    /// mounting-aware estimator's angle priors: the encoder's noise and resolution, the head's
+    /// setting error); the linear estimators have no priors.
+    pub fn estimator_for(self, tolerances: &BenchTolerances) -> Box<dyn Estimator + Send + Sync> {
+        match self {
+            SolverKind::MountingAware => Box::new(MountingAware::for_tolerances(tolerances)),
+            other => other.estimator(),
         }
     }
 }
@@ -179,6 +193,12 @@ pub struct Fit {
     /// channel `c`): the change of each coefficient per volt of each reading. `None` when the
     /// estimator does not give it; [`crate::uncertainty`] then finds it by refitting.
     pub influence: Option<nalgebra::DMatrix<f64>>,
+    /// Each row's and channel's residual spread relative to the reading's noise,
+    /// `sqrt(1 - leverage)`, when the estimator gives it: the mounting-aware estimator's
+    /// angle corrections take most of a stop's tangential misfit, so its residuals differ in
+    /// spread from row to row and channel to channel, and outliers are judged on residuals
+    /// divided by it. `None`: every residual has the same spread.
+    pub residual_spread: Option<Vec<[f64; 3]>>,
 }
 
 /// An estimator of the 12 coefficients.
@@ -217,6 +237,10 @@ pub struct BenchEstimate {
     /// Parameter directions the data do not determine (held by the priors alone), each
     /// described by the parameters it moves most.
     pub undetermined: Vec<String>,
+    /// Each stop's estimated angle correction, when the angles are estimated (errors in
+    /// variables); `row` indexes the input readings.
+    #[serde(default)]
+    pub angle_corrections: Vec<AngleCorrection>,
 }
 
 /// Residual of one row.
@@ -642,19 +666,37 @@ fn solve_subset(
         estimator.fit(&subset)?
     };
     let uncertainty = crate::uncertainty::evaluate(estimator, &subset, &fit, tolerances)?;
-    let mut raw: Vec<RawResidual> = Vec::new();
-    for (k, predicted) in fit.predicted_v.iter().enumerate() {
-        if let Some(p) = predicted {
-            raw.push((kept[k], subset[k].voltages() - p, subset[k].std_of_mean_v()));
+    let mut fit = fit;
+    if let Some(bench) = &mut fit.bench {
+        // The fit numbered the subset's rows; the solution numbers the input's.
+        for c in &mut bench.angle_corrections {
+            c.row = kept[c.row];
         }
     }
-    let scale = robust_scale(&raw);
+    let mut raw: Vec<RawResidual> = Vec::new();
+    // Each residual over its spread relative to the noise: what outliers are judged on.
+    let mut standardised: Vec<RawResidual> = Vec::new();
+    for (k, predicted) in fit.predicted_v.iter().enumerate() {
+        if let Some(p) = predicted {
+            let r = subset[k].voltages() - p;
+            let spread = fit
+                .residual_spread
+                .as_ref()
+                .map(|s| s[k])
+                .unwrap_or([1.0; 3]);
+            let standard = Vector3::from_fn(|c, _| r[c] / spread[c].max(RESIDUAL_SPREAD_FLOOR));
+            raw.push((kept[k], r, subset[k].std_of_mean_v()));
+            standardised.push((kept[k], standard, None));
+        }
+    }
+    let scale = robust_scale(&standardised);
     let residuals: Vec<RowResidual> = raw
         .iter()
-        .map(|(row, r, _)| RowResidual {
+        .zip(&standardised)
+        .map(|((row, r, _), (_, standard, _))| RowResidual {
             row: *row,
             residual_v: [r[0], r[1], r[2]],
-            normalized: [r[0] / scale[0], r[1] / scale[1], r[2] / scale[2]],
+            normalized: [0, 1, 2].map(|c| standard[c] / scale[c]),
         })
         .collect();
     let count = (raw.len() * 3).max(1) as f64;
@@ -695,6 +737,10 @@ type RawResidual = (usize, Vector3<f64>, Option<[f64; 3]>);
 /// Smallest residual scale, volts: below any voltmeter's resolution, it keeps rounding noise
 /// of perfect data from counting as outliers.
 const RESIDUAL_SCALE_FLOOR_V: f64 = 1e-9;
+
+/// Smallest residual spread used to standardise a residual: a residual the fit can almost
+/// reproduce exactly is not made an outlier by dividing by nearly zero.
+const RESIDUAL_SPREAD_FLOOR: f64 = 0.1;
 
 /// Per channel, 1.4826 times the median absolute residual: a scale that outliers do not inflate.
 fn robust_scale(raw: &[RawResidual]) -> [f64; 3] {

@@ -1,17 +1,23 @@
 //! Least squares over the 12 coefficients plus the bench's own errors as nuisance parameters:
-//! a small rotation per mounting (3 angles, block axes) and the tilt of the shaft (one angle
-//! for the levelling the readings were taken on), each under a zero-mean Gaussian prior of the
-//! bench's accuracy. Gauss-Newton with an analytic Jacobian, solved by QR at each step.
+//! a small rotation per mounting (3 angles, block axes), the tilt of the shaft (one angle
+//! for the levelling the readings were taken on) and each stop's true shaft angle (errors in
+//! variables, [`super::angles`]), each under a zero-mean Gaussian prior of the bench's
+//! accuracy. Gauss-Newton with an analytic Jacobian, solved by QR at each step after the
+//! stops' angles are eliminated stop by stop.
 //!
-//! The model of a row in mounting `m` at angle `phi` (the encoder's where present):
-//! `U = U0 + K R(r_m)^T M_m g_P(phi, t)`, `g_P` the specific force in platform axes with shaft tilt
-//! `t` (see [`crate::geometry`]). A rotation common to every mounting cannot be told from a
-//! rotation of `K`: that direction is held by the priors alone and is reported as undetermined.
+//! The model of a row in mounting `m` at recorded angle `phi` (the encoder's where present):
+//! `U = U0 + K R(r_m)^T M_m g_P(phi + delta, t)`, `g_P` the specific force in platform axes with
+//! shaft tilt `t` (see [`crate::geometry`]) and `delta` the stop's angle correction. A rotation
+//! common to every mounting cannot be told from a rotation of `K`: that direction is held by
+//! the priors alone and is reported as undetermined. Nor can a correction common to every stop
+//! of a mounting be told from that mounting's rotation about the shaft: the angles' priors hold
+//! it (alpha2, the zero of the angle, is absorbed by the rotations).
 
 use std::collections::BTreeMap;
 
 use nalgebra::{DMatrix, DVector, Matrix3, Rotation3, Vector3};
 
+use super::angles::{AngleCorrection, AnglePriors, Elimination};
 use super::least_squares::LeastSquares;
 use super::{covariance12, BenchEstimate, Estimator, Fit, SolveError, SolverKind};
 use crate::geometry::{platform_specific_force, Mounting};
@@ -31,6 +37,9 @@ const INITIAL_NOISE_GUESS_V: f64 = 1e-6;
 /// Smallest noise estimate used from residuals, volts.
 const NOISE_FLOOR_V: f64 = 1e-12;
 const MAX_ITERATIONS: usize = 30;
+/// A stop's angle correction beyond this many sigma of its spread under the encoder's noise is
+/// reported as suspect (the solve's default outlier threshold).
+pub const ANGLE_SUSPECT_SIGMA: f64 = 5.0;
 
 /// One row's and channel's noise, volts.
 type NoiseOf<'a> = dyn Fn(usize, usize) -> f64 + 'a;
@@ -44,6 +53,9 @@ pub struct MountingAware {
     pub tilt_prior_arcsec: f64,
     /// Estimate the shaft's tilt (otherwise it is taken as zero).
     pub estimate_tilt: bool,
+    /// Each stop's angle as a measurement with these priors (errors in variables); `None`
+    /// takes the recorded angles as exact.
+    pub angles: Option<AnglePriors>,
 }
 
 impl Default for MountingAware {
@@ -52,6 +64,18 @@ impl Default for MountingAware {
             bracket_prior_arcsec: DEFAULT_BRACKET_PRIOR_ARCSEC,
             tilt_prior_arcsec: DEFAULT_TILT_PRIOR_ARCSEC,
             estimate_tilt: true,
+            angles: Some(AnglePriors::default()),
+        }
+    }
+}
+
+impl MountingAware {
+    /// The estimator with its angle priors from the bench's stated tolerances (the encoder's
+    /// noise and resolution, the head's setting error) and the default bracket and tilt priors.
+    pub fn for_tolerances(tolerances: &crate::uncertainty::BenchTolerances) -> Self {
+        MountingAware {
+            angles: Some(AnglePriors::from_tolerances(tolerances)),
+            ..MountingAware::default()
         }
     }
 }
@@ -148,6 +172,8 @@ impl Layout {
 struct State<'a> {
     layout: &'a Layout,
     params: DVector<f64>,
+    /// Each row's angle correction, radians (zero where the angle is taken as exact).
+    angles: DVector<f64>,
 }
 
 impl State<'_> {
@@ -174,38 +200,87 @@ impl State<'_> {
         self.layout.tilt.map(|i| self.params[i]).unwrap_or(0.0)
     }
 
-    /// The model's specific force in block axes for a row.
-    fn force(&self, reading: &Reading) -> Vector3<f64> {
-        let platform =
-            platform_specific_force(reading.phi_used_deg().to_radians(), self.tilt_rad());
+    /// The shaft angle the model uses for row `k`, radians.
+    fn phi_rad(&self, k: usize, reading: &Reading) -> f64 {
+        reading.phi_used_deg().to_radians() + self.angles[k]
+    }
+
+    /// The model's specific force in block axes for row `k`.
+    fn force(&self, k: usize, reading: &Reading) -> Vector3<f64> {
+        let platform = platform_specific_force(self.phi_rad(k, reading), self.tilt_rad());
         Rotation3::from_scaled_axis(-self.rotation_vector(reading.mounting))
             * (reading.mounting.platform_to_block() * platform)
     }
 
-    fn predicted(&self, reading: &Reading) -> Vector3<f64> {
-        self.coefficients().voltages(&self.force(reading))
+    fn predicted(&self, k: usize, reading: &Reading) -> Vector3<f64> {
+        self.coefficients().voltages(&self.force(k, reading))
     }
 }
 
+/// The linearised system with the stops' angles eliminated: what one Gauss-Newton step solves.
+struct Reduced {
+    /// Whitened Jacobian in the global parameters: 3 rows per reading, then the priors.
+    jac: DMatrix<f64>,
+    /// Whitened residuals of the same rows.
+    res: DVector<f64>,
+    /// The eliminated angle of each reading, where it has one.
+    eliminated: Vec<Option<Elimination>>,
+}
+
 impl MountingAware {
+    /// The prior of each row's angle, radians; `None` where it is taken as exact.
+    fn angle_priors(&self, readings: &[Reading]) -> Vec<Option<f64>> {
+        readings
+            .iter()
+            .map(|r| self.angles.and_then(|p| p.sigma_rad(r)))
+            .collect()
+    }
+
+    /// The linearised system at `state` with each stop's angle eliminated from its rows.
+    fn reduce(
+        &self,
+        state: &State,
+        readings: &[Reading],
+        priors: &[Option<f64>],
+        sigma: &dyn Fn(usize, usize) -> f64,
+    ) -> Reduced {
+        let (mut jac, mut res, d_angle) = self.linearise(state, readings, sigma);
+        let eliminated = priors
+            .iter()
+            .enumerate()
+            .map(|(k, prior)| {
+                prior.map(|s| {
+                    Elimination::apply(k, &mut jac, &mut res, d_angle[k], s, state.angles[k])
+                })
+            })
+            .collect();
+        Reduced {
+            jac,
+            res,
+            eliminated,
+        }
+    }
+
     /// Builds the weighted, prior-augmented linearised system at `state`: `(J, r)` with one row
-    /// per (reading, channel) and one per prior.
+    /// per (reading, channel) and one per global prior, and each row's whitened derivative in
+    /// its own angle.
     fn linearise(
         &self,
         state: &State,
         readings: &[Reading],
         sigma: &dyn Fn(usize, usize) -> f64,
-    ) -> (DMatrix<f64>, DVector<f64>) {
+    ) -> (DMatrix<f64>, DVector<f64>, Vec<[f64; 3]>) {
         let layout = state.layout;
         let priors = layout.count - 12 - layout.second_order.len();
         let rows = 3 * readings.len() + priors;
         let mut jac = DMatrix::zeros(rows, layout.count);
         let mut res = DVector::zeros(rows);
+        let mut d_angle = Vec::with_capacity(readings.len());
         let coefficients = state.coefficients();
         let k = coefficients.k_v_per_g;
         let tilt = state.tilt_rad();
         for (r, reading) in readings.iter().enumerate() {
-            let phi = reading.phi_used_deg().to_radians();
+            let phi = state.phi_rad(r, reading);
             let rot_vec = state.rotation_vector(reading.mounting);
             // The force is R(-r) v; d(R(-r) v)/dr = [R(-r) v]x J_l(-r).
             let rotation = Rotation3::from_scaled_axis(-rot_vec);
@@ -220,6 +295,8 @@ impl MountingAware {
             let (sp, cp) = phi.sin_cos();
             let (st, ct) = tilt.sin_cos();
             let d_tilt = sensitivity * (rotation * (mount * Vector3::new(-st * sp, -ct, -st * cp)));
+            let d_phi = sensitivity * (rotation * (mount * Vector3::new(ct * cp, 0.0, -ct * sp)));
+            d_angle.push([0, 1, 2].map(|c| d_phi[c] / sigma(r, c)));
             let squares = crate::second_order::monomials(&force);
             let predicted = coefficients.voltages(&force);
             let rot_offset = layout.rotation_offset(reading.mounting);
@@ -255,36 +332,45 @@ impl MountingAware {
             jac[(row, index)] = 1.0 / s;
             res[row] = -state.params[index] / s;
         }
-        (jac, res)
+        (jac, res, d_angle)
     }
 
     /// Gauss-Newton from `start` with the given per-row noise; returns the final state's
-    /// parameters and their posterior covariance.
+    /// parameters and angle corrections.
     fn iterate(
         &self,
         layout: &Layout,
         start: &Coefficients,
         readings: &[Reading],
+        priors: &[Option<f64>],
         sigma: &dyn Fn(usize, usize) -> f64,
-    ) -> Result<(DVector<f64>, DMatrix<f64>), SolveError> {
+    ) -> Result<(DVector<f64>, DVector<f64>), SolveError> {
         let mut params = DVector::zeros(layout.count);
         params.as_mut_slice()[..12].copy_from_slice(&start.to_array());
+        let mut angles = DVector::zeros(readings.len());
         let mut last_step = f64::INFINITY;
         for _ in 0..MAX_ITERATIONS {
             let state = State {
                 layout,
                 params: params.clone(),
+                angles: angles.clone(),
             };
-            let (jac, res) = self.linearise(&state, readings, sigma);
-            let (step, cov) = least_squares(&jac, &res)?;
+            let reduced = self.reduce(&state, readings, priors, sigma);
+            let (step, _) = least_squares(&reduced.jac, &reduced.res)?;
+            let mut angle_step = 0.0f64;
+            for e in reduced.eliminated.iter().flatten() {
+                let d = e.step(&step);
+                angles[e.row] += d;
+                angle_step = angle_step.max(d.abs());
+            }
             params += &step;
             last_step = step
                 .iter()
                 .zip(params.iter())
                 .map(|(d, p)| d.abs() / (1.0 + p.abs()))
-                .fold(0.0, f64::max);
+                .fold(angle_step, f64::max);
             if last_step < 1e-12 {
-                return Ok((params, cov));
+                return Ok((params, angles));
             }
         }
         Err(SolveError::NotConverged {
@@ -354,67 +440,86 @@ impl MountingAware {
     ) -> Result<Fit, SolveError> {
         let start = LeastSquares.fit(readings)?.coefficients;
         let layout = Layout::new(readings, self.estimate_tilt, free.as_ref());
+        let priors = self.angle_priors(readings);
         let all_have_std = readings.iter().all(|r| r.std_v.is_some());
-        let (params, sigma, noise_note): (DVector<f64>, Box<NoiseOf>, _) = if all_have_std {
+        let (params, angles, sigma, noise_note): (_, _, Box<NoiseOf>, _) = if all_have_std {
             let sigma =
                 |r: usize, c: usize| readings[r].std_of_mean_v().expect("checked")[c].max(1e-15);
-            let (p, _) = self.iterate(&layout, &start, readings, &sigma)?;
-            (p, Box::new(sigma), None)
+            let (p, a) = self.iterate(&layout, &start, readings, &priors, &sigma)?;
+            (p, a, Box::new(sigma), None)
         } else {
-            // No stds: a first pass with a guessed noise, then the noise from its residuals.
+            // No stds: a first pass with a guessed noise, then the noise from its residuals,
+            // over the degrees of freedom the parameters leave (each angle counts by the share
+            // of it the data determine).
             let guess = |_: usize, _: usize| INITIAL_NOISE_GUESS_V;
-            let (first, _) = self.iterate(&layout, &start, readings, &guess)?;
+            let (first, first_angles) = self.iterate(&layout, &start, readings, &priors, &guess)?;
             let state = State {
                 layout: &layout,
                 params: first,
+                angles: first_angles,
             };
             let rss: f64 = readings
                 .iter()
-                .map(|r| (r.voltages() - state.predicted(r)).norm_squared())
+                .enumerate()
+                .map(|(k, r)| (r.voltages() - state.predicted(k, r)).norm_squared())
                 .sum();
-            let dof = (3 * readings.len()).saturating_sub(layout.count).max(1);
-            let noise = (rss / dof as f64).sqrt().max(NOISE_FLOOR_V);
+            let reduced = self.reduce(&state, readings, &priors, &guess);
+            let (_, cov) = least_squares(&reduced.jac, &reduced.res)?;
+            let angle_share = determined_angle_share(&reduced, &cov);
+            let dof = (3 * readings.len()) as f64 - layout.count as f64 - angle_share;
+            let noise = (rss / dof.max(1.0)).sqrt().max(NOISE_FLOOR_V);
             let estimated = move |_: usize, _: usize| noise;
-            let (p, _) = self.iterate(&layout, &state.coefficients(), readings, &estimated)?;
+            let (p, a) = self.iterate(
+                &layout,
+                &state.coefficients(),
+                readings,
+                &priors,
+                &estimated,
+            )?;
             (
                 p,
+                a,
                 Box::new(estimated),
                 Some(format!(
                     "rows carry no stds: noise estimated from the residuals as {noise:.3e} V"
                 )),
             )
         };
-        // The covariance and the influence matrix at the converged state: a change dU of row k,
-        // channel c moves the whitened residual by dU / sigma, so the Gauss-Newton step (and so
-        // the estimate) by (J^T J)^-1 J_kc^T / sigma.
-        let converged = State {
+        let state = State {
             layout: &layout,
-            params: params.clone(),
+            params,
+            angles,
         };
-        let (weighted, residual) = self.linearise(&converged, readings, sigma.as_ref());
-        let (_, cov) = least_squares(&weighted, &residual)?;
+        // The covariance and the influence matrix at the converged state: a change dU of row k,
+        // channel c moves the whitened residual by dU / sigma, which the angle's elimination
+        // mixes into the stop's three reduced rows (H[1 + i, c]); the Gauss-Newton step (and so
+        // the estimate) moves by (J^T J)^-1 J^T of those rows.
+        let reduced = self.reduce(&state, readings, &priors, sigma.as_ref());
+        let (_, cov) = least_squares(&reduced.jac, &reduced.res)?;
         let data_rows = 3 * readings.len();
         let estimated = 12 + layout.second_order.len();
-        let gain = cov.rows(0, estimated) * weighted.rows(0, data_rows).transpose();
+        let gain = cov.rows(0, estimated) * reduced.jac.rows(0, data_rows).transpose();
         let parameters = if layout.quadratic { 30 } else { 12 };
         let mut influence = DMatrix::zeros(parameters, data_rows);
         for index in 0..estimated {
             let slot = layout.coefficient_slot(index).expect("a coefficient");
-            influence.row_mut(slot).copy_from(&gain.row(index));
-        }
-        for r in 0..readings.len() {
-            for c in 0..3 {
-                let w = 1.0 / sigma(r, c);
-                influence.column_mut(3 * r + c).scale_mut(w);
+            for r in 0..readings.len() {
+                for c in 0..3 {
+                    let through = match &reduced.eliminated[r] {
+                        Some(e) => (0..3)
+                            .map(|i| gain[(index, 3 * r + i)] * e.mixing(i, c))
+                            .sum(),
+                        None => gain[(index, 3 * r + c)],
+                    };
+                    influence[(slot, 3 * r + c)] = through / sigma(r, c);
+                }
             }
         }
-        let state = State {
-            layout: &layout,
-            params: params.clone(),
-        };
+        let residual_spread = residual_spread(&reduced, &cov, readings.len());
         let sigma_for_diagnosis = |_: usize, _: usize| 1.0;
-        let (jac, _) = self.linearise(&state, readings, &sigma_for_diagnosis);
+        let (jac, _, _) = self.linearise(&state, readings, &sigma_for_diagnosis);
         let undetermined = self.undetermined(&layout, &jac, 3 * readings.len());
+        let params = &state.params;
         let mut rotation = BTreeMap::new();
         let mut rotation_std = BTreeMap::new();
         for &m in &layout.mountings {
@@ -432,11 +537,32 @@ impl MountingAware {
             ),
             None => (0.0, 0.0),
         };
+        let angle_corrections: Vec<AngleCorrection> = reduced
+            .eliminated
+            .iter()
+            .flatten()
+            .map(|e| {
+                e.correction(
+                    state.angles[e.row],
+                    e.variance(&cov),
+                    readings[e.row].phi_read_deg.is_some(),
+                    ANGLE_SUSPECT_SIGMA,
+                )
+            })
+            .collect();
+        let angle_share = determined_angle_share(&reduced, &cov);
         let coefficients = state.coefficients();
-        let predicted_v = readings.iter().map(|r| Some(state.predicted(r))).collect();
+        let predicted_v = readings
+            .iter()
+            .enumerate()
+            .map(|(k, r)| Some(state.predicted(k, r)))
+            .collect();
         let mut notes: Vec<String> = noise_note.into_iter().collect();
         if layout.tilt.is_none() {
             notes.push("shaft tilt not estimated (taken as zero)".to_string());
+        }
+        if !angle_corrections.is_empty() {
+            notes.push(angle_note(&angle_corrections, angle_share));
         }
         if let Some(free) = &free {
             notes.extend(super::least_squares::second_order_notes(free));
@@ -445,18 +571,97 @@ impl MountingAware {
             coefficients,
             covariance: Some(covariance12(&cov)),
             predicted_v,
-            parameters: layout.count,
+            parameters: layout.count + angle_share.round() as usize,
             bench: Some(BenchEstimate {
                 mounting_rotation_arcsec: rotation,
                 mounting_rotation_std_arcsec: rotation_std,
                 shaft_tilt_arcsec: tilt,
                 shaft_tilt_std_arcsec: tilt_std,
                 undetermined,
+                angle_corrections,
             }),
             notes,
             influence: Some(influence),
+            residual_spread: Some(residual_spread),
         })
     }
+}
+
+/// Each data row's residual spread relative to its noise, `sqrt(1 - h)`, `h` the row's leverage
+/// in the full problem: after a stop's reflection `H` its first row is taken whole by the
+/// stop's angle and the other three have the reduced system's leverage, so a data row `c` has
+/// `h = H[0, c]^2 + m^T C m`, `m = sum_i H[1 + i, c] J_red[3 k + i]`.
+fn residual_spread(reduced: &Reduced, cov: &DMatrix<f64>, rows: usize) -> Vec<[f64; 3]> {
+    (0..rows)
+        .map(|k| {
+            [0, 1, 2].map(|c| {
+                let (angle, m) = match &reduced.eliminated[k] {
+                    Some(e) => {
+                        let m = (0..3)
+                            .map(|i| reduced.jac.row(3 * k + i) * e.mixing(i, c))
+                            .fold(nalgebra::RowDVector::zeros(reduced.jac.ncols()), |a, b| {
+                                a + b
+                            });
+                        (e.absorbed(c), m)
+                    }
+                    None => (0.0, reduced.jac.row(3 * k + c).into_owned()),
+                };
+                let h = angle + (&m * cov * m.transpose())[(0, 0)];
+                (1.0 - h).max(0.0).sqrt()
+            })
+        })
+        .collect()
+}
+
+/// How many of the stops' angles the data determine, summed over the stops: each angle counts
+/// by `1 - posterior variance / prior variance` (0 when its prior alone holds it, 1 when the
+/// voltages alone fix it), the effective number of parameters they add.
+fn determined_angle_share(reduced: &Reduced, cov: &DMatrix<f64>) -> f64 {
+    reduced
+        .eliminated
+        .iter()
+        .flatten()
+        .map(|e| (1.0 - e.variance(cov) / (e.sigma_rad * e.sigma_rad)).clamp(0.0, 1.0))
+        .sum()
+}
+
+/// One line on the stops' angle corrections: their spread against the encoder's noise and the
+/// stops whose correction is suspect.
+fn angle_note(corrections: &[AngleCorrection], share: f64) -> String {
+    let n = corrections.len() as f64;
+    let rms = (corrections
+        .iter()
+        .map(|c| c.correction_arcsec.powi(2))
+        .sum::<f64>()
+        / n)
+        .sqrt();
+    let prior = corrections.iter().map(|c| c.prior_arcsec).sum::<f64>() / n;
+    let largest = corrections
+        .iter()
+        .max_by(|a, b| a.normalized.abs().total_cmp(&b.normalized.abs()))
+        .expect("not empty");
+    let suspect: Vec<String> = corrections
+        .iter()
+        .filter(|c| c.suspect)
+        .map(|c| format!("row {} ({:+.1}\")", c.row + 1, c.correction_arcsec))
+        .collect();
+    let mut note = format!(
+        "stop angles estimated with the voltages (errors in variables): corrections RMS \
+         {rms:.2}\" against a prior of {prior:.2}\", the data determine {share:.1} of {} \
+         angles; largest {:+.2}\" at row {} ({:.1} sigma)",
+        corrections.len(),
+        largest.correction_arcsec,
+        largest.row + 1,
+        largest.normalized.abs(),
+    );
+    if !suspect.is_empty() {
+        note.push_str(&format!(
+            "; suspect angles (beyond {ANGLE_SUSPECT_SIGMA} sigma of the encoder's noise: a \
+             slipped head or a misread encoder): {}",
+            suspect.join(", ")
+        ));
+    }
+    note
 }
 
 #[cfg(test)]
