@@ -233,9 +233,9 @@ fn nonlinear_block() -> trical_solver::Coefficients {
 fn auto_on_extended(truth: trical_solver::Coefficients, benches: u64) -> (f64, f64) {
     // The seed's error magnitudes (method.md section 4: its stand, its noise, an encoder read
     // to 0.36"); ideal voltmeters, as the voltmeters' own calibration errors (tens of ppm) are
-    // the same whatever the model and would hide its effect. (With a 1" noisy encoder the
-    // medians are 2.0e-6 g linear and 3.2e-6 g second-order: the encoder's noise enters every
-    // stop until the angles are estimated too, issue 17.)
+    // the same whatever the model and would hide its effect. (With a 1" noisy encoder and the
+    // angles taken as exact the medians were 2.0e-6 g linear and 3.2e-6 g second-order; the
+    // angles as measurements are measured in `angles_as_measurements_beat_...` below.)
     let tolerances = BenchTolerances {
         encoder_resolution_arcsec: 0.36,
         voltmeters: [trical_solver::uncertainty::VoltmeterAccuracy::ideal(); 3],
@@ -440,7 +440,7 @@ fn worst_g_medians(
 /// Issue 17: on the seed's bench with a 1" encoder (40 benches), the angles estimated as
 /// measurements bring the extended plan's median worst |g_p - g| below both the same estimator
 /// with the angles taken as exact and the magnitude-only peer, and the standard plan is no worse
-/// than the 1.42e-4 g it had. (Measured: 1.7e-6 against 2.5e-6 exact and 1.8e-6 peer; the
+/// than the 1.42e-4 g it had. (Measured: 1.55e-6 against 2.40e-6 exact and 1.75e-6 peer; the
 /// issue's 1.0e-6 is the noise floor with an exact encoder, out of reach of 81 readings at
 /// 2e-6 V with 1" angles: see the README.)
 #[test]
