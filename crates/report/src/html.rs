@@ -845,6 +845,22 @@ fn bench(h: &mut Html, report: &SolutionReport) {
         ));
         h.raw("</p>\n");
     }
+    if let Some(summary) = crate::passport::AngleSummary::of(report) {
+        for line in [&summary.overview, &summary.largest, &summary.verdict] {
+            h.raw("<p>");
+            h.text(line);
+            h.raw("</p>\n");
+        }
+        if !summary.suspect.is_empty() {
+            h.raw("<ul id=\"suspect-angles\">\n");
+            for line in &summary.suspect {
+                h.raw("<li>");
+                h.text(line);
+                h.raw("</li>\n");
+            }
+            h.raw("</ul>\n");
+        }
+    }
     if !report.undetermined.is_empty() {
         h.raw("<p>Held by the priors alone (the data do not determine them):</p>\n<ul>\n");
         for u in &report.undetermined {

@@ -532,59 +532,84 @@ fn mounting_section(out: &mut Text, report: &SolutionReport) {
     out.blank();
 }
 
-/// The stops' angle corrections (errors in variables): their spread against the encoder's
-/// prior, the largest, and every suspect stop.
-fn angle_lines(out: &mut Text, report: &SolutionReport) {
-    let corrections = &report.angle_corrections;
-    if corrections.is_empty() {
-        return;
-    }
-    let n = corrections.len() as f64;
-    let rms = (corrections
-        .iter()
-        .map(|c| c.correction_arcsec.powi(2))
-        .sum::<f64>()
-        / n)
-        .sqrt();
-    let prior = corrections.iter().map(|c| c.prior_arcsec).sum::<f64>() / n;
-    let std = corrections.iter().map(|c| c.std_arcsec).sum::<f64>() / n;
-    out.kv(
-        "Stop angles (\")",
-        &format!(
-            "{} corrected from the voltages: RMS {rms:.2}, prior {prior:.2}, u after {std:.2}",
-            corrections.len()
-        ),
-    );
-    let largest = corrections
-        .iter()
-        .max_by(|a, b| a.normalized.abs().total_cmp(&b.normalized.abs()))
-        .expect("not empty");
-    out.kv(
-        "Largest correction",
-        &format!(
-            "row {}: {:+.2}\" ({:.1} sigma of the encoder's noise)",
-            largest.row,
-            largest.correction_arcsec,
-            largest.normalized.abs()
-        ),
-    );
-    let suspect: Vec<_> = corrections.iter().filter(|c| c.suspect).collect();
-    if suspect.is_empty() {
-        out.para("No stop's angle is beyond the encoder's noise.");
-    } else {
-        out.para(&format!(
-            "Suspect angles (correction beyond {} sigma of the encoder's noise: a slipped \
-             head or a misread encoder):",
-            trical_solver::estimate::ANGLE_SUSPECT_SIGMA
-        ));
-        for c in suspect {
-            out.bullet(&format!(
-                "row {}: {:+.2}\" ({:.1} sigma)",
-                c.row,
-                c.correction_arcsec,
-                c.normalized.abs()
-            ));
+/// The stops' angle corrections (errors in variables) in words, for the passport and the
+/// certificate: their spread against the encoder's prior, the largest, and every suspect stop.
+pub(crate) struct AngleSummary {
+    /// How many stops were corrected and by how much, arc-seconds.
+    pub overview: String,
+    /// The largest correction in sigma.
+    pub largest: String,
+    /// What follows, or that no stop is suspect.
+    pub verdict: String,
+    /// One line per suspect stop.
+    pub suspect: Vec<String>,
+}
+
+impl AngleSummary {
+    /// The summary of a mounting-aware result; `None` when no angle was estimated.
+    pub(crate) fn of(report: &SolutionReport) -> Option<Self> {
+        let corrections = &report.angle_corrections;
+        if corrections.is_empty() {
+            return None;
         }
+        let n = corrections.len() as f64;
+        let mean = |f: &dyn Fn(&trical_solver::AngleCorrection) -> f64| {
+            corrections.iter().map(f).sum::<f64>() / n
+        };
+        let rms = mean(&|c| c.correction_arcsec.powi(2)).sqrt();
+        let prior = mean(&|c| c.prior_arcsec);
+        let std = mean(&|c| c.std_arcsec);
+        let largest = corrections
+            .iter()
+            .max_by(|a, b| a.normalized.abs().total_cmp(&b.normalized.abs()))
+            .expect("not empty");
+        let suspect: Vec<String> = corrections
+            .iter()
+            .filter(|c| c.suspect)
+            .map(|c| {
+                format!(
+                    "row {}: {:+.2} arcsec ({:.1} sigma)",
+                    c.row,
+                    c.correction_arcsec,
+                    c.normalized.abs()
+                )
+            })
+            .collect();
+        Some(AngleSummary {
+            overview: format!(
+                "{} stop angles corrected from the voltages (errors in variables): RMS {rms:.2} \
+                 arcsec against the encoder's {prior:.2} arcsec, u after {std:.2} arcsec.",
+                corrections.len()
+            ),
+            largest: format!(
+                "Largest correction: row {}, {:+.2} arcsec ({:.1} sigma of the encoder's noise).",
+                largest.row,
+                largest.correction_arcsec,
+                largest.normalized.abs()
+            ),
+            verdict: if suspect.is_empty() {
+                "No stop's angle is beyond the encoder's noise.".to_string()
+            } else {
+                format!(
+                    "Suspect angles (correction beyond {} sigma of the encoder's noise: a \
+                     slipped head or a misread encoder):",
+                    trical_solver::estimate::ANGLE_SUSPECT_SIGMA
+                )
+            },
+            suspect,
+        })
+    }
+}
+
+fn angle_lines(out: &mut Text, report: &SolutionReport) {
+    let Some(summary) = AngleSummary::of(report) else {
+        return;
+    };
+    out.para(&summary.overview);
+    out.para(&summary.largest);
+    out.para(&summary.verdict);
+    for line in &summary.suspect {
+        out.bullet(line);
     }
 }
 

@@ -602,3 +602,33 @@ fn a_check_run_renders_without_a_fit() {
     assert_eq!(kv(&text, "Gravity check"), "FAIL");
     assert!(text.contains("RESULT: FAIL"));
 }
+
+/// The stops' angle corrections of a mounting-aware result are summarised in the passport and
+/// the certificate, and a suspect stop is named in both.
+#[test]
+fn passport_and_certificate_summarise_the_angle_corrections_and_name_a_suspect_stop() {
+    let mut cert = common::extended_mounting_aware();
+    let count = cert.report.angle_corrections.len();
+    assert_eq!(count, 81);
+    let text = passport_text(&cert);
+    assert!(
+        text.contains("81 stop angles corrected from the voltages"),
+        "{text}"
+    );
+    assert!(text.contains("No stop's angle is beyond the encoder's noise."));
+    let slipped = &mut cert.report.angle_corrections[5];
+    slipped.correction_arcsec = -26.0;
+    slipped.normalized = -28.1;
+    slipped.suspect = true;
+    cert.report.suspect_angles = vec![6];
+    let text = passport_text(&cert);
+    assert_widths(&text);
+    assert!(text.contains("Suspect angles"), "{text}");
+    assert!(text.contains("row 6: -26.00 arcsec (28.1 sigma)"), "{text}");
+    assert!(
+        text.contains("Largest correction: row 6, -26.00 arcsec"),
+        "{text}"
+    );
+    let html = certificate_html(&cert).unwrap();
+    assert!(html.contains("<ul id=\"suspect-angles\">\n<li>row 6: -26.00 arcsec (28.1 sigma)</li>"));
+}
