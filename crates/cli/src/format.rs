@@ -128,6 +128,33 @@ pub fn print_solution(report: &SolutionReport, lines: &[u64]) {
                 report.shaft_tilt_std_arcsec.unwrap_or(0.0)
             );
         }
+        if !report.angle_corrections.is_empty() {
+            let suspect: Vec<String> = report
+                .angle_corrections
+                .iter()
+                .filter(|c| c.suspect)
+                .map(|c| {
+                    format!(
+                        "row {} (line {}) {:+.2}\" ({:.1} sigma)",
+                        c.row,
+                        lines.get(c.row - 1).copied().unwrap_or(0),
+                        c.correction_arcsec,
+                        c.normalized.abs()
+                    )
+                })
+                .collect();
+            println!(
+                "  stop angles: {} corrected from the voltages; suspect (beyond {} sigma of the \
+                 encoder's noise): {}",
+                report.angle_corrections.len(),
+                trical_solver::estimate::ANGLE_SUSPECT_SIGMA,
+                if suspect.is_empty() {
+                    "none".to_string()
+                } else {
+                    suspect.join(", ")
+                }
+            );
+        }
         for u in &report.undetermined {
             println!("  not determined by the data: {u}");
         }

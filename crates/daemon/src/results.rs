@@ -217,6 +217,10 @@ pub fn result_to_pb(json: &serde_json::Value) -> pb::RunResult {
             .into_iter()
             .map(|r| r as u32)
             .collect(),
+        suspect_angle_rows: numbers(&json["suspect_angles"])
+            .into_iter()
+            .map(|r| r as u32)
+            .collect(),
         mounting_rotation_arcsec: json["mounting_rotation_arcsec"]
             .as_object()
             .map(|m| {
@@ -299,5 +303,36 @@ pub fn store_certificate(
     });
     if let Err(e) = written {
         tracing::warn!(run = %meta.id, "the certificate was not written: {e}");
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A stop whose encoder reading slipped by 30" comes out of the daemon's solve as the one
+    /// suspect angle row of the API's result, and every stop's correction is in report_json.
+    #[test]
+    fn a_slipped_angle_reaches_the_api_result() {
+        let (_, mut readings) =
+            trical_solver::simulate::example_test(&trical_solver::TestPlan::extended(), 5);
+        let slipped = 40;
+        *readings[slipped].phi_read_deg.as_mut().unwrap() += 30.0 / 3600.0;
+        let json = solve_run(
+            "R1",
+            &readings,
+            "mounting-aware",
+            9.81,
+            &SolveOptions::default(),
+        )
+        .unwrap();
+        let pb = result_to_pb(&json);
+        assert_eq!(pb.suspect_angle_rows, vec![slipped as u32 + 1]);
+        let report: serde_json::Value = serde_json::from_str(&pb.report_json).unwrap();
+        let corrections = report["angle_corrections"].as_array().unwrap();
+        assert_eq!(corrections.len(), readings.len());
+        let c = &corrections[slipped];
+        assert_eq!(c["row"], serde_json::json!(slipped + 1));
+        assert!(c["correction_arcsec"].as_f64().unwrap() < -20.0, "{c}");
     }
 }

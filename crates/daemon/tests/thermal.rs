@@ -531,7 +531,8 @@ async fn metrics_in_the_prometheus_text_format_follow_a_sweep() {
     assert_eq!(soaks[0].2, "histogram");
     assert!((1.0..=2.0).contains(&soaks[0].1), "{soaks:?}");
     let timed = value(&mid, "trical_stop_duration_seconds_count", &[]).unwrap();
-    assert!((27.0..=done).contains(&timed), "{timed} of {done}");
+    // A scrape reads the run's counters, then the histograms: one more stop may land between.
+    assert!((27.0..=done + 1.0).contains(&timed), "{timed} of {done}");
 
     let events = operator.await.unwrap();
     wait_for_state(
