@@ -549,20 +549,8 @@ impl AngleSummary {
     /// The summary of a mounting-aware result; `None` when no angle was estimated.
     pub(crate) fn of(report: &SolutionReport) -> Option<Self> {
         let corrections = &report.angle_corrections;
-        if corrections.is_empty() {
-            return None;
-        }
-        let n = corrections.len() as f64;
-        let mean = |f: &dyn Fn(&trical_solver::AngleCorrection) -> f64| {
-            corrections.iter().map(f).sum::<f64>() / n
-        };
-        let rms = mean(&|c| c.correction_arcsec.powi(2)).sqrt();
-        let prior = mean(&|c| c.prior_arcsec);
-        let std = mean(&|c| c.std_arcsec);
-        let largest = corrections
-            .iter()
-            .max_by(|a, b| a.normalized.abs().total_cmp(&b.normalized.abs()))
-            .expect("not empty");
+        let summary = trical_solver::estimate::angles::CorrectionSummary::of(corrections)?;
+        let largest = summary.largest;
         let suspect: Vec<String> = corrections
             .iter()
             .filter(|c| c.suspect)
@@ -577,9 +565,9 @@ impl AngleSummary {
             .collect();
         Some(AngleSummary {
             overview: format!(
-                "{} stop angles corrected from the voltages (errors in variables): RMS {rms:.2} \
-                 arcsec against the encoder's {prior:.2} arcsec, u after {std:.2} arcsec.",
-                corrections.len()
+                "{} stop angles corrected from the voltages (errors in variables): RMS {:.2} \
+                 arcsec against the encoder's {:.2} arcsec, u after {:.2} arcsec.",
+                summary.count, summary.rms_arcsec, summary.prior_arcsec, summary.std_arcsec
             ),
             largest: format!(
                 "Largest correction: row {}, {:+.2} arcsec ({:.1} sigma of the encoder's noise).",

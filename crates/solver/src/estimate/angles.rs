@@ -102,6 +102,39 @@ pub struct AngleCorrection {
     pub suspect: bool,
 }
 
+/// The corrections of a solve at a glance.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CorrectionSummary {
+    /// How many stops' angles were estimated.
+    pub count: usize,
+    /// RMS of the corrections, arc-seconds.
+    pub rms_arcsec: f64,
+    /// Mean prior, arc-seconds.
+    pub prior_arcsec: f64,
+    /// Mean posterior u, arc-seconds.
+    pub std_arcsec: f64,
+    /// The correction largest in sigma.
+    pub largest: AngleCorrection,
+}
+
+impl CorrectionSummary {
+    /// The summary of `corrections`; `None` when there are none.
+    pub fn of(corrections: &[AngleCorrection]) -> Option<Self> {
+        let largest = *corrections
+            .iter()
+            .max_by(|a, b| a.normalized.abs().total_cmp(&b.normalized.abs()))?;
+        let n = corrections.len() as f64;
+        let mean = |f: fn(&AngleCorrection) -> f64| corrections.iter().map(f).sum::<f64>() / n;
+        Some(CorrectionSummary {
+            count: corrections.len(),
+            rms_arcsec: mean(|c| c.correction_arcsec.powi(2)).sqrt(),
+            prior_arcsec: mean(|c| c.prior_arcsec),
+            std_arcsec: mean(|c| c.std_arcsec),
+            largest,
+        })
+    }
+}
+
 /// One stop's angle eliminated from its four rows (three channels and the angle's prior).
 #[derive(Debug, Clone)]
 pub(crate) struct Elimination {

@@ -17,7 +17,7 @@ use std::collections::BTreeMap;
 
 use nalgebra::{DMatrix, DVector, Matrix3, Rotation3, Vector3};
 
-use super::angles::{AngleCorrection, AnglePriors, Elimination};
+use super::angles::{AngleCorrection, AnglePriors, CorrectionSummary, Elimination};
 use super::least_squares::LeastSquares;
 use super::{covariance12, BenchEstimate, Estimator, Fit, SolveError, SolverKind};
 use crate::geometry::{platform_specific_force, Mounting};
@@ -628,18 +628,10 @@ fn determined_angle_share(reduced: &Reduced, cov: &DMatrix<f64>) -> f64 {
 /// One line on the stops' angle corrections: their spread against the encoder's noise and the
 /// stops whose correction is suspect.
 fn angle_note(corrections: &[AngleCorrection], share: f64) -> String {
-    let n = corrections.len() as f64;
-    let rms = (corrections
-        .iter()
-        .map(|c| c.correction_arcsec.powi(2))
-        .sum::<f64>()
-        / n)
-        .sqrt();
-    let prior = corrections.iter().map(|c| c.prior_arcsec).sum::<f64>() / n;
-    let largest = corrections
-        .iter()
-        .max_by(|a, b| a.normalized.abs().total_cmp(&b.normalized.abs()))
-        .expect("not empty");
+    let Some(summary) = CorrectionSummary::of(corrections) else {
+        return "no stop angle estimated".to_string();
+    };
+    let largest = summary.largest;
     let suspect: Vec<String> = corrections
         .iter()
         .filter(|c| c.suspect)
@@ -647,9 +639,11 @@ fn angle_note(corrections: &[AngleCorrection], share: f64) -> String {
         .collect();
     let mut note = format!(
         "stop angles estimated with the voltages (errors in variables): corrections RMS \
-         {rms:.2}\" against a prior of {prior:.2}\", the data determine {share:.1} of {} \
+         {:.2}\" against a prior of {:.2}\", the data determine {share:.1} of {} \
          angles; largest {:+.2}\" at row {} ({:.1} sigma)",
-        corrections.len(),
+        summary.rms_arcsec,
+        summary.prior_arcsec,
+        summary.count,
         largest.correction_arcsec,
         largest.row + 1,
         largest.normalized.abs(),

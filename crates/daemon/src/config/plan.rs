@@ -1,0 +1,374 @@
+//! `[plan]`, `[faults]`, `[thermal]`, `[uncertainty]` and `[notify]`: how runs go.
+
+use super::*;
+
+/// `[plan]`: the defaults of a run's plan and of its stop checks.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PlanDefaults {
+    /// Mountings, in order. Default `["M1", "M2"]`.
+    pub mountings: Vec<Mounting>,
+    /// Passes per mounting. Default 3.
+    pub passes: u32,
+    /// Wait after an angle is reached before measuring, seconds. Default 2.
+    pub settle_s: f64,
+    /// A stop whose sample standard deviation (any channel) exceeds this is measured again,
+    /// volts. Default 5e-5.
+    pub max_std_v: f64,
+    /// How many times a stop may be measured again before it is a fault. Default 3.
+    pub max_remeasure: u32,
+    /// Tilt of the block in the check attitude, degrees. Default 30.
+    pub check_beta_deg: f64,
+    /// Number of check angles of a check run. Default 4.
+    pub check_angles: u32,
+    /// The model of the coefficients when StartRun names none: `linear`, `second-order` or
+    /// `auto`. Default linear.
+    pub model: trical_solver::ModelKind,
+}
+
+impl Default for PlanDefaults {
+    fn default() -> Self {
+        PlanDefaults {
+            mountings: vec![Mounting::M1, Mounting::M2],
+            passes: 3,
+            settle_s: 2.0,
+            max_std_v: 5e-5,
+            max_remeasure: 3,
+            check_beta_deg: 30.0,
+            check_angles: 4,
+            model: trical_solver::ModelKind::Linear,
+        }
+    }
+}
+
+impl PlanDefaults {
+    /// The eight-point plan with these mountings and passes, named `standard` (M1, M2,
+    /// 3 passes), `extended` (M1, M2, M3, 3 passes) or `custom`.
+    pub fn test_plan(&self) -> TestPlan {
+        let name = match (self.mountings.as_slice(), self.passes) {
+            ([Mounting::M1, Mounting::M2], 3) => "standard",
+            ([Mounting::M1, Mounting::M2, Mounting::M3], 3) => "extended",
+            _ => "custom",
+        };
+        TestPlan::eight_point(name, &self.mountings, self.passes)
+    }
+
+    /// [`PlanDefaults::settle_s`] as a duration.
+    pub fn settle(&self) -> Duration {
+        Duration::from_secs_f64(self.settle_s)
+    }
+
+    /// The platform angles of a check run, degrees.
+    pub fn check_angles_deg(&self) -> Vec<f64> {
+        trical_solver::plan::check_angles_deg(self.check_angles)
+    }
+}
+
+/// `[faults]`: how instrument faults are retried and waited out.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct FaultsConfig {
+    /// Retries of a failed request before the instrument counts as faulty. Default 3.
+    pub retries: u32,
+    /// First wait between reconnect attempts, seconds. Default 0.5.
+    pub backoff_initial_s: f64,
+    /// Longest wait between reconnect attempts (the wait doubles up to it), seconds.
+    /// Default 10.
+    pub backoff_max_s: f64,
+    /// How long a run may stay SUSPENDED before it FAILS, seconds. Default 1800 (30 min).
+    pub suspend_limit_s: f64,
+}
+
+impl Default for FaultsConfig {
+    fn default() -> Self {
+        FaultsConfig {
+            retries: 3,
+            backoff_initial_s: 0.5,
+            backoff_max_s: 10.0,
+            suspend_limit_s: 1800.0,
+        }
+    }
+}
+
+impl FaultsConfig {
+    /// The wait before reconnect attempt `attempt` (0-based): the initial back-off doubled
+    /// per attempt, capped at the maximum.
+    pub fn backoff(&self, attempt: u32) -> Duration {
+        let factor = 2f64.powi(attempt.min(62) as i32);
+        Duration::from_secs_f64((self.backoff_initial_s * factor).min(self.backoff_max_s))
+    }
+
+    /// [`FaultsConfig::suspend_limit_s`] as a duration.
+    pub fn suspend_limit(&self) -> Duration {
+        Duration::from_secs_f64(self.suspend_limit_s)
+    }
+}
+
+/// `[thermal]`: soak control and temperature models of temperature runs.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ThermalConfig {
+    /// Soaked when the chamber reads within this of the set point, degrees C. Default 0.5.
+    pub soak_band_c: f64,
+    /// ... and the block (with a block sensor) within this of the set point. Default 1.0.
+    pub block_band_c: f64,
+    /// ... continuously for this long, seconds. Default 900.
+    pub soak_min_s: f64,
+    /// A soak not reached within this fails the run, seconds. Default 14400 (4 h).
+    pub soak_limit_s: f64,
+    /// How often the chamber is read while soaking, seconds. Default 10.
+    pub poll_s: f64,
+    /// The chamber's ramp, for the duration estimate only, degrees C per minute. Default 1.
+    pub ramp_c_per_min: f64,
+    /// `T_ref` of the temperature models, degrees C. Default 20.
+    pub reference_c: f64,
+    /// Highest degree of the temperature models, 1 to 3. Default 3.
+    pub max_degree: usize,
+    /// Soak acceleration: command the chamber beyond a new set point for a time computed from
+    /// the chamber and block time constants learned from the run's own soaks, so that the
+    /// block reaches the band sooner (see `crate::overdrive`). Default false.
+    pub overdrive: bool,
+    /// How far beyond the set point the overdrive may command, degrees C. Default 10.
+    pub max_overshoot_c: f64,
+    /// The coldest the block may be taken (the overdrive never commands below it), degrees C.
+    /// Default: the chamber's own range only.
+    pub block_min_c: Option<f64>,
+    /// The warmest the block may be taken, degrees C. Default: the chamber's range only.
+    pub block_max_c: Option<f64>,
+}
+
+impl Default for ThermalConfig {
+    fn default() -> Self {
+        ThermalConfig {
+            soak_band_c: 0.5,
+            block_band_c: 1.0,
+            soak_min_s: 900.0,
+            soak_limit_s: 14_400.0,
+            poll_s: 10.0,
+            ramp_c_per_min: 1.0,
+            reference_c: 20.0,
+            max_degree: 3,
+            overdrive: false,
+            max_overshoot_c: 10.0,
+            block_min_c: None,
+            block_max_c: None,
+        }
+    }
+}
+
+/// `[uncertainty]`: the bench's tolerances behind every result's type B uncertainty (the
+/// solver's flat form, shared with `trical solve --tolerances`).
+pub type UncertaintyConfig = trical_solver::uncertainty::TolerancesConfig;
+
+/// `[notify]`: a command run (the event as JSON on stdin) when a run needs the operator,
+/// faults, suspends, resumes, completes, fails or is aborted. Its failures are logged, never
+/// fatal.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct NotifyConfig {
+    /// The program and its arguments (no shell); empty: no notifications.
+    pub command: Vec<String>,
+    /// Which events (see [`crate::notify::EVENT_KINDS`]); empty: all of them.
+    pub events: Vec<String>,
+    /// How long the command may run before it is killed, seconds. Default 10.
+    pub timeout_s: f64,
+}
+
+impl Default for NotifyConfig {
+    fn default() -> Self {
+        NotifyConfig {
+            command: Vec::new(),
+            events: Vec::new(),
+            timeout_s: 10.0,
+        }
+    }
+}
+
+pub(super) fn check_plan(src: &Source<'_>, plan: &PlanDefaults) -> Result<(), ConfigError> {
+    if plan.mountings.is_empty() {
+        return Err(src.invalid("plan.mountings", "[plan] mountings is empty".into()));
+    }
+    for (i, m) in plan.mountings.iter().enumerate() {
+        if plan.mountings[..i].contains(m) {
+            return Err(src.invalid(
+                "plan.mountings",
+                format!("[plan] mountings lists {} twice", m.name()),
+            ));
+        }
+    }
+    if !(1..=100).contains(&plan.passes) {
+        return Err(src.invalid(
+            "plan.passes",
+            format!("[plan] passes must be 1..=100, got {}", plan.passes),
+        ));
+    }
+    if let Err(e) = plan.test_plan().validate() {
+        return Err(src.invalid(
+            "plan.mountings",
+            format!(
+                "[plan] mountings = [{}]: {e}",
+                plan.mountings
+                    .iter()
+                    .map(|m| format!("\"{}\"", m.name()))
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            ),
+        ));
+    }
+    src.non_negative("plan", "settle_s", plan.settle_s)?;
+    src.positive("plan", "max_std_v", plan.max_std_v)?;
+    if !(plan.check_beta_deg.is_finite() && plan.check_beta_deg > 0.0 && plan.check_beta_deg < 90.0)
+    {
+        return Err(src.invalid(
+            "plan.check_beta_deg",
+            format!(
+                "[plan] check_beta_deg must be in (0, 90) degrees, got {}",
+                plan.check_beta_deg
+            ),
+        ));
+    }
+    if !(1..=360).contains(&plan.check_angles) {
+        return Err(src.invalid(
+            "plan.check_angles",
+            format!(
+                "[plan] check_angles must be 1..=360, got {}",
+                plan.check_angles
+            ),
+        ));
+    }
+    Ok(())
+}
+
+pub(super) fn check_faults(src: &Source<'_>, faults: &FaultsConfig) -> Result<(), ConfigError> {
+    if faults.retries > 1000 {
+        return Err(src.invalid(
+            "faults.retries",
+            format!(
+                "[faults] retries must be at most 1000, got {}",
+                faults.retries
+            ),
+        ));
+    }
+    src.positive("faults", "backoff_initial_s", faults.backoff_initial_s)?;
+    src.positive("faults", "backoff_max_s", faults.backoff_max_s)?;
+    if faults.backoff_max_s < faults.backoff_initial_s {
+        return Err(src.invalid(
+            "faults.backoff_max_s",
+            format!(
+                "[faults] backoff_max_s ({}) is less than backoff_initial_s ({})",
+                faults.backoff_max_s, faults.backoff_initial_s
+            ),
+        ));
+    }
+    src.positive("faults", "suspend_limit_s", faults.suspend_limit_s)
+}
+
+pub(super) fn check_thermal(src: &Source<'_>, t: &ThermalConfig) -> Result<(), ConfigError> {
+    for (name, value, allow_zero) in [
+        ("soak_band_c", t.soak_band_c, false),
+        ("block_band_c", t.block_band_c, false),
+        ("soak_min_s", t.soak_min_s, true),
+        ("soak_limit_s", t.soak_limit_s, false),
+        ("poll_s", t.poll_s, false),
+        ("ramp_c_per_min", t.ramp_c_per_min, false),
+    ] {
+        if !(value.is_finite() && (value > 0.0 || (allow_zero && value == 0.0))) {
+            return Err(src.invalid(
+                &format!("thermal.{name}"),
+                format!("[thermal] {name} = {value} must be a positive number"),
+            ));
+        }
+    }
+    if t.soak_limit_s < t.soak_min_s {
+        return Err(src.invalid(
+            "thermal.soak_limit_s",
+            format!(
+                "[thermal] soak_limit_s = {} is shorter than soak_min_s = {}",
+                t.soak_limit_s, t.soak_min_s
+            ),
+        ));
+    }
+    if !t.reference_c.is_finite() {
+        return Err(src.invalid(
+            "thermal.reference_c",
+            "[thermal] reference_c must be a finite temperature".into(),
+        ));
+    }
+    if !(1..=3).contains(&t.max_degree) {
+        return Err(src.invalid(
+            "thermal.max_degree",
+            format!("[thermal] max_degree = {} must be 1, 2 or 3", t.max_degree),
+        ));
+    }
+    if !(t.max_overshoot_c.is_finite() && t.max_overshoot_c >= 0.0) {
+        return Err(src.invalid(
+            "thermal.max_overshoot_c",
+            format!(
+                "[thermal] max_overshoot_c = {} must be a temperature difference >= 0",
+                t.max_overshoot_c
+            ),
+        ));
+    }
+    for (name, value) in [
+        ("block_min_c", t.block_min_c),
+        ("block_max_c", t.block_max_c),
+    ] {
+        if value.is_some_and(|v| !v.is_finite()) {
+            return Err(src.invalid(
+                &format!("thermal.{name}"),
+                format!("[thermal] {name} must be a finite temperature"),
+            ));
+        }
+    }
+    if let (Some(lo), Some(hi)) = (t.block_min_c, t.block_max_c) {
+        if lo >= hi {
+            return Err(src.invalid(
+                "thermal.block_max_c",
+                format!("[thermal] block_max_c = {hi} must be above block_min_c = {lo}"),
+            ));
+        }
+    }
+    Ok(())
+}
+
+pub(super) fn check_uncertainty(
+    src: &Source<'_>,
+    u: &UncertaintyConfig,
+) -> Result<(), ConfigError> {
+    u.validate().map_err(|(field, message)| {
+        src.invalid(
+            &format!("uncertainty.{field}"),
+            format!("[uncertainty] {message}"),
+        )
+    })
+}
+
+pub(super) fn check_notify(src: &Source<'_>, notify: &NotifyConfig) -> Result<(), ConfigError> {
+    if notify.command.first().is_some_and(|c| c.trim().is_empty()) {
+        return Err(src.invalid(
+            "notify.command",
+            "[notify] command: the program (the first element) is empty".to_string(),
+        ));
+    }
+    for event in &notify.events {
+        if !crate::notify::EVENT_KINDS.contains(&event.as_str()) {
+            return Err(src.invalid(
+                "notify.events",
+                format!(
+                    "[notify] events: unknown event {event:?}: expected some of {}",
+                    crate::notify::EVENT_KINDS.join(", ")
+                ),
+            ));
+        }
+    }
+    if !(notify.timeout_s.is_finite() && notify.timeout_s > 0.0) {
+        return Err(src.invalid(
+            "notify.timeout_s",
+            format!(
+                "[notify] timeout_s = {} must be a positive number of seconds",
+                notify.timeout_s
+            ),
+        ));
+    }
+    Ok(())
+}
