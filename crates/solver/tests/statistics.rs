@@ -626,3 +626,82 @@ fn residual_spreads_match_the_residuals() {
         "{chi2_low} {expected_low}"
     );
 }
+
+/// Without an encoder each stop's angle is the commanded one, known to alpha4 (10", three
+/// sigma): the estimator corrects those angles from the voltages too, which brings the extended
+/// plan's median worst |g_p - g| far below the same estimator taking them as exact, and the
+/// budget stays honest (300 benches: RMS z within [0.8, 1.25], U covering 93-97 %).
+#[test]
+fn without_an_encoder_the_commanded_angles_are_corrected_and_the_budget_stays_honest() {
+    let tolerances = BenchTolerances {
+        encoder_noise_arcsec: 0.0,
+        encoder_resolution_arcsec: 0.0,
+        ..issue_17_tolerances()
+    };
+    let plan = TestPlan::extended();
+    let truth = typical_block();
+    let options = SolveOptions {
+        tolerances,
+        ..SolveOptions::default()
+    };
+    let estimator = SolverKind::MountingAware.estimator_for(&tolerances);
+    let exact = trical_solver::MountingAware {
+        angles: None,
+        ..trical_solver::MountingAware::default()
+    };
+    let directions = trical_solver::gravity::sphere_directions(2000);
+    let (mut corrected, mut taken_exact) = (Vec::new(), Vec::new());
+    let mut z: Vec<[(f64, f64); 12]> = Vec::new();
+    for bench in 0..300 {
+        let mut rng = ChaCha8Rng::seed_from_u64(4040);
+        rng.set_stream(bench);
+        let mut test =
+            sample_from_tolerances(truth, &plan.mountings(), &tolerances, 2e-6, &mut rng);
+        test.encoder = false;
+        let readings = test.readings(&plan, &mut rng);
+        assert!(readings.iter().all(|r| r.phi_read_deg.is_none()));
+        let solution = solve(estimator.as_ref(), &readings, &options).unwrap();
+        let u = solution.uncertainty.as_ref().unwrap();
+        let (est, t) = (solution.coefficients.to_array(), truth.to_array());
+        z.push(std::array::from_fn(|i| {
+            ((est[i] - t[i]) / u.standard(i), u.budget[i].coverage_factor)
+        }));
+        if bench < 40 {
+            let worst = |c: &trical_solver::Coefficients| {
+                trical_solver::gravity::worst_gravity_error_g(&truth, c, &directions).unwrap()
+            };
+            corrected.push(worst(&solution.coefficients));
+            taken_exact.push(worst(
+                &solve(&exact, &readings, &options).unwrap().coefficients,
+            ));
+        }
+    }
+    let median = |mut v: Vec<f64>| {
+        v.sort_by(|a, b| a.total_cmp(b));
+        v[v.len() / 2]
+    };
+    let (corrected, taken_exact) = (median(corrected), median(taken_exact));
+    let (rms, covered) = z_summary(&z);
+    eprintln!(
+        "no encoder: median worst {corrected:.3e} g corrected, {taken_exact:.3e} g taken as \
+         exact\n   rms z {rms:.2?}\n   share within U {covered:.3?}"
+    );
+    assert!(
+        corrected < 0.5 * taken_exact,
+        "{corrected:e} vs {taken_exact:e}"
+    );
+    for i in 0..12 {
+        assert!(
+            (0.8..=1.25).contains(&rms[i]),
+            "{}: {}",
+            COEFFICIENT_NAMES[i],
+            rms[i]
+        );
+        assert!(
+            (0.93..=0.97).contains(&covered[i]),
+            "{}: {}",
+            COEFFICIENT_NAMES[i],
+            covered[i]
+        );
+    }
+}
