@@ -418,10 +418,10 @@ impl Uncertainty {
     }
 }
 
-/// Step of the finite differences of an estimator's output in the voltages, volts. The
-/// estimators that fall back on them are linear in the voltages, so the step only has to be
-/// far above rounding.
-const INFLUENCE_STEP_V: f64 = 1e-3;
+/// Step of the finite differences of an estimator's output in the voltages, volts: far above
+/// rounding, and small enough (a few times a reading's noise) that the mounting-aware
+/// estimator's angles stay within the Gaussian part of their priors.
+const INFLUENCE_STEP_V: f64 = 1e-5;
 
 /// Step of the forward model's finite differences in an angle, arc-seconds.
 const ANGLE_STEP_ARCSEC: f64 = 1.0;

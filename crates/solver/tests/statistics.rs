@@ -507,9 +507,10 @@ fn uncertainties_stay_honest_when_the_angles_are_estimated() {
     assert!(failures.is_empty(), "{failures:#?}");
 }
 
-/// A stop whose encoder reading is 30" off (a slipped head, a misread) is the one suspect
-/// stop, its correction finds the 30" within a few of its sigma, and the calibration stays good;
-/// on 40 clean benches no stop is suspect.
+/// A stop whose encoder reading is off (a slipped head, a misread: 30" and 5 degrees) is the
+/// one suspect stop, its correction takes up the slip within 5" (Huber's prior: the pull back
+/// to the reading is bounded), and the calibration stays as good as the clean one; on 40 clean
+/// benches no stop is suspect.
 #[test]
 fn a_slipped_angle_is_flagged_and_corrected() {
     let tolerances = issue_17_tolerances();
@@ -525,14 +526,25 @@ fn a_slipped_angle_is_flagged_and_corrected() {
         let mut rng = ChaCha8Rng::seed_from_u64(3030);
         rng.set_stream(bench);
         let test = sample_from_tolerances(truth, &plan.mountings(), &tolerances, 2e-6, &mut rng);
-        let mut readings = test.readings(&plan, &mut rng);
+        let readings = test.readings(&plan, &mut rng);
         let clean = solve(estimator.as_ref(), &readings, &options).unwrap();
         let corrections = &clean.bench.as_ref().unwrap().angle_corrections;
         assert_eq!(corrections.len(), readings.len());
         false_alarms += corrections.iter().filter(|c| c.suspect).count();
-        if bench == 0 {
+        let directions = trical_solver::gravity::sphere_directions(2000);
+        let clean_worst =
+            trical_solver::gravity::worst_gravity_error_g(&truth, &clean.coefficients, &directions)
+                .unwrap();
+        // The first bench again, with one stop's reading slipped by 30" and by 5 degrees.
+        let slips: &[f64] = if bench == 0 {
+            &[30.0, 5.0 * 3600.0]
+        } else {
+            &[]
+        };
+        for &slip_arcsec in slips {
             let slipped = 40;
-            *readings[slipped].phi_read_deg.as_mut().unwrap() += 30.0 / 3600.0;
+            let mut readings = readings.clone();
+            *readings[slipped].phi_read_deg.as_mut().unwrap() += slip_arcsec / 3600.0;
             let solution = solve(estimator.as_ref(), &readings, &options).unwrap();
             let corrections = &solution.bench.as_ref().unwrap().angle_corrections;
             let suspect: Vec<usize> = corrections
@@ -543,18 +555,24 @@ fn a_slipped_angle_is_flagged_and_corrected() {
             assert_eq!(suspect, vec![slipped], "{corrections:#?}");
             let c = corrections[slipped];
             let before = clean.bench.as_ref().unwrap().angle_corrections[slipped];
-            // The correction undoes the slip: -30" on top of what the clean stop needed.
+            // The correction undoes the slip on top of what the clean stop needed.
             let found = c.correction_arcsec - before.correction_arcsec;
-            eprintln!("slip of 30\": correction {c:?}, found {found:.2}\"");
-            assert!((found + 30.0).abs() < 0.2 * 30.0, "{c:?}");
-            assert!(c.normalized.abs() > 20.0, "{c:?}");
             let worst = trical_solver::gravity::worst_gravity_error_g(
                 &truth,
                 &solution.coefficients,
-                &trical_solver::gravity::sphere_directions(2000),
+                &directions,
             )
             .unwrap();
-            assert!(worst < 1e-5, "{worst:e}");
+            eprintln!(
+                "slip of {slip_arcsec}\": correction {c:?}, found {found:.2}\"; worst |g_p - g| \
+                 {worst:.3e} g (clean {clean_worst:.3e} g)"
+            );
+            assert!((found + slip_arcsec).abs() < 5.0, "{c:?}");
+            assert!(c.normalized.abs() > 20.0, "{c:?}");
+            assert!(
+                worst < 1.5 * clean_worst.max(1e-6),
+                "{worst:e} vs {clean_worst:e}"
+            );
             let report =
                 trical_solver::report::SolutionReport::new(&solution, &readings, 9.81).unwrap();
             assert_eq!(report.suspect_angles, vec![slipped + 1]);

@@ -7,7 +7,8 @@
 //! `N(0, sigma_k^2)`: `sigma_k` is the encoder's noise and its quantisation
 //! (`sqrt(noise^2 + resolution^2 / 12)`, GUM 4.3.7 for the rectangular quantisation error), or
 //! alpha4 / 3 where the row has no encoder reading. The voltages' own gravity direction then
-//! corrects each angle as far as the data allow.
+//! corrects each angle as far as the data allow. Beyond 3 sigma the prior is Huber's (the
+//! estimator reweights it), so one slipped stop is taken up by its own angle.
 //!
 //! Each `delta_k` enters only the three rows of its stop and its own prior row, so it is
 //! eliminated stop by stop (a Householder reflection of those four rows, the QR form of the
@@ -225,15 +226,17 @@ impl Elimination {
         self.householder[(0, c)].powi(2)
     }
 
-    /// The correction's report, from its value and posterior variance.
+    /// The correction's report, from its value, its posterior variance and the stated prior
+    /// (not the robust one the solve may have given the stop).
     pub fn correction(
         &self,
         delta_rad: f64,
         variance_rad2: f64,
+        prior_rad: f64,
         encoder: bool,
         threshold_sigma: f64,
     ) -> AngleCorrection {
-        let prior = self.sigma_rad;
+        let prior = prior_rad;
         // The spread of the estimate were the recorded angle right: prior minus posterior.
         let spread = (prior * prior - variance_rad2)
             .max(1e-6 * prior * prior)

@@ -36,7 +36,14 @@ pub const DEFAULT_TILT_PRIOR_ARCSEC: f64 = 30.0;
 const INITIAL_NOISE_GUESS_V: f64 = 1e-6;
 /// Smallest noise estimate used from residuals, volts.
 const NOISE_FLOOR_V: f64 = 1e-12;
-const MAX_ITERATIONS: usize = 30;
+/// Gauss-Newton steps at most (a stop under Huber's prior converges linearly, so more than
+/// the handful a clean solve takes).
+const MAX_ITERATIONS: usize = 100;
+/// Beyond this many sigma of its prior a stop's angle prior turns from Gaussian to Huber's
+/// (its pull on the angle stops growing), so that a slipped head or a misread encoder is taken
+/// up by the stop's own angle instead of the coefficients; clean stops (almost all within 3
+/// sigma) see the Gaussian prior.
+pub const ANGLE_HUBER_SIGMA: f64 = 3.0;
 /// A stop's angle correction beyond this many sigma of its spread under the encoder's noise is
 /// reported as suspect (the solve's default outlier threshold).
 pub const ANGLE_SUSPECT_SIGMA: f64 = 5.0;
@@ -236,6 +243,21 @@ impl MountingAware {
             .collect()
     }
 
+    /// The angle priors Huber's weights give at the current corrections: the prior's sigma times
+    /// `sqrt(|z| / c)` where `|z| = |delta / sigma|` exceeds `c` ([`ANGLE_HUBER_SIGMA`]).
+    fn robust_priors(priors: &[Option<f64>], angles: &DVector<f64>) -> Vec<Option<f64>> {
+        priors
+            .iter()
+            .enumerate()
+            .map(|(k, prior)| {
+                prior.map(|s| {
+                    let z = (angles[k] / s).abs();
+                    s * (z / ANGLE_HUBER_SIGMA).max(1.0).sqrt()
+                })
+            })
+            .collect()
+    }
+
     /// The linearised system at `state` with each stop's angle eliminated from its rows.
     fn reduce(
         &self,
@@ -355,7 +377,8 @@ impl MountingAware {
                 params: params.clone(),
                 angles: angles.clone(),
             };
-            let reduced = self.reduce(&state, readings, priors, sigma);
+            let robust = Self::robust_priors(priors, &state.angles);
+            let reduced = self.reduce(&state, readings, &robust, sigma);
             let (step, _) = least_squares(&reduced.jac, &reduced.res)?;
             let mut angle_step = 0.0f64;
             for e in reduced.eliminated.iter().flatten() {
@@ -463,7 +486,8 @@ impl MountingAware {
                 .enumerate()
                 .map(|(k, r)| (r.voltages() - state.predicted(k, r)).norm_squared())
                 .sum();
-            let reduced = self.reduce(&state, readings, &priors, &guess);
+            let robust = Self::robust_priors(&priors, &state.angles);
+            let reduced = self.reduce(&state, readings, &robust, &guess);
             let (_, cov) = least_squares(&reduced.jac, &reduced.res)?;
             let angle_share = determined_angle_share(&reduced, &cov);
             let dof = (3 * readings.len()) as f64 - layout.count as f64 - angle_share;
@@ -494,7 +518,8 @@ impl MountingAware {
         // channel c moves the whitened residual by dU / sigma, which the angle's elimination
         // mixes into the stop's three reduced rows (H[1 + i, c]); the Gauss-Newton step (and so
         // the estimate) moves by (J^T J)^-1 J^T of those rows.
-        let reduced = self.reduce(&state, readings, &priors, sigma.as_ref());
+        let robust = Self::robust_priors(&priors, &state.angles);
+        let reduced = self.reduce(&state, readings, &robust, sigma.as_ref());
         let (_, cov) = least_squares(&reduced.jac, &reduced.res)?;
         let data_rows = 3 * readings.len();
         let estimated = 12 + layout.second_order.len();
@@ -545,6 +570,7 @@ impl MountingAware {
                 e.correction(
                     state.angles[e.row],
                     e.variance(&cov),
+                    priors[e.row].expect("an eliminated angle has a prior"),
                     readings[e.row].phi_read_deg.is_some(),
                     ANGLE_SUSPECT_SIGMA,
                 )
