@@ -19,7 +19,9 @@ pub fn print_solution(report: &SolutionReport, lines: &[u64]) {
                     b.unit,
                     values[i],
                     b.standard_uncertainty,
-                    dof_text(b.effective_degrees_of_freedom),
+                    trical_solver::uncertainty::degrees_of_freedom_text(
+                        b.effective_degrees_of_freedom
+                    ),
                     b.coverage_factor,
                     b.expanded_uncertainty
                 );
@@ -180,14 +182,6 @@ fn flatten(c: &trical_solver::report::CoefficientsReport) -> [f64; 12] {
         out[3 + 3 * i..6 + 3 * i].copy_from_slice(&c.k_v_per_g[i]);
     }
     out
-}
-
-/// Degrees of freedom as text: `inf` for infinite.
-fn dof_text(nu: Option<f64>) -> String {
-    match nu {
-        Some(nu) if nu < 1e6 => format!("{nu:.0}"),
-        _ => "inf".to_string(),
-    }
 }
 
 /// The GUM budget: each coefficient's contributions, largest first.

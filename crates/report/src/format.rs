@@ -143,13 +143,7 @@ pub(crate) fn budget_rows(report: &SolutionReport) -> Option<Vec<BudgetRow<'_>>>
     )
 }
 
-/// `nu_eff` as text: `inf` for infinite (or above a million).
-pub(crate) fn dof_text(nu: Option<f64>) -> String {
-    match nu {
-        Some(nu) if nu < 1e6 => format!("{nu:.0}"),
-        _ => "inf".to_string(),
-    }
-}
+pub(crate) use trical_solver::uncertainty::degrees_of_freedom_text as dof_text;
 
 /// The GUM's statement of the expanded uncertainty (EA-4/02 wording), naming the coefficients
 /// whose coverage factor comes from the convolution of their budget's distributions.

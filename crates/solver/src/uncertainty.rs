@@ -682,6 +682,15 @@ pub fn coverage_factor(nu: Option<f64>, p: f64) -> f64 {
     }
 }
 
+/// Degrees of freedom as a budget table prints them: `inf` for infinite (or above a million),
+/// else the whole number.
+pub fn degrees_of_freedom_text(nu: Option<f64>) -> String {
+    match nu {
+        Some(nu) if nu < 1e6 => format!("{nu:.0}"),
+        _ => "inf".to_string(),
+    }
+}
+
 /// Rounds a coverage factor's quantile the way the GUM's table G.2 quotes it (2.00 at
 /// infinity for 95.45 %) without hiding a larger one.
 fn round_k(k: f64) -> f64 {
@@ -876,6 +885,13 @@ mod tests {
                 estimator.kind()
             );
         }
+    }
+
+    #[test]
+    fn degrees_of_freedom_print_as_a_budget_table_gives_them() {
+        assert_eq!(degrees_of_freedom_text(None), "inf");
+        assert_eq!(degrees_of_freedom_text(Some(2e6)), "inf");
+        assert_eq!(degrees_of_freedom_text(Some(19.4)), "19");
     }
 
     #[test]
