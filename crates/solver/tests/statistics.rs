@@ -113,6 +113,20 @@ fn z_summary(z: &[[(f64, f64); 12]]) -> ([f64; 12], [f64; 12]) {
     (rms, covered)
 }
 
+/// The coefficients of `z_summary`'s figures outside the honesty bands (RMS z within
+/// [0.8, 1.25], U covering 93-97 %), each named with `what`.
+fn honesty_failures(what: &str, rms: &[f64; 12], covered: &[f64; 12]) -> Vec<String> {
+    (0..12)
+        .filter(|&i| !(0.8..=1.25).contains(&rms[i]) || !(0.93..=0.97).contains(&covered[i]))
+        .map(|i| {
+            format!(
+                "{what} {}: rms z {:.2}, share within U {:.3}",
+                COEFFICIENT_NAMES[i], rms[i], covered[i]
+            )
+        })
+        .collect()
+}
+
 /// The seed's bench as a lab states it, with a 1" encoder quantised to 0.36".
 fn seed_bench_tolerances() -> BenchTolerances {
     BenchTolerances {
@@ -151,14 +165,11 @@ fn uncertainties_are_honest_for_every_estimator_and_plan() {
                 covered.map(|v| (v * 1000.0).round() / 1000.0),
                 k.map(|v| (v * 100.0).round() / 100.0),
             );
-            for i in 0..12 {
-                if !(0.8..=1.25).contains(&rms[i]) || !(0.93..=0.97).contains(&covered[i]) {
-                    failures.push(format!(
-                        "{} {solver} {}: rms z {:.2}, share within U {:.3}",
-                        plan.name, COEFFICIENT_NAMES[i], rms[i], covered[i]
-                    ));
-                }
-            }
+            failures.extend(honesty_failures(
+                &format!("{} {solver}", plan.name),
+                &rms,
+                &covered,
+            ));
         }
     }
     assert!(failures.is_empty(), "{failures:#?}");
@@ -495,14 +506,7 @@ fn uncertainties_stay_honest_when_the_angles_are_estimated() {
             "{}: rms z {:.2?}\n   share within U {:.3?}",
             plan.name, rms, covered
         );
-        for i in 0..12 {
-            if !(0.8..=1.25).contains(&rms[i]) || !(0.93..=0.97).contains(&covered[i]) {
-                failures.push(format!(
-                    "{} {}: rms z {:.2}, share within U {:.3}",
-                    plan.name, COEFFICIENT_NAMES[i], rms[i], covered[i]
-                ));
-            }
-        }
+        failures.extend(honesty_failures(&plan.name, &rms, &covered));
     }
     assert!(failures.is_empty(), "{failures:#?}");
 }
@@ -708,18 +712,6 @@ fn without_an_encoder_the_commanded_angles_are_corrected_and_the_budget_stays_ho
         corrected < 0.5 * taken_exact,
         "{corrected:e} vs {taken_exact:e}"
     );
-    for i in 0..12 {
-        assert!(
-            (0.8..=1.25).contains(&rms[i]),
-            "{}: {}",
-            COEFFICIENT_NAMES[i],
-            rms[i]
-        );
-        assert!(
-            (0.93..=0.97).contains(&covered[i]),
-            "{}: {}",
-            COEFFICIENT_NAMES[i],
-            covered[i]
-        );
-    }
+    let failures = honesty_failures("no encoder", &rms, &covered);
+    assert!(failures.is_empty(), "{failures:#?}");
 }
