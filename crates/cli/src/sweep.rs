@@ -6,7 +6,9 @@ use std::path::Path;
 use trical_report::{TemperatureResult, ThermalSection};
 use trical_solver::model::COEFFICIENT_NAMES;
 use trical_solver::report::SolutionReport;
-use trical_solver::thermal::{group_by_temperature, ThermalModel, ThermalOptions};
+use trical_solver::thermal::{
+    group_by_temperature, point_temperature, ThermalModel, ThermalOptions,
+};
 use trical_solver::{Coefficients, Reading, Solution};
 
 use crate::exit::CliError;
@@ -51,19 +53,28 @@ impl Sweep<'_> {
                 .map_err(|e| CliError::Solve(e.to_string()))?;
             reports.push((*temperature_c, report));
         }
-        let temperatures = reports
-            .iter()
-            .map(|(t, report)| TemperatureResult {
-                set_point_c: *t,
-                temperature_c: *t,
-                report: report.clone(),
-            })
-            .collect();
         let options = ThermalOptions {
             reference_c: self.reference_c,
             max_degree: usize::from(self.max_degree),
             ..ThermalOptions::default()
         };
+        let temperatures = reports
+            .iter()
+            .zip(&groups)
+            .map(|((t, report), (_, readings))| {
+                let measured: Vec<f64> = readings.iter().filter_map(|r| r.temperature_c).collect();
+                TemperatureResult {
+                    set_point_c: *t,
+                    temperature_c: *t,
+                    temperature_std_c: point_temperature(
+                        &measured,
+                        options.temperature_resolution_c,
+                    )
+                    .map(|(_, std)| std),
+                    report: report.clone(),
+                }
+            })
+            .collect();
         let model = ThermalSection::fit(temperatures, &options)
             .map_err(|e| CliError::Solve(format!("{}: {e}", self.input.display())))?
             .model;

@@ -101,6 +101,17 @@ pub struct Engine {
 /// The most soak polls kept for the overdrive's model (the oldest go first).
 const SOAK_HISTORY_MAX: usize = 50_000;
 
+/// How well a soak's own polls must pin the chamber model down (the larger relative standard
+/// uncertainty of its two rates) before the overdrive drives the rest of that soak.
+const MID_SOAK_RELATIVE_U: f64 = 0.05;
+
+/// A set point the chamber took: when (the middle of its write) and how long the write took.
+#[derive(Debug, Clone, Copy)]
+struct ChamberWrite {
+    at: Instant,
+    took: Duration,
+}
+
 /// For a check run: the calibration whose coefficients are checked.
 #[derive(Debug, Clone, PartialEq)]
 pub struct CheckSource {
@@ -391,30 +402,24 @@ impl Engine {
         Ok(())
     }
 
-    /// The overdrive for a soak at `target` when `[thermal] overdrive` is on and the model
-    /// learned from this session's soaks fits (see [`crate::overdrive`]); says why not when
-    /// there was a history to learn from.
+    /// The overdrive for a soak at `target` from the chamber's reading `now`, when the model
+    /// `fitted` from this session's soak history allows one (see [`crate::overdrive`]); the
+    /// plan is announced as an event, `learned` saying where the model came from.
     fn overdrive_plan(
         &mut self,
         thermal: &crate::settings::ThermalSettings,
         target: f64,
+        now: &crate::hardware::ChamberReading,
+        fitted: crate::overdrive::Fit,
+        learned: &str,
     ) -> Option<crate::overdrive::Plan> {
         let limits = thermal.overdrive?;
-        let Some(model) = crate::overdrive::fit(&self.soak_history) else {
-            if !self.soak_history.is_empty() {
-                self.run.emit(pb::run_event::Kind::Soak(format!(
-                    "overdrive: the chamber's history does not fit a first-order model; \
-                     soaking at {target} C plainly"
-                )));
-            }
-            return None;
-        };
-        let now = self.hardware.read_chamber().ok()?;
         let band = if thermal.block_sensor {
             thermal.soak.block_band_c
         } else {
             thermal.soak.band_c
         };
+        let model = fitted.model;
         let plan = crate::overdrive::plan(
             model,
             (now.air_c, now.block_or_air_c()),
@@ -422,17 +427,30 @@ impl Engine {
             limits,
             band,
         )?;
+        let brake = if plan.brake_s > 0.0 {
+            format!(", {} C for {:.3} s", plan.brake_c, plan.brake_s)
+        } else {
+            String::new()
+        };
         self.run.emit(pb::run_event::Kind::Soak(format!(
-            "overdrive: {} C for {:.3} s, then {target} C (learned time constants: air {:.3} s, \
-             block {:.3} s)",
-            plan.command_c, plan.hold_s, model.tau_air_s, model.tau_block_s
+            "overdrive: {} C for {:.3} s{brake}, then {target} C (time constants learned \
+             {learned}: air {:.3} s, block {:.3} s, +/-{:.1} %)",
+            plan.command_c,
+            plan.hold_s,
+            model.tau_air_s,
+            model.tau_block_s,
+            100.0 * fitted.relative_u
         )));
         Some(plan)
     }
 
     /// Commands `target` C and waits for the soak (`[thermal]`); instrument faults suspend the
-    /// run (the soak starts over once the chamber is back), a soak that does not settle within
-    /// the limit fails it.
+    /// run (the soak starts over once the chamber is back, without overdrive), a soak that does
+    /// not settle within the limit fails it.
+    ///
+    /// With `[thermal] overdrive`, the chamber model is learned from this session's earlier
+    /// soaks; without a model that fits them (the first soak), from this soak's own polls as
+    /// soon as they pin it down ([`MID_SOAK_RELATIVE_U`]), and the rest of the soak is driven.
     fn soak(&mut self, target: f64) -> Result<(), Halt> {
         let Some(thermal) = self.settings.thermal.clone() else {
             return Err(Halt::Fail(
@@ -441,16 +459,37 @@ impl Engine {
             ));
         };
         let soak = thermal.soak;
-        let overdrive = self.overdrive_plan(&thermal, target);
-        let mut commanded = overdrive.map_or(target, |p| p.command_c);
-        while let Err(e) = self.hardware.set_chamber_c(commanded) {
-            self.suspend(e)?;
+        let overdrive_on = thermal.overdrive.is_some();
+        let earlier = overdrive_on
+            .then(|| crate::overdrive::fit(&self.soak_history))
+            .flatten();
+        if overdrive_on && earlier.is_none() && !self.soak_history.is_empty() {
+            self.run.emit(pb::run_event::Kind::Soak(format!(
+                "overdrive: the chamber's history does not fit a first-order model yet; \
+                 soaking at {target} C plainly until this soak's own polls do"
+            )));
         }
-        let mut overdrive_until =
-            overdrive.map(|p| Instant::now() + Duration::from_secs_f64(p.hold_s));
+        let mut drive: Option<(crate::overdrive::Plan, Instant)> = match earlier {
+            Some(fitted) => match self.hardware.read_chamber() {
+                Ok(now) => self
+                    .overdrive_plan(&thermal, target, &now, fitted, "from the earlier soaks")
+                    .map(|p| (p, Instant::now())),
+                Err(_) => None,
+            },
+            None => None,
+        };
+        // Learn from this soak's polls only when no earlier soak gave a model.
+        let mut learn_mid_soak = overdrive_on && earlier.is_none();
+        let mut overdriven = drive.is_some();
+        let mut commanded = drive.map_or(target, |(p, _)| p.command_at(0.0, target));
+        let mut write = self.command_chamber(commanded)?;
+        // The plan's clock starts when the chamber took its first command.
+        if let Some((_, since)) = drive.as_mut() {
+            *since = write.at;
+        }
         self.run.emit(pb::run_event::Kind::Soak(format!(
             "set point {target} C commanded; soaking until the chamber is within +/-{} C{} for \
-             {:.0} s",
+             {} s",
             soak.band_c,
             if thermal.block_sensor {
                 format!(" and the block within +/-{} C", soak.block_band_c)
@@ -470,45 +509,104 @@ impl Engine {
         self.run
             .update(|v| v.pace.soaking = Some((Instant::now(), step_c)));
         loop {
+            // The overdrive's next command when it is due, written before the poll so that
+            // the chamber gets it on time (half a write early: it lands mid-write).
+            if let Some((plan, since)) = drive {
+                let at_s = (since.elapsed() + write.took / 2).as_secs_f64();
+                let wanted = plan.command_at(at_s, target);
+                if wanted != commanded {
+                    write = self.command_chamber(wanted)?;
+                    tracing::debug!(
+                        run = %self.run.id,
+                        command_c = wanted,
+                        at_s = (write.at - since).as_secs_f64(),
+                        hold_s = plan.hold_s,
+                        length_s = plan.length_s(),
+                        write_s = write.took.as_secs_f64(),
+                        "overdrive switch"
+                    );
+                    commanded = wanted;
+                    let block_c = self
+                        .hardware
+                        .last_chamber_reading()
+                        .map_or(f64::NAN, |r| r.block_or_air_c());
+                    self.run
+                        .emit(pb::run_event::Kind::Soak(if wanted == target {
+                            drive = None;
+                            format!(
+                                "overdrive done: set point {target} C commanded; the block reads \
+                             {block_c:.2} C"
+                            )
+                        } else {
+                            format!(
+                                "overdrive: braking at {wanted} C; the block reads {block_c:.2} C"
+                            )
+                        }));
+                }
+            }
+            let asked = Instant::now();
             let reading = match self.hardware.read_chamber() {
                 Ok(r) => r,
                 Err(e) => {
                     self.suspend(e)?;
                     // The chamber was away: its soak starts over, without overdrive.
+                    drive = None;
+                    learn_mid_soak = false;
                     if commanded != target {
-                        while let Err(e) = self.hardware.set_chamber_c(target) {
-                            self.suspend(e)?;
-                        }
+                        write = self.command_chamber(target)?;
                         commanded = target;
-                        overdrive_until = None;
                     }
                     tracker = crate::soak::SoakTracker::new(target, soak);
                     started = Instant::now();
                     continue;
                 }
             };
+            // When the reading was taken: the middle of its exchange.
+            let read_at = asked + asked.elapsed() / 2;
+
             if self.soak_history.len() >= SOAK_HISTORY_MAX {
                 self.soak_history.drain(..SOAK_HISTORY_MAX / 2);
             }
             self.soak_history.push(crate::overdrive::Sample {
-                t_s: self.epoch.elapsed().as_secs_f64(),
+                t_s: (read_at - self.epoch).as_secs_f64(),
                 air_c: reading.air_c,
                 block_c: reading.block_or_air_c(),
                 commanded_c: commanded,
             });
-            if overdrive_until.is_some_and(|until| Instant::now() >= until) {
-                while let Err(e) = self.hardware.set_chamber_c(target) {
-                    self.suspend(e)?;
+            if learn_mid_soak {
+                let fitted = crate::overdrive::fit(&self.soak_history)
+                    .filter(|f| f.relative_u <= MID_SOAK_RELATIVE_U);
+                if let Some(fitted) = fitted {
+                    learn_mid_soak = false;
+                    // The chamber moves on while the plan is made and sent: plan from where
+                    // the model says it will be when the first command lands.
+                    let lands_in = (read_at.elapsed() + write.took / 2).as_secs_f64();
+                    let (air_c, block_c) = fitted.model.respond(
+                        (reading.air_c, reading.block_or_air_c()),
+                        commanded,
+                        lands_in,
+                    );
+                    let then = crate::hardware::ChamberReading {
+                        air_c,
+                        block_c: Some(block_c),
+                        ..reading
+                    };
+                    if let Some(plan) =
+                        self.overdrive_plan(&thermal, target, &then, fitted, "from this soak")
+                    {
+                        commanded = plan.command_at(0.0, target);
+                        write = self.command_chamber(commanded)?;
+                        drive = Some((plan, write.at));
+                        overdriven = true;
+                    }
                 }
-                commanded = target;
-                overdrive_until = None;
-                self.run.emit(pb::run_event::Kind::Soak(format!(
-                    "overdrive done: set point {target} C commanded; the block reads {:.2} C",
-                    reading.block_or_air_c()
-                )));
             }
             match tracker.observe(&reading, started.elapsed()) {
                 crate::soak::SoakState::Settled => {
+                    if commanded != target {
+                        // Settled under the drive (the model was off): the target from now.
+                        self.command_chamber(target)?;
+                    }
                     let took = match self.run.view().pace.soaking {
                         Some((since, _)) => since.elapsed(),
                         None => started.elapsed(),
@@ -519,7 +617,7 @@ impl Engine {
                         v.pace.soaks.push(crate::eta::SoakSample {
                             step_c,
                             seconds: took.as_secs_f64(),
-                            overdriven: overdrive.is_some(),
+                            overdriven,
                         });
                     });
                     let eta_s = crate::convert::run_to_pb(&self.run.view()).eta_s;
@@ -547,7 +645,39 @@ impl Engine {
                     }
                 }
             }
-            self.sleep(soak.poll)?;
+            // The next poll, or the overdrive's next switch when that comes sooner.
+            let next_poll = Instant::now() + soak.poll;
+            let next_switch = drive.and_then(|(plan, since)| {
+                let elapsed = (since.elapsed() + write.took / 2).as_secs_f64();
+                plan.next_switch_s(elapsed)
+                    .map(|t| Instant::now() + Duration::from_secs_f64(t - elapsed))
+            });
+            // A poll that would still be reading when the switch is due waits for the switch.
+            let read_took = read_at.duration_since(asked) * 2;
+            let wake = match next_switch {
+                Some(switch) if switch <= next_poll + read_took => switch,
+                _ => next_poll,
+            };
+            self.sleep_until(wake)?;
+        }
+    }
+
+    /// Commands the chamber's set point, through suspensions while it does not answer;
+    /// returns when the chamber took it (the middle of the write that succeeded) and how long
+    /// that write took.
+    fn command_chamber(&mut self, celsius: f64) -> Result<ChamberWrite, Halt> {
+        loop {
+            let asked = Instant::now();
+            match self.hardware.set_chamber_c(celsius) {
+                Ok(()) => {
+                    let took = asked.elapsed();
+                    return Ok(ChamberWrite {
+                        at: asked + took / 2,
+                        took,
+                    });
+                }
+                Err(e) => self.suspend(e)?,
+            }
         }
     }
 
@@ -894,8 +1024,12 @@ impl Engine {
     /// Sleeps for `duration`, handling commands as they come. The events emitted so far are
     /// committed meanwhile (as in every wait).
     fn sleep(&mut self, duration: Duration) -> Result<(), Halt> {
+        self.sleep_until(Instant::now() + duration)
+    }
+
+    /// As [`Engine::sleep`], to `deadline` (the events' commit counts against it).
+    fn sleep_until(&mut self, deadline: Instant) -> Result<(), Halt> {
         self.run.commit_events();
-        let deadline = Instant::now() + duration;
         loop {
             let now = Instant::now();
             if now >= deadline {

@@ -104,14 +104,17 @@ pub fn solve_thermal_run(
         let report =
             SolutionReport::new(&solution, readings, g_mps2).map_err(|e| at(e.to_string()))?;
         let measured: Vec<f64> = readings.iter().filter_map(|r| r.temperature_c).collect();
-        let temperature_c = if measured.is_empty() {
-            *set_point_c
-        } else {
-            measured.iter().sum::<f64>() / measured.len() as f64
+        let (temperature_c, temperature_std_c) = match trical_solver::thermal::point_temperature(
+            &measured,
+            options.temperature_resolution_c,
+        ) {
+            Some((mean, std)) => (mean, Some(std)),
+            None => (*set_point_c, None),
         };
         temperatures.push(trical_report::TemperatureResult {
             set_point_c: *set_point_c,
             temperature_c,
+            temperature_std_c,
             report,
         });
     }

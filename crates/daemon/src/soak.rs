@@ -9,6 +9,10 @@ use std::time::Duration;
 
 use crate::hardware::ChamberReading;
 
+/// How far past a band's edge a reading may be and still count as on the edge, C: far below
+/// any controller's resolution, far above a decimal reading's binary rounding.
+pub const BAND_EDGE_C: f64 = 1e-9;
+
 /// The soak criteria of `[thermal]`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SoakSettings {
@@ -56,12 +60,15 @@ impl SoakTracker {
         }
     }
 
-    /// Whether `reading` is within the bands.
+    /// Whether `reading` is within the bands, their edges included: a controller that reads
+    /// to 0.1 C and shows 20.1 C is within a 0.1 C band of 20 C (`20.1 - 20.0` is a hair
+    /// above 0.1 in binary floating point, so the comparison allows [`BAND_EDGE_C`]).
     pub fn in_band(&self, reading: &ChamberReading) -> bool {
-        let air = (reading.air_c - self.set_point_c).abs() <= self.settings.band_c;
+        let within = |value: f64, band: f64| (value - self.set_point_c).abs() <= band + BAND_EDGE_C;
+        let air = within(reading.air_c, self.settings.band_c);
         let block = reading
             .block_c
-            .is_none_or(|b| (b - self.set_point_c).abs() <= self.settings.block_band_c);
+            .is_none_or(|b| within(b, self.settings.block_band_c));
         air && block
     }
 
@@ -171,6 +178,35 @@ mod tests {
             soak.observe(&at(50.0, None), secs(1200)),
             SoakState::Settled
         );
+    }
+
+    #[test]
+    fn a_reading_on_the_edge_of_the_band_is_within_it() {
+        // 20.1 - 20.0 and 45.1 - 45.0 are a hair above 0.1 in binary; 0.1 - 0.0 is not.
+        let tight = SoakSettings {
+            band_c: 0.2,
+            block_band_c: 0.1,
+            ..settings()
+        };
+        for (set_point, air, block) in [
+            (20.0, 20.2, 20.1),
+            (20.0, 19.8, 19.9),
+            (45.0, 45.2, 44.9),
+            (0.0, -0.2, 0.1),
+        ] {
+            let soak = SoakTracker::new(set_point, tight);
+            let reading = ChamberReading {
+                air_c: air,
+                block_c: Some(block),
+                set_point_c: set_point,
+            };
+            assert!(soak.in_band(&reading), "{reading:?}");
+            let beyond = ChamberReading {
+                block_c: Some(block + (block - set_point).signum() * 0.1),
+                ..reading
+            };
+            assert!(!soak.in_band(&beyond), "{beyond:?}");
+        }
     }
 
     #[test]

@@ -625,17 +625,23 @@ async fn the_overdrive_never_commands_beyond_its_limits_and_the_models_still_fit
     )
     .await;
 
-    // The first soak learns (plain); the later steps are overdriven.
+    // The first soak learns from its own polls and is driven for the rest of it; the later
+    // steps are driven from the start with what the earlier soaks taught.
     let plans: Vec<&str> = events
         .iter()
         .filter_map(|e| match &e.kind {
-            Some(pb::run_event::Kind::Soak(t)) if t.starts_with("overdrive: ") => Some(t.as_str()),
+            Some(pb::run_event::Kind::Soak(t)) if t.contains("time constants learned") => {
+                Some(t.as_str())
+            }
             _ => None,
         })
         .collect();
     assert!(plans.len() >= 3, "{plans:#?}");
+    assert!(plans[0].contains("learned from this soak"), "{plans:#?}");
     assert!(
-        plans.iter().all(|p| p.contains("learned time constants")),
+        plans[1..]
+            .iter()
+            .all(|p| p.contains("learned from the earlier soaks")),
         "{plans:#?}"
     );
     // What the chamber was really told, from the simulated controller's side.

@@ -182,6 +182,7 @@ fn temperature_point(t: &TemperatureResult, bracket_common: bool) -> Temperature
     });
     TemperaturePoint {
         temperature_c: t.temperature_c,
+        temperature_std_c: t.temperature_std_c,
         coefficients: format::coefficient_values(&t.report.coefficients),
         std: own
             .and_then(|s| block(s, 0))
@@ -212,6 +213,10 @@ pub struct TemperatureResult {
     /// The block's mean temperature over the stops solved, degrees Celsius (the temperature
     /// the models are fitted against).
     pub temperature_c: f64,
+    /// Its standard uncertainty, degrees Celsius (`trical_solver::thermal::point_temperature`:
+    /// the readings' scatter and resolution); `None`: taken as exact.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub temperature_std_c: Option<f64>,
     /// The solution at this temperature, with its own gravity check.
     pub report: SolutionReport,
 }

@@ -725,6 +725,7 @@ mod tests {
                 }
                 TemperaturePoint {
                     temperature_c: t,
+                    temperature_std_c: None,
                     coefficients,
                     std: Some([1e-7; 12]),
                     common_std: None,

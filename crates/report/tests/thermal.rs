@@ -430,6 +430,7 @@ fn temperature_models_are_judged_by_the_set_points_own_uncertainties() {
             trical_report::TemperatureResult {
                 set_point_c: t,
                 temperature_c: t,
+                temperature_std_c: None,
                 report: trical_solver::report::SolutionReport::new(&solution, &readings, 9.80665)
                     .unwrap(),
             }
@@ -524,6 +525,7 @@ fn second_order_terms_get_temperature_models_too() {
             trical_report::TemperatureResult {
                 set_point_c: t,
                 temperature_c: t,
+                temperature_std_c: None,
                 report: trical_solver::report::SolutionReport::new(&solution, &readings, 9.80665)
                     .unwrap(),
             }

@@ -31,6 +31,11 @@ use crate::second_order::TERM_COUNT;
 pub struct TemperaturePoint {
     /// The block's temperature, degrees Celsius (mean over the stops solved).
     pub temperature_c: f64,
+    /// Its standard uncertainty, degrees Celsius ([`point_temperature`]): the error in the
+    /// abscissa, which enters each coefficient as `slope * u(T)` (the effective-variance
+    /// method of errors in variables). `None`: taken as exact.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub temperature_std_c: Option<f64>,
     /// `U0x..U0z, Kxx..Kzz` (V, V/g).
     pub coefficients: [f64; COEFFICIENT_COUNT],
     /// Their standard uncertainties *of this point alone*, when the estimator gives them: the
@@ -77,6 +82,36 @@ pub struct ThermalOptions {
     /// brackets' errors are then common to the points; otherwise every set point remounts it.
     #[serde(default = "yes")]
     pub bracket_common: bool,
+    /// The resolution of the block's temperature readings, degrees Celsius (0.1: a
+    /// controller that reads to a tenth of a degree); see [`point_temperature`].
+    #[serde(default = "tenth_c")]
+    pub temperature_resolution_c: f64,
+}
+
+fn tenth_c() -> f64 {
+    0.1
+}
+
+/// The mean of a point's temperature readings and its standard uncertainty, degrees Celsius:
+/// the readings' scatter about their mean (`s / sqrt(n)`, type A) combined with the readings'
+/// resolution (`r / sqrt(12)`, type B: a block held at 20.04 C reads 20.0 at every stop, so
+/// averaging does not remove it). None without a reading.
+pub fn point_temperature(temperatures_c: &[f64], resolution_c: f64) -> Option<(f64, f64)> {
+    let n = temperatures_c.len();
+    if n == 0 {
+        return None;
+    }
+    let mean = temperatures_c.iter().sum::<f64>() / n as f64;
+    let scatter = if n > 1 {
+        temperatures_c
+            .iter()
+            .map(|t| (t - mean).powi(2))
+            .sum::<f64>()
+            / ((n - 1) * n) as f64
+    } else {
+        0.0
+    };
+    Some((mean, (scatter + resolution_c.powi(2) / 12.0).sqrt()))
 }
 
 fn yes() -> bool {
@@ -94,6 +129,7 @@ impl Default for ThermalOptions {
             significance: 0.05,
             range_margin_c: 0.5,
             bracket_common: true,
+            temperature_resolution_c: tenth_c(),
         }
     }
 }
@@ -422,6 +458,33 @@ fn polyfit(dt: &[f64], y: &[f64], sigma: Option<&[f64]>, degree: usize) -> Optio
     })
 }
 
+/// Each point's own uncertainty with its temperature's (`temperature_std_c`) added as
+/// `slope * u(T)`, the effective-variance method for errors in the abscissa: the slope is the
+/// weighted straight line's (the mean slope over the range, enough to first order), refitted
+/// with the effective uncertainties until it settles. Unchanged when no point has one.
+fn effective_std(points: &[TemperaturePoint], dt: &[f64], y: &[f64], own: &[f64]) -> Vec<f64> {
+    let u_t: Vec<f64> = points
+        .iter()
+        .map(|p| p.temperature_std_c.unwrap_or(0.0))
+        .collect();
+    let mut sigma = own.to_vec();
+    if u_t.iter().all(|&u| u == 0.0) {
+        return sigma;
+    }
+    for _ in 0..4 {
+        let Some(line) = polyfit(dt, y, Some(&sigma), 1) else {
+            break;
+        };
+        let slope = line.terms[1];
+        sigma = own
+            .iter()
+            .zip(&u_t)
+            .map(|(s, u)| s.hypot(slope * u))
+            .collect();
+    }
+    sigma
+}
+
 fn fit_one(
     points: &[TemperaturePoint],
     series: &Series,
@@ -433,7 +496,11 @@ fn fit_one(
         .map(|p| p.temperature_c - options.reference_c)
         .collect();
     let y = &series.values;
-    let sigma = series.own_std.as_ref();
+    let sigma = series
+        .own_std
+        .as_ref()
+        .map(|own| effective_std(points, &dt, y, own));
+    let sigma = sigma.as_ref();
     let weighted = sigma.is_some();
     let fits: Vec<Fit> = (1..=max_degree)
         .map_while(|d| polyfit(&dt, y, sigma.map(|s| s.as_slice()), d))
@@ -662,6 +729,7 @@ mod tests {
                 }
                 TemperaturePoint {
                     temperature_c: t,
+                    temperature_std_c: None,
                     coefficients: c,
                     std: std.map(|s| [s; COEFFICIENT_COUNT]),
                     common_std: None,
@@ -687,6 +755,81 @@ mod tests {
         }
         let at_40 = model.evaluate(40.0).unwrap();
         assert!((at_40[0] - 20.0 * 1e-5).abs() < 1e-6);
+    }
+
+    #[test]
+    fn the_temperatures_uncertainty_makes_the_slopes_honest() {
+        // Three set points whose block temperatures are off by up to half a count of a
+        // 0.1 C sensor (uniform), coefficients with a steep slope (1e-4 per C) and little noise
+        // of their own (1e-7): the temperature error dominates. Over 2000 seeded sets the
+        // slope's error over its stated uncertainty has an RMS near 1 only when the points
+        // carry their temperature's uncertainty.
+        use rand::{Rng, SeedableRng};
+        let resolution = 0.1;
+        let (slope, own) = (1e-4, 1e-7);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(15);
+        let mut z2 = [0.0, 0.0];
+        let trials = 2000;
+        for _ in 0..trials {
+            let set: Vec<(f64, f64)> = [0.0, 20.0, 45.0]
+                .iter()
+                .map(|&t| {
+                    let truth: f64 = t + rng.random_range(-0.5..0.5) * resolution;
+                    let noise: f64 = own * rng.sample::<f64, _>(rand_distr::StandardNormal);
+                    (t, 1.0 + slope * (truth - 20.0) + noise)
+                })
+                .collect();
+            for (k, with_u) in [false, true].into_iter().enumerate() {
+                let points: Vec<TemperaturePoint> = set
+                    .iter()
+                    .map(|&(t, y)| TemperaturePoint {
+                        temperature_c: t,
+                        temperature_std_c: with_u
+                            .then(|| point_temperature(&[t; 27], resolution).unwrap().1),
+                        coefficients: [y; COEFFICIENT_COUNT],
+                        std: Some([own; COEFFICIENT_COUNT]),
+                        common_std: None,
+                        second_order: None,
+                    })
+                    .collect();
+                let options = ThermalOptions {
+                    max_degree: 1,
+                    ..ThermalOptions::default()
+                };
+                let model = ThermalModel::fit(&points, &options).unwrap();
+                let m = &model.models[0];
+                let std = m.terms_std.as_ref().unwrap()[1];
+                z2[k] += ((m.terms[1] - slope) / std).powi(2);
+            }
+        }
+        let rms = z2.map(|s| (s / trials as f64).sqrt());
+        eprintln!(
+            "RMS z: exact temperatures {:.2}, with u(T) {:.3}",
+            rms[0], rms[1]
+        );
+        assert!(
+            rms[0] > 10.0,
+            "exact temperatures claimed: RMS z {}",
+            rms[0]
+        );
+        assert!((0.9..1.1).contains(&rms[1]), "with u(T): RMS z {}", rms[1]);
+    }
+
+    #[test]
+    fn a_point_temperature_combines_scatter_and_resolution() {
+        // 27 equal readings: the resolution alone, 0.1 / sqrt(12).
+        let (mean, std) = point_temperature(&[20.1; 27], 0.1).unwrap();
+        assert!((mean - 20.1).abs() < 1e-12 && (std - 0.1 / 12f64.sqrt()).abs() < 1e-12);
+        // Readings that drift: their scatter about the mean adds.
+        let drifting: Vec<f64> = (0..20).map(|i| if i < 10 { 20.1 } else { 20.0 }).collect();
+        let (mean, std) = point_temperature(&drifting, 0.1).unwrap();
+        let scatter = (20.0 * 0.05f64.powi(2) / 19.0 / 20.0).sqrt();
+        assert!((mean - 20.05).abs() < 1e-12);
+        assert!(
+            (std - scatter.hypot(0.1 / 12f64.sqrt())).abs() < 1e-12,
+            "{std}"
+        );
+        assert!(point_temperature(&[], 0.1).is_none());
     }
 
     #[test]

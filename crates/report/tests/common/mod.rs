@@ -155,6 +155,7 @@ pub fn temperature_results(spoil: Option<f64>) -> Vec<(TemperatureResult, Vec<Re
                 TemperatureResult {
                     set_point_c: set_point,
                     temperature_c: temperature,
+                    temperature_std_c: None,
                     report,
                 },
                 readings,
