@@ -288,9 +288,23 @@ fn braked_plan(
     if arrival(0.0).0 >= 0.0 {
         return None;
     }
+    let hold_s = longest_hold(model, |hold| arrival(hold).0 >= 0.0)?;
+    let (_, brake_s) = arrival(hold_s);
+    Some(Plan {
+        command_c,
+        hold_s,
+        brake_c,
+        brake_s,
+    })
+}
+
+/// The longest hold that is not `too_long`, seconds: doubling from `tau_air + tau_block`
+/// until one is, then bisection; None when none is within a thousand of those (a model with
+/// no effect) or only no hold at all is short enough.
+fn longest_hold(model: Model, too_long: impl Fn(f64) -> bool) -> Option<f64> {
     let scale = model.tau_air_s + model.tau_block_s;
     let mut hi = scale;
-    while arrival(hi).0 < 0.0 {
+    while !too_long(hi) {
         hi *= 2.0;
         if hi > 1e3 * scale {
             return None;
@@ -299,19 +313,13 @@ fn braked_plan(
     let mut lo = 0.0;
     for _ in 0..60 {
         let mid = 0.5 * (lo + hi);
-        if arrival(mid).0 < 0.0 {
-            lo = mid;
-        } else {
+        if too_long(mid) {
             hi = mid;
+        } else {
+            lo = mid;
         }
     }
-    let (_, brake_s) = arrival(lo);
-    (lo > 0.0).then_some(Plan {
-        command_c,
-        hold_s: lo,
-        brake_c,
-        brake_s,
-    })
+    (lo > 0.0).then_some(lo)
 }
 
 /// The drive alone: the longest hold that keeps the model's block within half a band beyond
@@ -331,25 +339,10 @@ fn held_plan(
         brake_s: 0.0,
     };
     let allowed = 0.5 * band_c;
-    let over = |hold: f64| model.excursion(now, &held(hold), target_c, sign) > allowed;
-    let scale = model.tau_air_s + model.tau_block_s;
-    let mut hi = scale;
-    while !over(hi) {
-        hi *= 2.0;
-        if hi > 1e3 * scale {
-            return None;
-        }
-    }
-    let mut lo = 0.0;
-    for _ in 0..40 {
-        let mid = 0.5 * (lo + hi);
-        if over(mid) {
-            hi = mid;
-        } else {
-            lo = mid;
-        }
-    }
-    (lo > 0.0).then_some(held(lo))
+    let hold_s = longest_hold(model, |hold| {
+        model.excursion(now, &held(hold), target_c, sign) > allowed
+    })?;
+    Some(held(hold_s))
 }
 
 #[cfg(test)]
