@@ -314,6 +314,11 @@ fn solve_fits_temperature_models_to_a_sweep() {
     assert_eq!(json["temperatures"].as_array().unwrap().len(), 3);
     let model = &json["thermal_model"];
     assert!((model["range_c"][0].as_f64().unwrap() + 9.95).abs() < 1e-9);
+    // Each point's temperature is uncertain by the 0.1 C resolution's share (equal readings).
+    for p in model["points"].as_array().unwrap() {
+        let u = p["temperature_std_c"].as_f64().unwrap();
+        assert!((u - 0.1 / 12f64.sqrt()).abs() < 1e-12, "{p}");
+    }
     let coefficient = |name: &str| {
         model["models"]
             .as_array()

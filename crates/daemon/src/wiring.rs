@@ -240,6 +240,7 @@ fn thermal_settings(
         models: trical_solver::thermal::ThermalOptions {
             reference_c: thermal.reference_c,
             max_degree: thermal.max_degree,
+            temperature_resolution_c: thermal.temperature_resolution_c,
             ..Default::default()
         },
         set_point_range_c: chamber.set_point_range_c(),

@@ -201,6 +201,39 @@ fn overdrive_limits_are_checked() {
 }
 
 #[test]
+fn the_temperature_resolution_defaults_to_a_tenth_and_is_checked() {
+    assert_eq!(
+        parse(MINIMAL).unwrap().thermal.temperature_resolution_c,
+        0.1
+    );
+    let fine = parse(&format!(
+        "{MINIMAL}
+[thermal]
+temperature_resolution_c = 0.01
+"
+    ))
+    .unwrap();
+    assert_eq!(fine.thermal.temperature_resolution_c, 0.01);
+    let text = format!(
+        "{MINIMAL}
+[thermal]
+temperature_resolution_c = -0.1
+"
+    );
+    let line = text
+        .lines()
+        .position(|l| l.starts_with("temperature_resolution_c"))
+        .unwrap()
+        + 1;
+    let err = parse_err(&text);
+    assert!(
+        err.contains(&format!("cfg/lab.toml:{line}"))
+            && err.contains("temperature_resolution_c = -0.1 must be a temperature step"),
+        "{err}"
+    );
+}
+
+#[test]
 fn metrics_are_off_by_default_and_on_loopback_when_the_section_is_present() {
     assert!(parse(MINIMAL).unwrap().metrics.is_none());
     let on = parse(&format!("{MINIMAL}\n[metrics]\n")).unwrap();

@@ -155,6 +155,13 @@ async fn a_serpentine_sweep_fits_the_blocks_temperature_coefficients() {
     assert_eq!(models.len(), 12, "{models:?}");
     assert_eq!(bench.temperature_model().reference_temperature_c, 20.0);
     assert_slopes_match_truth(&json, &bench);
+    // Each point's temperature carries its uncertainty: at least the 0.1 C resolution's.
+    let points = json["thermal"]["model"]["points"].as_array().unwrap();
+    assert_eq!(points.len(), 3);
+    for p in points {
+        let u = p["temperature_std_c"].as_f64().unwrap();
+        assert!((0.1 / 12f64.sqrt() - 1e-12..0.1).contains(&u), "{p}");
+    }
     // The certificate is stored with the run, with its temperature section.
     let html = std::fs::read_to_string(
         config
@@ -176,6 +183,14 @@ async fn a_serpentine_sweep_fits_the_blocks_temperature_coefficients() {
     trical_testkit::dcc::validate_dcc(&dcc);
     let results = trical_testkit::dcc::xpath(&dcc, "count(//*[local-name()='measurementResult'])");
     assert_eq!(results, "5", "the main result, 3 set points, the models");
+    // Each set point's block temperature states its standard uncertainty.
+    let temperature_u = trical_testkit::dcc::xpath(
+        &dcc,
+        "count(//*[local-name()='measurementResult']//*[local-name()='influenceCondition']\
+         [*[local-name()='name']/*[local-name()='content']='Block temperature']\
+         //*[local-name()='valueStandardMU'])",
+    );
+    assert_eq!(temperature_u, "3", "one u(T) per set point");
 
     // The hook heard the prompts and the end.
     daemon.shutdown().await;

@@ -714,10 +714,29 @@ fn equipment(d: &mut Doc, cert: &Certificate) -> Res {
 }
 
 fn real(d: &mut Doc, label: &str, value: f64, unit: &str) -> Res {
+    real_with_standard_u(d, label, value, unit, None)
+}
+
+/// An `si:real`, with its standard uncertainty (`si:standardMU`) when it has one.
+fn real_with_standard_u(
+    d: &mut Doc,
+    label: &str,
+    value: f64,
+    unit: &str,
+    standard_u: Option<f64>,
+) -> Res {
     d.el("si:real", |d| {
         d.leaf("si:label", label)?;
         d.leaf("si:value", &decimal(value))?;
-        d.leaf("si:unit", unit)
+        d.leaf("si:unit", unit)?;
+        if let Some(u) = standard_u {
+            d.el("si:measurementUncertaintyUnivariate", |d| {
+                d.el("si:standardMU", |d| {
+                    d.leaf("si:valueStandardMU", &uncertainty(u))
+                })
+            })?;
+        }
+        Ok(())
     })
 }
 
@@ -906,12 +925,26 @@ fn thermal_results(d: &mut Doc, cert: &Certificate, section: &ThermalSection) ->
                 ),
             )?;
             d.el("dcc:influenceConditions", |d| {
-                condition(
-                    d,
-                    "Block temperature",
-                    "The block's mean temperature over the stops of this set point.",
-                    &[("mean", t.temperature_c, "\\degreecelsius")],
-                )?;
+                d.el("dcc:influenceCondition", |d| {
+                    d.text("dcc:name", "Block temperature")?;
+                    d.rich(
+                        "dcc:description",
+                        "The block's mean temperature over the stops of this set point, with \
+                         its standard uncertainty (the readings' scatter and the sensor's \
+                         resolution), which the temperature models carry.",
+                    )?;
+                    d.el("dcc:data", |d| {
+                        d.el("dcc:quantity", |d| {
+                            real_with_standard_u(
+                                d,
+                                "mean",
+                                t.temperature_c,
+                                "\\degreecelsius",
+                                t.temperature_std_c,
+                            )
+                        })
+                    })
+                })?;
                 condition(
                     d,
                     "Local gravity",

@@ -569,14 +569,17 @@ fn thermal(h: &mut Html, section: &ThermalSection, svgs: &[String; 3]) {
     h.raw("when the estimator gives one.</p>\n");
 
     h.raw("<h3>Gravity check at each temperature</h3>\n<table id=\"thermal-gravity\">\n<tr>");
-    h.raw("<th class=\"num\">Set point (°C)</th><th class=\"num\">Block (°C)</th>");
+    h.raw("<th class=\"num\">Set point (°C)</th><th class=\"num\">Block (°C), u</th>");
     h.raw("<th class=\"num\">Attitudes</th><th class=\"num\">Worst |g_p − g| (µg)</th>");
     h.raw("<th class=\"num\">Band (µg)</th><th>Gravity check</th></tr>\n");
     for t in &temperatures {
         let check = &t.report.gravity_check;
         h.raw("<tr>");
         h.num(&celsius(t.set_point_c));
-        h.num(&celsius(t.temperature_c));
+        h.num(&match t.temperature_std_c {
+            Some(u) => format!("{} (u {u:.3})", celsius(t.temperature_c)),
+            None => celsius(t.temperature_c),
+        });
         h.num(&check.attitudes.len().to_string());
         h.num(&format!("{:.2}", check.worst_deviation_g * MICRO));
         h.num(&format!("±{:.1}", check.g_admissible_g * MICRO));

@@ -124,6 +124,11 @@ pub struct ThermalConfig {
     pub reference_c: f64,
     /// Highest degree of the temperature models, 1 to 3. Default 3.
     pub max_degree: usize,
+    /// The resolution of the block's temperature readings, degrees C: a point's temperature
+    /// is uncertain by at least `r / sqrt(12)`, which the temperature models carry (see
+    /// `trical_solver::thermal::point_temperature`). Default 0.1 (a controller that reads to
+    /// a tenth of a degree, the Watlow F4's one decimal place).
+    pub temperature_resolution_c: f64,
     /// Soak acceleration: command the chamber beyond a new set point for a time computed from
     /// the chamber and block time constants learned from the run's own soaks, so that the
     /// block reaches the band sooner (see `crate::overdrive`). Default false.
@@ -148,6 +153,7 @@ impl Default for ThermalConfig {
             ramp_c_per_min: 1.0,
             reference_c: 20.0,
             max_degree: 3,
+            temperature_resolution_c: 0.1,
             overdrive: false,
             max_overshoot_c: 10.0,
             block_min_c: None,
@@ -298,6 +304,18 @@ pub(super) fn check_thermal(src: &Source<'_>, t: &ThermalConfig) -> Result<(), C
         return Err(src.invalid(
             "thermal.max_degree",
             format!("[thermal] max_degree = {} must be 1, 2 or 3", t.max_degree),
+        ));
+    }
+    if !(t.temperature_resolution_c.is_finite()
+        && (0.0..=10.0).contains(&t.temperature_resolution_c))
+    {
+        return Err(src.invalid(
+            "thermal.temperature_resolution_c",
+            format!(
+                "[thermal] temperature_resolution_c = {} must be a temperature step within \
+                 0..10 C (the block sensor's resolution)",
+                t.temperature_resolution_c
+            ),
         ));
     }
     if !(t.max_overshoot_c.is_finite() && t.max_overshoot_c >= 0.0) {
