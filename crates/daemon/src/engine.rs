@@ -469,24 +469,18 @@ impl Engine {
                  soaking at {target} C plainly until this soak's own polls do"
             )));
         }
-        let mut drive: Option<(crate::overdrive::Plan, Instant)> = match earlier {
-            Some(fitted) => match self.hardware.read_chamber() {
-                Ok(now) => self
-                    .overdrive_plan(&thermal, target, &now, fitted, "from the earlier soaks")
-                    .map(|p| (p, Instant::now())),
-                Err(_) => None,
-            },
-            None => None,
-        };
+        // The chamber is read for the plan only when there is a model to plan with.
+        let plan = earlier.and_then(|fitted| {
+            let now = self.hardware.read_chamber().ok()?;
+            self.overdrive_plan(&thermal, target, &now, fitted, "from the earlier soaks")
+        });
         // Learn from this soak's polls only when no earlier soak gave a model.
         let mut learn_mid_soak = overdrive_on && earlier.is_none();
-        let mut overdriven = drive.is_some();
-        let mut commanded = drive.map_or(target, |(p, _)| p.command_at(0.0, target));
+        let mut overdriven = plan.is_some();
+        let mut commanded = plan.map_or(target, |p| p.command_at(0.0, target));
         let mut write = self.command_chamber(commanded)?;
         // The plan's clock starts when the chamber took its first command.
-        if let Some((_, since)) = drive.as_mut() {
-            *since = write.at;
-        }
+        let mut drive = plan.map(|p| (p, write.at));
         self.run.emit(pb::run_event::Kind::Soak(format!(
             "set point {target} C commanded; soaking until the chamber is within +/-{} C{} for \
              {} s",

@@ -202,37 +202,6 @@ impl Model {
         }
         furthest
     }
-
-    /// Seconds until the model's block is within `band_c` of `target_c` to stay, under `plan`
-    /// from `now` (a plain soak: `plan` None), looking at most `horizon_s` ahead.
-    pub fn time_to_band_s(
-        &self,
-        now: (f64, f64),
-        plan: Option<&Plan>,
-        target_c: f64,
-        band_c: f64,
-        horizon_s: f64,
-    ) -> f64 {
-        let plain = Plan {
-            command_c: target_c,
-            hold_s: 0.0,
-            brake_c: target_c,
-            brake_s: 0.0,
-        };
-        let plan = plan.unwrap_or(&plain);
-        let dt = self.tau_air_s.min(self.tau_block_s) / 50.0;
-        let (mut state, mut t, mut entered) = (now, 0.0, 0.0);
-        while t < horizon_s {
-            if (state.1 - target_c).abs() > band_c || t < plan.length_s() {
-                entered = t + dt;
-            } else if t - entered > 5.0 * (self.tau_air_s + self.tau_block_s) {
-                break;
-            }
-            state = self.respond(state, plan.command_at(t, target_c), dt);
-            t += dt;
-        }
-        entered
-    }
 }
 
 /// The overdrive for a soak at `target_c` from `now` (air, block), within `limits`; None when
@@ -365,6 +334,37 @@ mod tests {
                 s
             })
             .collect()
+    }
+
+    /// Seconds until `model`'s block is within `band_c` of `target_c` to stay, under `plan`
+    /// from `now` (a plain soak: `plan` None), looking at most `horizon_s` ahead.
+    fn time_to_band_s(
+        model: &Model,
+        now: (f64, f64),
+        plan: Option<&Plan>,
+        target_c: f64,
+        band_c: f64,
+        horizon_s: f64,
+    ) -> f64 {
+        let plain = Plan {
+            command_c: target_c,
+            hold_s: 0.0,
+            brake_c: target_c,
+            brake_s: 0.0,
+        };
+        let plan = plan.unwrap_or(&plain);
+        let dt = model.tau_air_s.min(model.tau_block_s) / 50.0;
+        let (mut state, mut t, mut entered) = (now, 0.0, 0.0);
+        while t < horizon_s {
+            if (state.1 - target_c).abs() > band_c || t < plan.length_s() {
+                entered = t + dt;
+            } else if t - entered > 5.0 * (model.tau_air_s + model.tau_block_s) {
+                break;
+            }
+            state = model.respond(state, plan.command_at(t, target_c), dt);
+            t += dt;
+        }
+        entered
     }
 
     const MODEL: Model = Model {
@@ -508,12 +508,12 @@ mod tests {
         let slower = settled_s(MODEL, 20.0, 45.0, None, 0.1);
         assert!(faster < 0.5 * slower, "{faster} s vs {slower} s");
         // The model's own prediction of both agrees with the stepped lags.
-        let predicted = MODEL.time_to_band_s((20.0, 20.0), Some(&p), 45.0, 0.1, 1e5);
+        let predicted = time_to_band_s(&MODEL, (20.0, 20.0), Some(&p), 45.0, 0.1, 1e5);
         assert!(
             (predicted / faster - 1.0).abs() < 0.05,
             "{predicted} vs {faster}"
         );
-        let predicted_plain = MODEL.time_to_band_s((20.0, 20.0), None, 45.0, 0.1, 1e5);
+        let predicted_plain = time_to_band_s(&MODEL, (20.0, 20.0), None, 45.0, 0.1, 1e5);
         assert!(
             (predicted_plain / slower - 1.0).abs() < 0.05,
             "{predicted_plain} vs {slower}"
@@ -537,8 +537,8 @@ mod tests {
             (air - 45.0).abs() < 1e-6 && (block - 45.0).abs() < 1e-6,
             "{air} {block}"
         );
-        let rest = MODEL.time_to_band_s(now, Some(&p), 45.0, 0.1, 1e5);
-        let plain_rest = MODEL.time_to_band_s(now, None, 45.0, 0.1, 1e5);
+        let rest = time_to_band_s(&MODEL, now, Some(&p), 45.0, 0.1, 1e5);
+        let plain_rest = time_to_band_s(&MODEL, now, None, 45.0, 0.1, 1e5);
         assert!(rest < 0.7 * plain_rest, "{rest} s vs {plain_rest} s");
     }
 

@@ -3,24 +3,8 @@
 
 use std::time::Duration;
 
-/// How the platform gets to an angle.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum StandKind {
-    /// An operator turns the dividing head; the encoder confirms.
-    Manual,
-    /// The daemon commands the stage; the encoder confirms.
-    Motorised,
-}
-
-impl StandKind {
-    /// `manual` or `motorised`.
-    pub fn name(self) -> &'static str {
-        match self {
-            StandKind::Manual => "manual",
-            StandKind::Motorised => "motorised",
-        }
-    }
-}
+/// How the platform gets to an angle: the configuration's `[stand] kind`.
+pub use crate::config::StandKind;
 
 /// Everything the engine needs to take and check stops.
 #[derive(Debug, Clone, PartialEq)]

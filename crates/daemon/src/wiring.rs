@@ -12,7 +12,7 @@ use trical_sim::{RunningBench, SimBench};
 
 use crate::actor::Actor;
 use crate::auth::{Role, Tokens};
-use crate::config::{Config, PortRef, StandKind as ConfigStand, TokenRole, VoltmeterMode};
+use crate::config::{Config, PortRef, TokenRole, VoltmeterMode};
 use crate::hardware::{Hardware, Voltmeters};
 use crate::settings::{EngineSettings, StandKind};
 
@@ -128,7 +128,7 @@ pub fn hardware(config: &Config, sim: Option<&RunningBench>) -> Result<Hardware,
         }),
     );
     let stage = match (&instruments.stage, config.stand.kind) {
-        (Some(stage), ConfigStand::Motorised) => {
+        (Some(stage), StandKind::Motorised) => {
             let path = resolve(&stage.port, sim)?;
             let (settings, options, open_path) =
                 (stage.settings.clone(), stage.options.clone(), path.clone());
@@ -193,10 +193,7 @@ fn chamber_actor(
 /// The engine's settings from the configuration.
 pub fn engine_settings(config: &Config) -> EngineSettings {
     EngineSettings {
-        stand: match config.stand.kind {
-            ConfigStand::Manual => StandKind::Manual,
-            ConfigStand::Motorised => StandKind::Motorised,
-        },
+        stand: config.stand.kind,
         angle_tolerance_deg: config.stand.angle_tolerance_deg(),
         stillness_window: config.stand.stillness_window(),
         stillness_tolerance_deg: config.stand.stillness_tolerance_deg(),
@@ -262,8 +259,8 @@ fn thermal_settings(
 fn stop_estimate_s(config: &Config) -> f64 {
     let integration = config.instruments.samples_per_stop as f64 * config.instruments.nplc / 50.0;
     let turn = match config.stand.kind {
-        ConfigStand::Manual => 5.0,
-        ConfigStand::Motorised => 3.0,
+        StandKind::Manual => 5.0,
+        StandKind::Motorised => 3.0,
     };
     config.plan.settle_s + config.stand.stillness_window_s + integration + turn
 }
