@@ -15,8 +15,8 @@ use trical_report::{passport_text, write_certificate, Certificate};
 use trical_solver::gravity::{sphere_directions, worst_gravity_error_g};
 use trical_solver::report::SolutionReport;
 use trical_solver::{solve, Coefficients, Mounting, Reading, SolveOptions, SolverKind};
+use tricald::api::server::{start, StartOptions};
 use tricald::config::Config;
-use tricald::server::{start, StartOptions};
 
 use crate::certificate::{fetch, readings_of, verdict};
 use crate::client::{ConnectArgs, Remote};
@@ -140,7 +140,7 @@ pub async fn run(args: Args) -> Result<(), CliError> {
 async fn calibrate(
     args: &Args,
     connect: &ConnectArgs,
-    daemon: &tricald::server::RunningDaemon,
+    daemon: &tricald::api::server::RunningDaemon,
 ) -> Result<(Certificate, Summary), CliError> {
     let mut remote = Remote::connect(connect).await?;
     let run = remote
@@ -154,7 +154,7 @@ async fn calibrate(
             manufacturer: "trical simulator".into(),
             item_model: "simulated triaxial block (config/sim-bench.toml)".into(),
             condition: "simulated: no physical item".into(),
-            receipt_date: tricald::clock::now_utc()[..10].to_string(),
+            receipt_date: tricald::common::clock::now_utc()[..10].to_string(),
             ..Default::default()
         })
         .await

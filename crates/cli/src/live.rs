@@ -253,7 +253,7 @@ pub fn stop_text(stop: &pb::StopRef) -> String {
 }
 
 /// `3 h 25 min`, `12 min`, `40 s`: the daemon's own wording of durations.
-pub use tricald::eta::duration_text;
+pub use tricald::run::eta::duration_text;
 
 /// `+0.071469 +1.239550 +0.411790`.
 pub fn volts_text(u_v: &[f64]) -> String {

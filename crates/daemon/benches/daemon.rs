@@ -350,7 +350,7 @@ fn start_request(serial: &str) -> pb::StartRunRequest {
 /// delivery against its event log).
 async fn timed_run(
     addr: &str,
-    local: Option<&Arc<tricald::daemon::Daemon>>,
+    local: Option<&Arc<tricald::api::daemon::Daemon>>,
     cpu_pid: &str,
     hands: Option<Arc<RunningBench>>,
     serial: &str,

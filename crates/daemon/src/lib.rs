@@ -4,65 +4,25 @@
 //! stop crash-safely, solves the result, and serves runs, live events and results over gRPC
 //! (`trical.v1.Bench`, with health and reflection alongside).
 //!
-//! | module | job |
-//! |---|---|
-//! | [`actor`] | one thread per instrument, owning its driver |
-//! | [`hardware`] | the bench as the engine sees it: measure, read the angle, move the stage |
-//! | [`settings`] | the engine's settings (stand kind, tolerances, faults) |
-//! | [`engine`] | one session of work on a run: prompts, moves, measurements, faults, result |
-//! | [`run`] | a run's journal, events, view and command channel |
-//! | [`eta`] | a run's ETA: stops at the measured pace, soaks by a chamber model learned from the run |
-//! | [`events`] | per-run event log with sequence numbers, history and live watchers |
-//! | [`daemon`] | the core API: start, steer, resume runs; results; exports |
-//! | [`fleet`] | the lab's shared PostgreSQL history: outbox replay, cross-bench reads |
-//! | [`index`] | the run index (`trical-store`): rows from runs, reconciling with the journal |
-//! | [`results`] | solving a run's readings and the result's API form |
-//! | [`certify`] | the certificate's laboratory, customer, item, approvals and id |
-//! | [`convert`] | daemon types to API messages |
-//! | [`service`] | the gRPC service over [`daemon::Daemon`] |
-//! | [`auth`] | bearer tokens and roles |
-//! | [`limits`] | the limits on every client input, and trimming of old over-long text |
-//! | [`live`] | `WatchBench` samples |
-//! | [`metrics`] | `/metrics` for Prometheus: counters and histograms fed by events, gauges read at scrape |
-//! | [`overdrive`] | soak acceleration: time constants learned from the soaks, a command beyond the set point |
-//! | [`operator`] | prompt hooks: the simulated operator's hands |
-//! | [`check`] | `tricald check` |
-//! | [`clock`] | UTC timestamps |
-//! | [`config`] | the configuration file |
-//! | [`wiring`] | configuration to parts: sim, actors, settings, tokens |
-//! | [`server`] | start and stop: journal, core, gRPC server |
+//! The daemon is six rooms over a shared vocabulary; imports run one way, from a room to the
+//! rooms below it (`cargo run -p trical-imports` checks it, and a test keeps it so):
+//!
+//! | room | holds | may use |
+//! |---|---|---|
+//! | [`api`] | the core (runs started, steered, listed, solved), the gRPC service, auth, start-up | every room below |
+//! | [`history`] | the run index and the lab's shared database | run, common |
+//! | [`run`] | a run: handle, events, engine, soak, overdrive, ETA, results, certificate | ops, bench, config, common |
+//! | [`ops`] | `/metrics` and `[notify]` | bench, config, common |
+//! | [`bench`] | instrument actors, the hardware the engine sees, the operator's hooks, `tricald check` | config, common |
+//! | [`config`] | the configuration file, parsed strictly | common |
+//! | [`common`] | `ApiError`, UTC time stamps, the client-input limits, `lock` | nothing of the daemon |
+//!
+//! The binary (`main.rs`) is thin: arguments, logging, then [`api::server`].
 
-pub mod actor;
-pub mod auth;
-pub mod certify;
-pub mod check;
-pub mod clock;
+pub mod api;
+pub mod bench;
+pub mod common;
 pub mod config;
-pub mod convert;
-pub mod daemon;
-pub mod engine;
-pub mod eta;
-pub mod events;
-pub mod fleet;
-pub mod hardware;
-pub mod index;
-pub mod limits;
-pub mod live;
-pub mod metrics;
-pub mod notify;
-pub mod operator;
-pub mod overdrive;
-pub mod results;
+pub mod history;
+pub mod ops;
 pub mod run;
-pub mod server;
-pub mod service;
-pub mod settings;
-pub mod soak;
-pub mod wiring;
-
-/// Locks a mutex, recovering the data if a holder panicked (no lock is ever left unusable).
-pub(crate) fn lock<T>(mutex: &std::sync::Mutex<T>) -> std::sync::MutexGuard<'_, T> {
-    mutex
-        .lock()
-        .unwrap_or_else(std::sync::PoisonError::into_inner)
-}

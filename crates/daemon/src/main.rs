@@ -57,7 +57,7 @@ fn reindex(config: &Config) -> ExitCode {
             return ExitCode::from(4);
         }
     };
-    match tricald::daemon::Daemon::reindex(&journal, &config.bench.id) {
+    match tricald::api::daemon::Daemon::reindex(&journal, &config.bench.id) {
         Ok(report) => {
             println!(
                 "indexed {} of {} runs ({} unreadable, left out: see the log)",
@@ -103,18 +103,18 @@ fn main() -> ExitCode {
         }
     };
     match cli.command {
-        Some(Command::Check) => tricald::check::run(&config),
+        Some(Command::Check) => tricald::bench::check::run(&config),
         Some(Command::Reindex) => reindex(&config),
         None => runtime.block_on(serve(&config, cli.insecure)),
     }
 }
 
 async fn serve(config: &Config, insecure: bool) -> ExitCode {
-    let options = tricald::server::StartOptions {
+    let options = tricald::api::server::StartOptions {
         insecure,
         ..Default::default()
     };
-    let running = match tricald::server::start(config, options).await {
+    let running = match tricald::api::server::start(config, options).await {
         Ok(r) => r,
         Err(e) => {
             eprintln!("tricald: {e}");

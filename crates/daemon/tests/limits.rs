@@ -245,7 +245,7 @@ async fn every_input_has_a_limit_and_runs_at_the_limits_are_listed() {
     // Reindexed from the journal (`tricald reindex`), the run's over-long notes are read from
     // its run.json and listed trimmed, with a note.
     let journal = trical_journal::Journal::open(&dir.path().join("data")).unwrap();
-    tricald::daemon::Daemon::reindex(&journal, "local").unwrap();
+    tricald::api::daemon::Daemon::reindex(&journal, "local").unwrap();
     let daemon = common::daemon(&config(dir.path(), &config_text(Stand::Manual, "")), &bench).await;
     let mut api = client(&daemon).await;
     let listed = api

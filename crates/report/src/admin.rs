@@ -7,9 +7,9 @@
 //! existed still read, and a missing item is shown as missing on the certificate rather than
 //! invented.
 
-use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
 
-use crate::Certificate;
+use serde::{Deserialize, Serialize};
 
 /// The clause 7.8 data of one certificate.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
@@ -38,11 +38,14 @@ pub struct Administration {
     pub deviations: Vec<String>,
 }
 
-/// The laboratory that performed the calibration.
+/// The laboratory that performed the calibration, as tricald's `[lab]` table writes it (one
+/// type for the configuration and the certificate, so that a misspelt key fails where it is
+/// written). Every field is optional; a certificate of an unconfigured laboratory says "not
+/// configured".
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct Laboratory {
-    /// Name; empty when the daemon's `[lab]` section is not configured.
+    /// The laboratory's name.
     pub name: String,
     /// Street and number.
     pub street: String,
@@ -50,14 +53,115 @@ pub struct Laboratory {
     pub post_code: String,
     /// City.
     pub city: String,
-    /// ISO 3166-1 alpha-2 country code (`UA`, `DE`, ...).
+    /// ISO 3166-1 alpha-2 country code, two capital letters (`UA`, `DE`).
     pub country_code: String,
-    /// E-mail of the laboratory, if it gives one.
+    /// The laboratory's e-mail.
     pub email: String,
-    /// The accreditation body's id of the laboratory, if accredited.
+    /// The accreditation body's id of the laboratory, when accredited.
     pub accreditation_id: Option<String>,
-    /// Where the calibration was performed when not at the address (a room, a bench).
+    /// Where calibrations are performed (a room, a bench), when not just "the laboratory".
     pub performed_at: String,
+    /// Certificate ids are `<prefix>-<run id>`: letters, digits, `-` and `_`, at most 32.
+    /// Default `TRICAL`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub certificate_prefix: Option<String>,
+    /// Each instrument's own calibration, by its role (`dmm_x`, `readout`, `chamber`, ...).
+    #[serde(skip_serializing_if = "BTreeMap::is_empty")]
+    pub calibrations: BTreeMap<String, InstrumentCalibration>,
+}
+
+/// `[lab.calibrations.<role>]`: one instrument's own calibration, for traceability.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct InstrumentCalibration {
+    /// The id of its calibration certificate.
+    pub certificate_id: String,
+    /// Who calibrated it.
+    pub calibrated_by: String,
+    /// When the next calibration is due, `YYYY-MM-DD`.
+    pub due_date: String,
+}
+
+impl Laboratory {
+    /// The prefix of certificate ids.
+    pub fn prefix(&self) -> &str {
+        self.certificate_prefix
+            .as_deref()
+            .unwrap_or(DEFAULT_CERTIFICATE_PREFIX)
+    }
+
+    /// Checks every field; the error is `(dotted field, message)`.
+    pub fn validate(&self) -> Result<(), (String, String)> {
+        let texts = [
+            ("name", &self.name),
+            ("street", &self.street),
+            ("post_code", &self.post_code),
+            ("city", &self.city),
+            ("email", &self.email),
+            ("performed_at", &self.performed_at),
+        ];
+        for (field, value) in texts {
+            if value.chars().count() > MAX_CERTIFICATE_TEXT_CHARS {
+                return Err((
+                    field.to_string(),
+                    format!("{field} is longer than {MAX_CERTIFICATE_TEXT_CHARS} characters"),
+                ));
+            }
+        }
+        let alpha2 = self.country_code.len() == 2
+            && self.country_code.bytes().all(|b| b.is_ascii_uppercase());
+        if !self.country_code.is_empty() && !alpha2 {
+            return Err((
+                "country_code".to_string(),
+                format!(
+                    "country_code = \"{}\" is not an ISO 3166-1 alpha-2 code (two capital \
+                     letters, e.g. \"UA\")",
+                    self.country_code
+                ),
+            ));
+        }
+        if let Some(prefix) = &self.certificate_prefix {
+            let ok = !prefix.is_empty()
+                && prefix.len() <= 32
+                && prefix
+                    .chars()
+                    .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_');
+            if !ok {
+                return Err((
+                    "certificate_prefix".to_string(),
+                    format!(
+                        "certificate_prefix = \"{prefix}\": use 1 to 32 letters, digits, - or _"
+                    ),
+                ));
+            }
+        }
+        for (role, c) in &self.calibrations {
+            if !c.due_date.is_empty() {
+                parse_date(&c.due_date).map_err(|e| {
+                    (
+                        format!("calibrations.{role}.due_date"),
+                        format!("calibrations.{role}.due_date: {e}"),
+                    )
+                })?;
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Longest certificate text accepted from StartRun or Approve, characters.
+pub const MAX_CERTIFICATE_TEXT_CHARS: usize = 256;
+
+/// The default certificate id prefix.
+pub const DEFAULT_CERTIFICATE_PREFIX: &str = "TRICAL";
+
+/// A `YYYY-MM-DD` calendar date, checked.
+pub fn parse_date(text: &str) -> Result<time::Date, String> {
+    time::Date::parse(
+        text.trim(),
+        time::macros::format_description!("[year]-[month]-[day]"),
+    )
+    .map_err(|e| format!("\"{text}\" is not a YYYY-MM-DD date ({e})"))
 }
 
 /// The customer of a calibration.
@@ -141,68 +245,33 @@ pub const TRACEABILITY_STATEMENT: &str = "Traceability: voltages are measured wi
     it; the input acceleration is local gravity, whose value and source are stated under the \
     conditions.";
 
-impl Certificate {
-    /// The certificate's id: the configured one, else `TRICAL-<run id>`.
-    pub fn certificate_id(&self) -> String {
-        if self.admin.certificate_id.is_empty() {
-            format!("TRICAL-{}", self.run_id)
-        } else {
-            self.admin.certificate_id.clone()
-        }
-    }
+#[cfg(test)]
+mod tests {
+    use super::*;
 
-    /// The date of issue, `YYYY-MM-DD`: the approval's day; `None` for a draft.
-    pub fn issue_date(&self) -> Option<String> {
-        let approval = self.admin.approval.as_ref()?;
-        approval.at_utc.get(..10).map(str::to_string)
-    }
-
-    /// True until the certificate is approved.
-    pub fn is_draft(&self) -> bool {
-        self.admin.approval.is_none()
-    }
-
-    /// The instruments whose calibration was past due on the day the run started.
-    pub fn overdue_instruments(&self) -> Vec<&InstrumentTrace> {
-        let start = self.performance_dates().0;
-        self.admin
-            .traceability
-            .iter()
-            .filter(|t| t.overdue_on(&start))
-            .collect()
-    }
-
-    /// The first and last day of the measurements, `YYYY-MM-DD`: from the readings' time
-    /// stamps, else the run's creation time for both.
-    pub fn performance_dates(&self) -> (String, String) {
-        let mut times: Vec<&str> = self
-            .readings
-            .iter()
-            .filter_map(|r| r.time_utc.as_deref())
-            .filter(|t| t.len() >= 10)
-            .collect();
-        times.sort_unstable();
-        let day = |t: &str| t.get(..10).unwrap_or("").to_string();
-        match (times.first(), times.last()) {
-            (Some(first), Some(last)) => (day(first), day(last)),
-            _ => (day(&self.created_utc), day(&self.created_utc)),
-        }
-    }
-
-    /// The block's temperature over the stops, degrees Celsius: `(min, mean, max)`, when the
-    /// readings carry it.
-    pub fn block_temperature_c(&self) -> Option<(f64, f64, f64)> {
-        let t: Vec<f64> = self
-            .readings
-            .iter()
-            .filter_map(|r| r.temperature_c)
-            .filter(|t| t.is_finite())
-            .collect();
-        if t.is_empty() {
-            return None;
-        }
-        let min = t.iter().copied().fold(f64::INFINITY, f64::min);
-        let max = t.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-        Some((min, t.iter().sum::<f64>() / t.len() as f64, max))
+    #[test]
+    fn the_lab_is_checked_field_by_field() {
+        let mut lab = Laboratory {
+            country_code: "ua".to_string(),
+            ..Laboratory::default()
+        };
+        assert_eq!(lab.validate().unwrap_err().0, "country_code");
+        lab.country_code = "UA".to_string();
+        lab.certificate_prefix = Some("ISL/2025".to_string());
+        assert_eq!(lab.validate().unwrap_err().0, "certificate_prefix");
+        lab.certificate_prefix = Some("ISL-2025".to_string());
+        lab.calibrations.insert(
+            "dmm_x".to_string(),
+            InstrumentCalibration {
+                due_date: "2026-02-30".to_string(),
+                ..Default::default()
+            },
+        );
+        let (field, message) = lab.validate().unwrap_err();
+        assert_eq!(field, "calibrations.dmm_x.due_date");
+        assert!(message.contains("2026-02-30"), "{message}");
+        lab.calibrations.get_mut("dmm_x").unwrap().due_date = "2026-02-28".to_string();
+        assert_eq!(lab.validate(), Ok(()));
+        assert_eq!(lab.prefix(), "ISL-2025");
     }
 }

@@ -8,8 +8,8 @@ use std::fmt::Write as _;
 use trical_solver::report::SolutionReport;
 
 use crate::admin::{DECISION_RULE, ITEM_ONLY_STATEMENT, TRACEABILITY_STATEMENT};
-use crate::html::Html;
-use crate::Certificate;
+use crate::certificate::Certificate;
+use crate::markup::Html;
 
 /// A value, or "not stated" for an empty one (a certificate shows what is missing).
 fn or_not_stated(text: &str) -> &str {

@@ -29,7 +29,7 @@ use trical_solver::report::SolutionReport;
 use trical_solver::uncertainty::CoverageMethod;
 
 use crate::admin::{DECISION_RULE, ITEM_ONLY_STATEMENT, TRACEABILITY_STATEMENT};
-use crate::{Certificate, ThermalSection};
+use crate::certificate::{Certificate, ThermalSection};
 
 /// File name of the DCC written by [`crate::write_certificate`].
 pub const DCC_FILE: &str = "dcc.xml";

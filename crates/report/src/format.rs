@@ -6,8 +6,6 @@ use trical_solver::report::{CoefficientsReport, SolutionReport};
 use trical_solver::uncertainty::{CoverageMethod, UncertaintySource};
 use trical_solver::Reading;
 
-use crate::Certificate;
-
 /// Micro-units per unit (µg per g, µV per V).
 pub(crate) const MICRO: f64 = 1e6;
 
@@ -211,13 +209,6 @@ pub(crate) fn tolerances_statement(report: &SolutionReport) -> Option<String> {
 /// Scientific notation with three significant digits (`1.23e-7`).
 pub(crate) fn sci(v: f64) -> String {
     format!("{v:.2e}")
-}
-
-/// The readings, when they match the report row for row (the gravity check has one attitude
-/// per reading, in order); otherwise none, and stops are labelled by row number.
-pub(crate) fn matched_readings(cert: &Certificate) -> Option<&[Reading]> {
-    let n = cert.report.gravity_check.attitudes.len();
-    (!cert.readings.is_empty() && cert.readings.len() == n).then_some(cert.readings.as_slice())
 }
 
 /// `M1 pass 2 pos 3 (90°)` for 1-based `row`, or `row 12` without readings.

@@ -7,12 +7,15 @@ use trical_solver::thermal::CoefficientModel;
 use trical_solver::Reading;
 
 use crate::admin_html;
+use crate::certificate::{matched_readings, verdict, Certificate, ThermalSection};
+use crate::error::ReportError;
 use crate::format::second_order_rows;
 use crate::format::{
-    budget_rows, coefficient_rows, coefficient_values, dof_text, expanded_statement,
-    matched_readings, sci, stop_label, tolerances_statement, worst_drift, BUDGET_COLUMNS, CHANNELS,
-    COVERAGE_K, MICRO, NOT_AVAILABLE,
+    budget_rows, coefficient_rows, coefficient_values, dof_text, expanded_statement, sci,
+    stop_label, tolerances_statement, worst_drift, BUDGET_COLUMNS, CHANNELS, COVERAGE_K, MICRO,
+    NOT_AVAILABLE,
 };
+use crate::markup::Html;
 use crate::plot::{
     gravity_plot, gravity_y_limit_ug, residual_plot, thermal_cross_plot, thermal_offset_plot,
     thermal_scale_plot,
@@ -21,24 +24,6 @@ use crate::thermal::{
     anchor_words, celsius, coefficient_unit, main_temperature, margin_statement, model_index,
     range_statement, sorted, term_unit, verdict_reason, word, worst_residual, MAX_TERMS,
 };
-use crate::{verdict, Certificate, ReportError, ThermalSection};
-
-/// Escapes text for HTML element content and quoted attribute values: `&`, `<`, `>`, `"` and
-/// `'` become character references. Every string of a certificate goes through it.
-pub fn escape_html(text: &str) -> String {
-    let mut out = String::with_capacity(text.len());
-    for c in text.chars() {
-        match c {
-            '&' => out.push_str("&amp;"),
-            '<' => out.push_str("&lt;"),
-            '>' => out.push_str("&gt;"),
-            '"' => out.push_str("&quot;"),
-            '\'' => out.push_str("&#39;"),
-            c => out.push(c),
-        }
-    }
-    out
-}
 
 const STYLE: &str = r#"
 :root { --pass: #1b6e3a; --fail: #b3261e; --rule: #c8c8c8; --muted: #555; }
@@ -103,7 +88,7 @@ footer { margin-top: 32px; font-size: 12px; color: var(--muted); border-top: 1px
 /// only), the models' terms with units and uncertainties, and their warnings. The verdict is
 /// then [`Certificate::passed`]: PASS only when every temperature's gravity check passed.
 ///
-/// Every string from the certificate is escaped with [`escape_html`].
+/// Every string from the certificate is escaped with [`crate::escape_html`].
 pub fn certificate_html(cert: &Certificate) -> Result<String, ReportError> {
     let report = &cert.report;
     let readings = matched_readings(cert);
@@ -902,53 +887,4 @@ fn notes(h: &mut Html, cert: &Certificate) {
         h.raw("</span></li>\n");
     }
     h.raw("</ul>\n</section>\n");
-}
-
-/// A page under construction: [`Html::text`] escapes, [`Html::raw`] is for this module's own
-/// markup only.
-#[derive(Default)]
-pub(crate) struct Html(pub(crate) String);
-
-impl Html {
-    pub(crate) fn raw(&mut self, markup: &str) {
-        self.0.push_str(markup);
-    }
-
-    pub(crate) fn text(&mut self, text: &str) {
-        self.0.push_str(&escape_html(text));
-    }
-
-    pub(crate) fn cell(&mut self, text: &str) {
-        self.raw("<td>");
-        self.text(text);
-        self.raw("</td>");
-    }
-
-    pub(crate) fn num(&mut self, text: &str) {
-        self.raw("<td class=\"num\">");
-        self.text(text);
-        self.raw("</td>");
-    }
-
-    pub(crate) fn kv(&mut self, key: &str, value: &str) {
-        self.raw("<tr><th>");
-        self.text(key);
-        self.raw("</th>");
-        self.cell(value);
-        self.raw("</tr>\n");
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn escape_neutralises_markup() {
-        assert_eq!(
-            escape_html("<script>alert('x') & \"y\"</script>"),
-            "&lt;script&gt;alert(&#39;x&#39;) &amp; &quot;y&quot;&lt;/script&gt;"
-        );
-        assert_eq!(escape_html("plain µg ±"), "plain µg ±");
-    }
 }

@@ -5,17 +5,19 @@ use std::fmt::Write as _;
 use trical_solver::model::COEFFICIENT_NAMES;
 use trical_solver::report::SolutionReport;
 
+use crate::certificate::{
+    matched_readings, verdict, Certificate, TemperatureResult, ThermalSection,
+};
 use crate::format::second_order_rows;
 use crate::format::{
-    budget_rows, coefficient_rows, coefficient_values, dof_text, expanded_statement,
-    matched_readings, sci, stop_label, tolerances_statement, worst_drift, BUDGET_COLUMNS, CHANNELS,
-    COVERAGE_K, MICRO, NOT_AVAILABLE,
+    budget_rows, coefficient_rows, coefficient_values, dof_text, expanded_statement, sci,
+    stop_label, tolerances_statement, worst_drift, BUDGET_COLUMNS, CHANNELS, COVERAGE_K, MICRO,
+    NOT_AVAILABLE,
 };
 use crate::thermal::{
     celsius, coefficient_unit, main_temperature, margin_statement, model_index, range_statement,
     sorted, term_unit, verdict_reason, word, worst_residual, MAX_TERMS,
 };
-use crate::{verdict, Certificate, ThermalSection};
 
 /// The passport's widest line, in characters (Unicode scalar values).
 pub const PASSPORT_WIDTH: usize = 100;
@@ -370,8 +372,8 @@ fn administration_section(out: &mut Text, cert: &Certificate) {
     for d in &admin.deviations {
         out.kv("Deviation", d);
     }
-    out.kv("Statement", crate::ITEM_ONLY_STATEMENT);
-    out.kv("", crate::DECISION_RULE);
+    out.kv("Statement", crate::admin::ITEM_ONLY_STATEMENT);
+    out.kv("", crate::admin::DECISION_RULE);
 }
 
 fn gravity_section(
@@ -862,7 +864,7 @@ fn thermal_section(out: &mut Text, section: &ThermalSection) {
 
 /// The two header lines of a coefficient-per-temperature table: set points and block
 /// temperatures, degrees Celsius.
-fn temperature_header(out: &mut Text, chunk: &[&crate::TemperatureResult]) {
+fn temperature_header(out: &mut Text, chunk: &[&TemperatureResult]) {
     let mut set = format!("  {:<12}", "set pt (°C)");
     let mut block = format!("  {:<12}", "block (°C)");
     for t in chunk {

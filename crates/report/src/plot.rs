@@ -15,9 +15,9 @@ use trical_solver::report::SolutionReport;
 use trical_solver::thermal::ThermalModel;
 use trical_solver::Reading;
 
+use crate::error::ReportError;
 use crate::format::{mounting_starts, MICRO};
 use crate::thermal::{anchor_c, celsius};
-use crate::ReportError;
 
 const WIDTH: u32 = 1000;
 const HEIGHT: u32 = 380;
@@ -701,7 +701,7 @@ fn inline(svg: String, title: &str) -> String {
         "<svg ",
         &format!(
             "<svg class=\"plot\" role=\"img\" aria-label=\"{}\" ",
-            crate::escape_html(title)
+            crate::markup::escape_html(title)
         ),
         1,
     )

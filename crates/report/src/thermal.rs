@@ -4,8 +4,8 @@
 use trical_solver::model::{COEFFICIENT_COUNT, COEFFICIENT_NAMES};
 use trical_solver::thermal::{CoefficientModel, ThermalModel};
 
+use crate::certificate::{verdict, Certificate, TemperatureResult, ThermalSection};
 use crate::format::MICRO;
-use crate::{verdict, Certificate, TemperatureResult, ThermalSection};
 
 /// Highest polynomial degree a model can have (`c0..c3`).
 pub(crate) const MAX_TERMS: usize = 4;

@@ -159,6 +159,7 @@ fn lab_admin(cert: &mut Certificate) {
         email: "lab@example.org".to_string(),
         accreditation_id: Some("NAAU 2-0001".to_string()),
         performed_at: "room 114, bench 2".to_string(),
+        ..Laboratory::default()
     };
     cert.admin.customer = Some(Customer {
         name: "Yuzhnoye <Design> & Co".to_string(),

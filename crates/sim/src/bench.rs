@@ -225,12 +225,12 @@ impl RunningBench {
 
     /// Writes the ports file to `path` now and again whenever a port changes.
     pub fn set_ports_file(&self, path: &Path) -> Result<(), SimError> {
-        *crate::lock(&self.ports_file) = Some(path.to_path_buf());
+        *crate::sync::lock(&self.ports_file) = Some(path.to_path_buf());
         self.rewrite_ports_file()
     }
 
     fn rewrite_ports_file(&self) -> Result<(), SimError> {
-        let path = crate::lock(&self.ports_file).clone();
+        let path = crate::sync::lock(&self.ports_file).clone();
         match path {
             Some(path) => write_ports_file(&path, &self.ports()),
             None => Ok(()),

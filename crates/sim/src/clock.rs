@@ -86,19 +86,19 @@ pub(crate) struct Shutdown {
 impl Shutdown {
     /// Signals every thread to stop and wakes the sleepers.
     pub(crate) fn stop(&self) {
-        *crate::lock(&self.stopped) = true;
+        *crate::sync::lock(&self.stopped) = true;
         self.wake.notify_all();
     }
 
     /// True once [`Shutdown::stop`] was called.
     pub(crate) fn is_stopped(&self) -> bool {
-        *crate::lock(&self.stopped)
+        *crate::sync::lock(&self.stopped)
     }
 
     /// Sleeps `wall` unless stopped first; returns false when the sleep was cut short by a stop.
     pub(crate) fn sleep(&self, wall: Duration) -> bool {
         let deadline = Instant::now() + wall;
-        let mut stopped = crate::lock(&self.stopped);
+        let mut stopped = crate::sync::lock(&self.stopped);
         loop {
             if *stopped {
                 return false;

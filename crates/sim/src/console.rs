@@ -81,8 +81,9 @@ fn count(word: Option<&&str>) -> Result<u32, SimError> {
 }
 
 fn role(word: Option<&&str>) -> Result<Role, SimError> {
-    word.ok_or_else(|| SimError::Command("missing role".into()))?
-        .parse()
+    Ok(word
+        .ok_or_else(|| SimError::Command("missing role".into()))?
+        .parse::<Role>()?)
 }
 
 fn mounting(word: Option<&&str>) -> Result<Mounting, SimError> {

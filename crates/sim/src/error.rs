@@ -3,7 +3,7 @@
 
 use std::path::PathBuf;
 
-use crate::role::Role;
+use crate::role::{Role, UnknownRole};
 
 /// An error of the simulated bench.
 #[derive(Debug, thiserror::Error)]
@@ -66,4 +66,10 @@ pub enum SimError {
     /// A console command that could not be understood.
     #[error("{0}")]
     Command(String),
+}
+
+impl From<UnknownRole> for SimError {
+    fn from(e: UnknownRole) -> Self {
+        SimError::UnknownRole(e.0)
+    }
 }

@@ -54,6 +54,7 @@ pub mod scpi;
 pub mod smc100;
 pub mod stage;
 pub mod stand;
+mod sync;
 pub mod thermal;
 pub mod world;
 
@@ -70,13 +71,6 @@ pub use physics::{Attitude, TemperatureModel, TrueBlock};
 pub use ports_file::{ports_from_toml, ports_to_toml, read_ports_file, write_ports_file};
 pub use role::Role;
 pub use world::Truth;
-
-/// Locks a mutex, recovering the data if a holder panicked (no lock is ever left unusable).
-pub(crate) fn lock<T>(mutex: &std::sync::Mutex<T>) -> std::sync::MutexGuard<'_, T> {
-    mutex
-        .lock()
-        .unwrap_or_else(std::sync::PoisonError::into_inner)
-}
 
 #[cfg(test)]
 mod fuzz_tests;

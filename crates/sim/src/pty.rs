@@ -127,7 +127,7 @@ impl PortHandle {
 
     /// The slave's path, or `None` while vanished.
     pub(crate) fn path(&self) -> Option<String> {
-        crate::lock(&self.path).clone()
+        crate::sync::lock(&self.path).clone()
     }
 
     fn request<T>(
@@ -237,7 +237,7 @@ fn serve(
                 let result = match pty.take() {
                     Some(closed) => {
                         drop(closed);
-                        *crate::lock(&path) = None;
+                        *crate::sync::lock(&path) = None;
                         tracing::info!(%role, "port vanished");
                         Ok(())
                     }
@@ -258,7 +258,7 @@ fn serve(
                 } else {
                     open_pty(role).map(|new| {
                         let new_path = new.path.clone();
-                        *crate::lock(&path) = Some(new_path.clone());
+                        *crate::sync::lock(&path) = Some(new_path.clone());
                         emulator.reset_input();
                         pty = Some(new);
                         tracing::info!(%role, path = %new_path, "port came back");

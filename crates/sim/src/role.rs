@@ -6,8 +6,6 @@ use std::str::FromStr;
 
 use serde::{Deserialize, Serialize};
 
-use crate::error::SimError;
-
 /// What an emulated instrument does on the bench; also the key of its port.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -65,14 +63,30 @@ impl fmt::Display for Role {
     }
 }
 
+/// A role name that is none of [`Role::ALL`].
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct UnknownRole(pub String);
+
+impl fmt::Display for UnknownRole {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(
+            f,
+            "unknown role {:?}: expected dmm_x, dmm_y, dmm_z, scanner, readout, stage or chamber",
+            self.0
+        )
+    }
+}
+
+impl std::error::Error for UnknownRole {}
+
 impl FromStr for Role {
-    type Err = SimError;
+    type Err = UnknownRole;
     fn from_str(s: &str) -> Result<Self, Self::Err> {
         let wanted = s.trim();
         Role::ALL
             .into_iter()
             .find(|r| r.name().eq_ignore_ascii_case(wanted))
-            .ok_or_else(|| SimError::UnknownRole(wanted.to_string()))
+            .ok_or_else(|| UnknownRole(wanted.to_string()))
     }
 }
 

@@ -186,7 +186,7 @@ impl Shared {
 
     /// Locks the world (a panicked holder does not poison it for the others).
     pub(crate) fn world(&self) -> MutexGuard<'_, World> {
-        crate::lock(&self.world)
+        crate::sync::lock(&self.world)
     }
 
     /// Simulated seconds since the start.

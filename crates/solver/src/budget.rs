@@ -51,11 +51,11 @@ impl BudgetSpec {
     /// The estimator, with the mounting-aware one's angle priors from the simulated bench: the
     /// budget's encoder reads the shaft exactly, and without it each angle is known to alpha4.
     pub fn estimator(&self) -> Box<dyn crate::Estimator + Send + Sync> {
-        let tolerances = crate::uncertainty::BenchTolerances {
+        let tolerances = crate::tolerances::BenchTolerances {
             encoder_noise_arcsec: 0.0,
             encoder_resolution_arcsec: 0.0,
             angle_setting_arcsec: self.magnitudes.alpha4_arcsec,
-            ..crate::uncertainty::BenchTolerances::none()
+            ..crate::tolerances::BenchTolerances::none()
         };
         self.solver.estimator_for(&tolerances)
     }

@@ -17,9 +17,22 @@
 //! (their shape cannot matter at that width). The coverage factor is good to about 0.2 %
 //! (checked against the closed forms in the tests below).
 
-use statrs::distribution::{Continuous, Normal, StudentsT};
+use statrs::distribution::{Continuous, ContinuousCDF, Normal, StudentsT};
 
-use crate::uncertainty::coverage_factor;
+/// Student's t quantile for a two-sided coverage probability `p` at `nu` degrees of freedom
+/// (`None`: infinite).
+pub fn coverage_factor(nu: Option<f64>, p: f64) -> f64 {
+    let q = 0.5 + p / 2.0;
+    let normal = statrs::distribution::Normal::new(0.0, 1.0)
+        .expect("unit normal")
+        .inverse_cdf(q);
+    match nu {
+        Some(nu) if nu < 1e7 => StudentsT::new(0.0, 1.0, nu.max(1.0))
+            .map(|t| t.inverse_cdf(q))
+            .unwrap_or(normal),
+        _ => normal,
+    }
+}
 
 /// Points of the density's grid.
 pub const GRID_POINTS: usize = 2049;

@@ -28,14 +28,16 @@ pub mod reading;
 pub mod report;
 pub mod second_order;
 pub mod simulate;
+pub mod solve;
 pub mod sweep;
 pub mod thermal;
+pub mod tolerances;
 pub mod uncertainty;
 pub mod units;
 
 pub use estimate::{
-    solve, AngleCorrection, AnglePriors, BenchEstimate, ClosedForm, Estimator, LeastSquares,
-    ModelSelection, MountingAware, Solution, SolveError, SolveOptions, SolverKind,
+    AngleCorrection, AnglePriors, BenchEstimate, ClosedForm, Estimator, LeastSquares,
+    MountingAware, SolveError, SolverKind,
 };
 pub use geometry::{BenchErrors, Mounting};
 pub use linalg::Singular;
@@ -43,3 +45,4 @@ pub use model::{Axis, Coefficients, NonOrthogonality};
 pub use plan::{Stop, TestPlan};
 pub use reading::Reading;
 pub use second_order::{ModelKind, SecondOrder};
+pub use solve::{solve, ModelSelection, Solution, SolveOptions};

@@ -5,11 +5,12 @@ use std::collections::BTreeMap;
 
 use serde::{Deserialize, Serialize};
 
-use crate::estimate::diagnosis::FitDiagnosis;
-use crate::estimate::{AngleCorrection, ModelSelection, PassDrift, Solution};
+use crate::estimate::AngleCorrection;
 use crate::gravity::{gravity_check, GravityCheck, DEFAULT_G_ADMISSIBLE_G};
 use crate::model::{Coefficients, ModelError};
 use crate::reading::Reading;
+use crate::solve::diagnosis::FitDiagnosis;
+use crate::solve::{ModelSelection, PassDrift, Solution};
 use crate::uncertainty::Uncertainty;
 
 /// The 12 coefficients as plain arrays.

@@ -225,7 +225,7 @@ impl BenchErrorMagnitudes {
 pub fn sample_from_tolerances<R: Rng + ?Sized>(
     truth: Coefficients,
     mountings: &[Mounting],
-    tolerances: &crate::uncertainty::BenchTolerances,
+    tolerances: &crate::tolerances::BenchTolerances,
     noise_v: f64,
     rng: &mut R,
 ) -> SimulatedTest {

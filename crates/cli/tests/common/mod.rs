@@ -7,8 +7,8 @@ use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 use assert_cmd::Command;
+use tricald::api::server::{start, RunningDaemon, StartOptions};
 use tricald::config::Config;
-use tricald::server::{start, RunningDaemon, StartOptions};
 
 /// The daemon's config for the tests: a manual stand, three 34401A and an ND 28x readout on
 /// the simulated bench, fast simulated time. `extra` is appended (e.g. a `[server]` table).

@@ -1,6 +1,6 @@
 //! The error a configuration is refused with: the file, the line and what was wrong.
 
-use super::*;
+use super::prelude::*;
 
 /// A configuration that cannot be used. The `Display` text starts with the file and line.
 #[derive(Debug, thiserror::Error)]

@@ -1,6 +1,8 @@
 //! `[log]`: the log's format and level.
 
-use super::*;
+use super::error::ConfigError;
+use super::prelude::*;
+use super::source::Source;
 
 /// Log line format.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]

@@ -81,29 +81,15 @@
 //! Tokens are held in [`ApiToken`], whose `Debug` shows only the role; they are absent from
 //! [`Config::snapshot_json`] (which goes into `run.json`) and from every error message.
 
-use std::collections::HashMap;
-use std::fmt;
-use std::net::SocketAddr;
-use std::path::{Component, Path, PathBuf};
-use std::str::FromStr;
-use std::time::Duration;
-
-use serde::de::DeserializeOwned;
-use serde::{Deserialize, Serialize, Serializer};
-use trical_instruments::{
-    AsciiChamber, AsciiChamberOptions, Dmm34401a, Dmm34401aOptions, FlowControl, Framing,
-    NdReadout, NdReadoutOptions, NdStyle, PortSettings, Scanner34970a, Scanner34970aOptions,
-    Smc100, Smc100Options, WatlowF4, WatlowOptions,
-};
-use trical_sim::config::{ReadoutKind, Voltmeters};
-use trical_sim::{Role, SimConfig};
-use trical_solver::{Mounting, TestPlan};
-
-mod build;
+mod defaults;
 mod error;
+mod instrument_checks;
 mod instruments;
+mod load;
 mod log;
+mod paths;
 mod plan;
+mod prelude;
 mod raw;
 mod server;
 mod sim;
@@ -111,132 +97,13 @@ mod source;
 mod stand;
 mod store;
 
+pub use defaults::*;
 pub use error::*;
 pub use instruments::*;
+pub use load::Config;
 pub use log::*;
 pub use plan::*;
 pub use server::*;
 pub use sim::*;
 pub use stand::*;
 pub use store::*;
-
-use build::*;
-use raw::*;
-use source::*;
-
-/// The config file the daemon reads when none is given.
-pub const DEFAULT_CONFIG_PATH: &str = "config/sim.toml";
-
-/// The default listen address: loopback only.
-pub const DEFAULT_LISTEN: &str = "127.0.0.1:50051";
-
-/// Where `[metrics]` serves `/metrics` when it names no address: loopback, Prometheus's
-/// registered default port range.
-pub const DEFAULT_METRICS_LISTEN: &str = "127.0.0.1:9464";
-
-/// Standard gravity, m/s^2: `[site]` when neither `g_mps2` nor `latitude_deg` is given.
-pub const STANDARD_GRAVITY_MPS2: f64 = trical_solver::units::STANDARD_GRAVITY_MPS2;
-
-/// The accepted range of local gravity, m/s^2 (Earth's surface is 9.76..9.84).
-pub const G_RANGE_MPS2: std::ops::RangeInclusive<f64> = 9.7..=9.9;
-
-/// The daemon's whole configuration, validated, with paths resolved and secrets read.
-#[derive(Debug, Clone, Serialize)]
-pub struct Config {
-    /// The file it was read from, as given to [`Config::load`] (or the `origin`).
-    pub origin: PathBuf,
-    /// `[server]`.
-    pub server: ServerConfig,
-    /// `[bench]`.
-    pub bench: BenchConfig,
-    /// `[storage]`.
-    pub storage: StorageConfig,
-    /// `[store]`: the lab's shared database, when any.
-    pub store: Option<StoreConfig>,
-    /// `[site]`.
-    pub site: SiteConfig,
-    /// `[stand]`.
-    pub stand: StandConfig,
-    /// `[instruments]`.
-    pub instruments: InstrumentsConfig,
-    /// `[plan]`: the defaults of a run's plan.
-    pub plan: PlanDefaults,
-    /// `[faults]`.
-    pub faults: FaultsConfig,
-    /// `[sim]`: the in-process simulated bench, when present.
-    pub sim: Option<SimSettings>,
-    /// `[log]`.
-    pub log: LogConfig,
-    /// `[notify]`: the command run on events that need a person.
-    pub notify: NotifyConfig,
-    /// `[thermal]`: soak control of temperature runs.
-    pub thermal: ThermalConfig,
-    /// `[uncertainty]`: the bench's tolerances behind every result's type B uncertainty.
-    pub uncertainty: UncertaintyConfig,
-    /// `[lab]`: the laboratory its certificates name, and its instruments' calibrations.
-    pub lab: crate::certify::LabConfig,
-    /// `[metrics]`: the Prometheus endpoint, when the section is present (off without it).
-    pub metrics: Option<MetricsConfig>,
-}
-
-impl Config {
-    /// Reads, parses and validates a config file; tokens given by `token_env` are read from
-    /// the process environment.
-    pub fn load(path: &Path) -> Result<Config, ConfigError> {
-        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
-            path: path.to_path_buf(),
-            source,
-        })?;
-        Self::from_toml_str(&text, path)
-    }
-
-    /// Parses and validates config text; `origin` names the file in messages and relative
-    /// paths are resolved against its directory.
-    pub fn from_toml_str(text: &str, origin: &Path) -> Result<Config, ConfigError> {
-        Self::from_toml_str_with_env(text, origin, &|name| std::env::var(name).ok())
-    }
-
-    /// As [`Config::from_toml_str`], with `env` looking up `token_env` variables (tests use
-    /// this instead of changing the process environment).
-    pub fn from_toml_str_with_env(
-        text: &str,
-        origin: &Path,
-        env: &dyn Fn(&str) -> Option<String>,
-    ) -> Result<Config, ConfigError> {
-        let source = Source::new(origin, text);
-        let raw: RawConfig = source.parse()?;
-        let doc: toml::Table = toml::from_str(text).map_err(|e| source.parse_error(&e))?;
-        build(&source, &doc, raw, env)
-    }
-
-    /// Local gravity, m/s^2.
-    pub fn g_mps2(&self) -> f64 {
-        self.site.g_mps2
-    }
-
-    /// True when the daemon must not start without `--insecure`: the listen address is not
-    /// loopback and TLS or tokens are missing.
-    pub fn requires_insecure_flag(&self) -> bool {
-        !self.server.listen.ip().is_loopback()
-            && (self.server.tls.is_none() || self.server.tokens.is_empty())
-    }
-
-    /// The directory of the config file (against which relative paths were resolved).
-    pub fn config_dir(&self) -> PathBuf {
-        config_dir(&self.origin)
-    }
-
-    /// True when `[sim]` is present: the daemon starts the simulated bench in-process.
-    pub fn uses_sim(&self) -> bool {
-        self.sim.is_some()
-    }
-
-    /// The configuration as JSON for `run.json`: every section, tokens reduced to their role
-    /// and variable name (never the secret). A path that is not UTF-8 cannot be written
-    /// as JSON: the snapshot is then `{"error": "..."}`.
-    pub fn snapshot_json(&self) -> serde_json::Value {
-        serde_json::to_value(self).unwrap_or_else(|e| {
-            serde_json::json!({ "error": format!("the configuration cannot be written as JSON: {e}") })
-        })
-    }
-}

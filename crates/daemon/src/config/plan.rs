@@ -1,6 +1,19 @@
 //! `[plan]`, `[faults]`, `[thermal]`, `[uncertainty]` and `[notify]`: how runs go.
 
-use super::*;
+use super::error::ConfigError;
+use super::prelude::*;
+use super::source::Source;
+
+/// The event kinds a hook can be given, as `[notify] events` names them.
+pub const EVENT_KINDS: [&str; 7] = [
+    "needs_operator",
+    "fault",
+    "suspended",
+    "resumed",
+    "completed",
+    "failed",
+    "aborted",
+];
 
 /// `[plan]`: the defaults of a run's plan and of its stop checks.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -131,7 +144,7 @@ pub struct ThermalConfig {
     pub temperature_resolution_c: f64,
     /// Soak acceleration: command the chamber beyond a new set point for a time computed from
     /// the chamber and block time constants learned from the run's own soaks, so that the
-    /// block reaches the band sooner (see `crate::overdrive`). Default false.
+    /// block reaches the band sooner (see `crate::run::overdrive`). Default false.
     pub overdrive: bool,
     /// How far beyond the set point the overdrive may command, degrees C. Default 10.
     pub max_overshoot_c: f64,
@@ -174,7 +187,7 @@ pub type UncertaintyConfig = trical_solver::uncertainty::TolerancesConfig;
 pub struct NotifyConfig {
     /// The program and its arguments (no shell); empty: no notifications.
     pub command: Vec<String>,
-    /// Which events (see [`crate::notify::EVENT_KINDS`]); empty: all of them.
+    /// Which events (see [`crate::config::EVENT_KINDS`]); empty: all of them.
     pub events: Vec<String>,
     /// How long the command may run before it is killed, seconds. Default 10.
     pub timeout_s: f64,
@@ -369,12 +382,12 @@ pub(super) fn check_notify(src: &Source<'_>, notify: &NotifyConfig) -> Result<()
         ));
     }
     for event in &notify.events {
-        if !crate::notify::EVENT_KINDS.contains(&event.as_str()) {
+        if !crate::config::EVENT_KINDS.contains(&event.as_str()) {
             return Err(src.invalid(
                 "notify.events",
                 format!(
                     "[notify] events: unknown event {event:?}: expected some of {}",
-                    crate::notify::EVENT_KINDS.join(", ")
+                    crate::config::EVENT_KINDS.join(", ")
                 ),
             ));
         }

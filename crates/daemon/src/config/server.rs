@@ -1,8 +1,12 @@
 //! `[server]` and `[metrics]`: the gRPC endpoint, its TLS and tokens, and the Prometheus endpoint.
 
-use super::*;
+use super::defaults::{DEFAULT_LISTEN, DEFAULT_METRICS_LISTEN};
+use super::error::ConfigError;
+use super::paths::resolve;
+use super::prelude::*;
+use super::source::Source;
 
-/// `[metrics]`: `/metrics` in the Prometheus text format (see [`crate::metrics`]).
+/// `[metrics]`: `/metrics` in the Prometheus text format (see [`crate::ops::metrics`]).
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct MetricsConfig {
     /// The socket address to serve on. Default [`DEFAULT_METRICS_LISTEN`] (loopback).
@@ -288,4 +292,28 @@ pub(super) fn build_server(
         tls,
         tokens,
     })
+}
+
+#[derive(Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawMetrics {
+    pub(super) listen: Option<String>,
+}
+
+#[derive(Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawServer {
+    pub(super) listen: Option<String>,
+    pub(super) tls_cert: Option<PathBuf>,
+    pub(super) tls_key: Option<PathBuf>,
+    #[serde(default)]
+    pub(super) tokens: Vec<RawToken>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawToken {
+    pub(super) role: TokenRole,
+    pub(super) token: Option<Secret>,
+    pub(super) token_env: Option<String>,
 }

@@ -1,6 +1,9 @@
 //! `[sim]`: the simulated bench started in-process.
 
-use super::*;
+use super::error::ConfigError;
+use super::paths::{config_dir, resolve};
+use super::prelude::*;
+use super::source::Source;
 
 /// `[sim]`: the simulated bench, started in-process.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -81,4 +84,11 @@ pub(super) fn sim_roles(bench: &SimConfig) -> Vec<Role> {
         roles.push(Role::Chamber);
     }
     roles
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawSim {
+    pub(super) config: Option<PathBuf>,
+    pub(super) time_scale: Option<f64>,
 }

@@ -1,6 +1,7 @@
 //! The source text: parse errors with line:column, and locating keys for semantic errors.
 
-use super::*;
+use super::error::ConfigError;
+use super::prelude::*;
 
 pub(super) struct Source<'a> {
     pub(super) path: &'a Path,

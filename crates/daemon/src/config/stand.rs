@@ -1,6 +1,9 @@
 //! `[site]` and `[stand]`: local gravity and the rotary stand.
 
-use super::*;
+use super::defaults::{G_RANGE_MPS2, STANDARD_GRAVITY_MPS2};
+use super::error::ConfigError;
+use super::prelude::*;
+use super::source::Source;
 
 /// Where the value of local gravity came from.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
@@ -172,4 +175,12 @@ pub(super) fn check_stand(src: &Source<'_>, stand: &StandConfig) -> Result<(), C
         "stillness_tolerance_arcsec",
         stand.stillness_tolerance_arcsec,
     )
+}
+
+#[derive(Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawSite {
+    pub(super) g_mps2: Option<f64>,
+    pub(super) latitude_deg: Option<f64>,
+    pub(super) height_m: Option<f64>,
 }

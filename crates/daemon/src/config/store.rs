@@ -1,6 +1,10 @@
 //! `[bench]`, `[storage]` and `[store]`: this bench's name, its data directory and the lab's shared history.
 
-use super::*;
+use super::error::ConfigError;
+use super::paths::resolve;
+use super::prelude::*;
+use super::server::Secret;
+use super::source::Source;
 
 /// `[bench]`: which bench this daemon runs.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
@@ -27,7 +31,7 @@ impl Default for BenchConfig {
     }
 }
 
-/// `[store]`: the lab's shared history on PostgreSQL (see [`crate::fleet`]).
+/// `[store]`: the lab's shared history on PostgreSQL (see [`crate::history::fleet`]).
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct StoreConfig {
     /// `postgres://user@host:port/database` (or PostgreSQL's key=value options); no password
@@ -141,4 +145,10 @@ pub(super) fn check_bench(src: &Source<'_>, bench: &BenchConfig) -> Result<(), C
         ));
     }
     Ok(())
+}
+
+#[derive(Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawStorage {
+    pub(super) data_dir: Option<PathBuf>,
 }

@@ -15,8 +15,8 @@ use trical_proto::v1 as pb;
 use trical_proto::v1::bench_client::BenchClient;
 use trical_sim::{RunningBench, SimBench, SimConfig, StageConfig};
 use trical_solver::Mounting;
+use tricald::api::server::{start, RunningDaemon, StartOptions};
 use tricald::config::Config;
-use tricald::server::{start, RunningDaemon, StartOptions};
 
 /// How the bench is driven.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -95,10 +95,13 @@ time_scale = {TIME_SCALE}
     Config::load(&path).unwrap()
 }
 
-pub async fn daemon(config: &Config, bench: &Arc<RunningBench>) -> tricald::server::RunningDaemon {
-    tricald::server::start(
+pub async fn daemon(
+    config: &Config,
+    bench: &Arc<RunningBench>,
+) -> tricald::api::server::RunningDaemon {
+    tricald::api::server::start(
         config,
-        tricald::server::StartOptions {
+        tricald::api::server::StartOptions {
             sim: Some(Arc::clone(bench)),
             listen: Some("127.0.0.1:0".parse().unwrap()),
             sim_operator: true,

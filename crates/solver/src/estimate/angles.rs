@@ -20,7 +20,7 @@ use nalgebra::{DMatrix, DVector, Vector4};
 use serde::{Deserialize, Serialize};
 
 use crate::reading::Reading;
-use crate::uncertainty::BenchTolerances;
+use crate::tolerances::BenchTolerances;
 use crate::units::{arcsec_to_rad, rad_to_arcsec};
 
 /// Default one-sigma noise of the encoder's reading, arc-seconds (the lab default of

@@ -6,7 +6,7 @@ use std::collections::BTreeMap;
 
 use nalgebra::{Matrix3, Vector3};
 
-use super::{Estimator, Fit, SolveError, SolverKind};
+use crate::estimate::fit::{Estimator, Fit, SolveError, SolverKind};
 use crate::geometry::{nominal_specific_force, Mounting};
 use crate::model::Coefficients;
 use crate::plan::{position_angle_deg, POSITIONS_PER_PASS};

@@ -5,7 +5,7 @@
 
 use nalgebra::{DMatrix, DVector, Vector3};
 
-use super::{covariance12, Estimator, Fit, SolveError, SolverKind};
+use crate::estimate::fit::{covariance12, Estimator, Fit, SolveError, SolverKind};
 use crate::geometry::nominal_specific_force;
 use crate::linalg::least_squares;
 use crate::model::{k_index, u0_index, Axis, Coefficients};

@@ -19,7 +19,7 @@ use nalgebra::{DMatrix, DVector, Matrix3, Rotation3, Vector3};
 
 use super::angles::{AngleCorrection, AnglePriors, CorrectionSummary, Elimination};
 use super::least_squares::LeastSquares;
-use super::{covariance12, BenchEstimate, Estimator, Fit, SolveError, SolverKind};
+use crate::estimate::fit::{covariance12, BenchEstimate, Estimator, Fit, SolveError, SolverKind};
 use crate::geometry::{platform_specific_force, Mounting};
 use crate::linalg::least_squares;
 use crate::model::{Coefficients, COEFFICIENT_NAMES};
@@ -79,7 +79,7 @@ impl Default for MountingAware {
 impl MountingAware {
     /// The estimator with its angle priors from the bench's stated tolerances (the encoder's
     /// noise and resolution, the head's setting error) and the default bracket and tilt priors.
-    pub fn for_tolerances(tolerances: &crate::uncertainty::BenchTolerances) -> Self {
+    pub fn for_tolerances(tolerances: &crate::tolerances::BenchTolerances) -> Self {
         MountingAware {
             angles: Some(AnglePriors::from_tolerances(tolerances)),
             ..MountingAware::default()

@@ -1,0 +1,15 @@
+//! # api: the daemon as its clients see it
+//!
+//! The core, free of transport: the runs it knows, starting, steering, results ([`daemon`]);
+//! the gRPC service over it ([`service`]) with bearer tokens and roles ([`auth`]) and
+//! `WatchBench` samples ([`live`]); and the daemon's start and stop: journal, core, gRPC server
+//! and `/metrics` ([`server`]).
+//!
+//! Uses every room below it: [`crate::common`], [`crate::config`], [`crate::bench`],
+//! [`crate::ops`], [`crate::run`], [`crate::history`]. Nothing below uses it.
+
+pub mod auth;
+pub mod daemon;
+pub mod live;
+pub mod server;
+pub mod service;

@@ -1,0 +1,236 @@
+//! Starting and stopping the daemon: configuration to parts (see [`crate::bench::wiring`]), the journal
+//! and the daemon core, and the gRPC server (`trical.v1.Bench`, `grpc.health.v1.Health`, server
+//! reflection) on the configured address, with TLS when configured; and `/metrics` when
+//! `[metrics]` is configured.
+
+use std::net::SocketAddr;
+use std::sync::Arc;
+
+use tokio::sync::oneshot;
+use tokio::task::JoinHandle;
+use tonic::transport::{Identity, Server, ServerTlsConfig};
+use trical_journal::Journal;
+use trical_proto::v1::bench_server::BenchServer;
+use trical_sim::RunningBench;
+
+use crate::api::daemon::{Daemon, PlanDefaults};
+use crate::api::service::BenchService;
+use crate::config::Config;
+
+/// How long a stop waits for open calls and streams before cutting them.
+const SHUTDOWN_GRACE: std::time::Duration = std::time::Duration::from_secs(2);
+
+/// Why the daemon could not start.
+#[derive(Debug, thiserror::Error)]
+pub enum ServeError {
+    /// Listening beyond loopback without TLS and tokens needs `--insecure`.
+    #[error("refusing to listen on {0} without TLS and tokens: configure [server] tls_cert, tls_key and tokens, or start with --insecure")]
+    Insecure(SocketAddr),
+    /// A part could not be made.
+    #[error("{0}")]
+    Setup(String),
+    /// The address could not be bound.
+    #[error("cannot listen on {addr}: {source}")]
+    Bind {
+        /// The address.
+        addr: SocketAddr,
+        /// Why.
+        source: std::io::Error,
+    },
+}
+
+/// Options of a start beyond the configuration.
+#[derive(Default)]
+pub struct StartOptions {
+    /// Allow a non-loopback address without TLS and tokens.
+    pub insecure: bool,
+    /// A simulated bench made by the caller (tests); else `[sim]` starts one.
+    pub sim: Option<Arc<RunningBench>>,
+    /// Listen here instead of the configured address (tests: `127.0.0.1:0`).
+    pub listen: Option<SocketAddr>,
+    /// Let the simulated operator turn the simulated head and remount the block when prompted
+    /// (always on when `[sim]` starts the bench; tests that play the operator leave it off).
+    pub sim_operator: bool,
+}
+
+/// A started daemon.
+pub struct RunningDaemon {
+    /// The bound address.
+    pub addr: SocketAddr,
+    /// The core.
+    pub daemon: Arc<Daemon>,
+    /// The simulated bench, when there is one.
+    pub sim: Option<Arc<RunningBench>>,
+    /// Where `/metrics` is served, when `[metrics]` is configured.
+    pub metrics_addr: Option<SocketAddr>,
+    metrics_task: Option<JoinHandle<()>>,
+    stop: Option<oneshot::Sender<()>>,
+    task: Option<JoinHandle<Result<(), tonic::transport::Error>>>,
+}
+
+impl RunningDaemon {
+    /// Stops serving, leaves active runs PAUSED (interrupted) at a consistent point, and
+    /// waits.
+    pub async fn shutdown(mut self) {
+        if let Some(stop) = self.stop.take() {
+            let _ = stop.send(());
+        }
+        if let Some(metrics) = self.metrics_task.take() {
+            metrics.abort();
+        }
+        if let Some(mut task) = self.task.take() {
+            // Graceful: in-flight calls finish; endless streams (WatchBench) are cut after a
+            // grace period.
+            if tokio::time::timeout(SHUTDOWN_GRACE, &mut task)
+                .await
+                .is_err()
+            {
+                task.abort();
+            }
+        }
+        let daemon = Arc::clone(&self.daemon);
+        let _ = tokio::task::spawn_blocking(move || daemon.shutdown()).await;
+    }
+}
+
+/// Starts the daemon of `config` on the current tokio runtime.
+pub async fn start(config: &Config, options: StartOptions) -> Result<RunningDaemon, ServeError> {
+    let listen = options.listen.unwrap_or(config.server.listen);
+    if config.requires_insecure_flag() && !options.insecure && options.listen.is_none() {
+        return Err(ServeError::Insecure(listen));
+    }
+    let (sim, sim_operator) = match options.sim {
+        Some(sim) => (Some(sim), options.sim_operator),
+        None => (
+            crate::bench::wiring::start_sim(config)
+                .map_err(|e| ServeError::Setup(e.to_string()))?,
+            true,
+        ),
+    };
+    let hook: Option<Arc<dyn crate::bench::operator::PromptHook>> = match (&sim, sim_operator) {
+        (Some(bench), true) => Some(Arc::new(crate::bench::operator::SimOperator::new(
+            Arc::clone(bench),
+        ))),
+        _ => None,
+    };
+    let hardware = Arc::new(
+        crate::bench::wiring::hardware(config, sim.as_deref())
+            .map_err(|e| ServeError::Setup(e.to_string()))?,
+    );
+    crate::bench::hardware::open_in_background(&hardware);
+    let journal =
+        Journal::open(&config.storage.data_dir).map_err(|e| ServeError::Setup(e.to_string()))?;
+    let daemon = Daemon::open(
+        journal,
+        &config.bench.id,
+        hardware,
+        crate::run::settings::engine_settings(config),
+        PlanDefaults {
+            passes: config.plan.passes,
+            check_angles_deg: config.plan.check_angles_deg(),
+            model: config.plan.model,
+        },
+        config.snapshot_json(),
+        hook,
+    )
+    .map_err(|e| ServeError::Setup(e.to_string()))?;
+    if let Some(notifier) = crate::ops::notify::Notifier::start(&config.notify) {
+        daemon.set_notifier(notifier);
+    }
+    if let Some(store) = &config.store {
+        daemon.share_with(
+            &store.url,
+            store.password.as_ref().map(|p| p.expose().to_string()),
+            store.ca_cert.clone(),
+            std::time::Duration::from_secs_f64(store.connect_timeout_s),
+        );
+    }
+    let daemon = Arc::new(daemon);
+    let service = BenchService::new(Arc::clone(&daemon), crate::api::auth::tokens(config));
+
+    let (health, health_service) = tonic_health::server::health_reporter();
+    health.set_serving::<BenchServer<BenchService>>().await;
+    let reflection = tonic_reflection::server::Builder::configure()
+        .register_encoded_file_descriptor_set(trical_proto::FILE_DESCRIPTOR_SET)
+        .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
+        .build_v1()
+        .map_err(|e| ServeError::Setup(format!("server reflection: {e}")))?;
+
+    let mut builder = Server::builder();
+    if let Some(tls) = &config.server.tls {
+        let read = |p: &std::path::Path| {
+            std::fs::read(p)
+                .map_err(|e| ServeError::Setup(format!("cannot read {}: {e}", p.display())))
+        };
+        let identity = Identity::from_pem(read(&tls.cert_path)?, read(&tls.key_path)?);
+        builder = builder
+            .tls_config(ServerTlsConfig::new().identity(identity))
+            .map_err(|e| ServeError::Setup(format!("TLS: {e}")))?;
+    }
+    let listener = tokio::net::TcpListener::bind(listen)
+        .await
+        .map_err(|source| ServeError::Bind {
+            addr: listen,
+            source,
+        })?;
+    let addr = listener.local_addr().map_err(|source| ServeError::Bind {
+        addr: listen,
+        source,
+    })?;
+    let (metrics_addr, metrics_task) = match &config.metrics {
+        Some(metrics) => {
+            let bound = crate::ops::metrics::bind(metrics.listen)
+                .await
+                .map_err(|source| ServeError::Bind {
+                    addr: metrics.listen,
+                    source,
+                })?;
+            let bound_addr = bound.local_addr().map_err(|source| ServeError::Bind {
+                addr: metrics.listen,
+                source,
+            })?;
+            tracing::info!(addr = %bound_addr, "metrics at http://{bound_addr}/metrics");
+            let weak = Arc::downgrade(&daemon);
+            let render: crate::ops::metrics::Render =
+                Arc::new(move || weak.upgrade().map(|d| d.render_metrics()));
+            let task = tokio::spawn(crate::ops::metrics::serve(bound, render));
+            (Some(bound_addr), Some(task))
+        }
+        None => (None, None),
+    };
+    let (stop, stopped) = oneshot::channel::<()>();
+    let router = builder
+        .add_service(health_service)
+        .add_service(reflection)
+        .add_service(
+            // On purpose: requests are small (the largest is a StartRun with a custom plan), and
+            // every response is kept under the clients' usual 4 MiB (pages are cut short).
+            BenchServer::new(service)
+                .max_decoding_message_size(crate::common::limits::MAX_REQUEST_BYTES)
+                .max_encoding_message_size(4 * 1024 * 1024),
+        );
+    // TCP_NODELAY on every connection: a prompt's answer and the events after it are small
+    // writes that Nagle's algorithm would hold back by tens of milliseconds.
+    let incoming = tokio_stream::StreamExt::map(
+        tokio_stream::wrappers::TcpListenerStream::new(listener),
+        |conn| {
+            if let Ok(stream) = &conn {
+                let _ = stream.set_nodelay(true);
+            }
+            conn
+        },
+    );
+    let task = tokio::spawn(router.serve_with_incoming_shutdown(incoming, async {
+        let _ = stopped.await;
+    }));
+    tracing::info!(%addr, "tricald listening");
+    Ok(RunningDaemon {
+        addr,
+        daemon,
+        sim,
+        metrics_addr,
+        metrics_task,
+        stop: Some(stop),
+        task: Some(task),
+    })
+}

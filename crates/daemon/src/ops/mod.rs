@@ -1,0 +1,12 @@
+//! # ops: what the daemon tells the people and programs that watch it
+//!
+//! `/metrics` for Prometheus: counters and histograms fed by the runs' events, gauges read from
+//! the bench at each scrape ([`metrics`]); the `[notify]` command run on the events that need a
+//! person ([`notify`]).
+//!
+//! Uses: [`crate::common`], [`crate::config`], [`crate::bench`] (the instruments' state for the
+//! gauges). Must not use runs, the history or the API: the active run is handed to
+//! [`metrics::Metrics::render`], and what renders at a scrape is the caller's closure.
+
+pub mod metrics;
+pub mod notify;

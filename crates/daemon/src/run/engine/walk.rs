@@ -1,0 +1,204 @@
+//! The plan's walk: from the first unrecorded stop to the last, each stop taken, checked
+//! against the gravity signature of its mounting, and recorded.
+
+use super::halt::Halt;
+use super::session::Engine;
+use super::stop::angle_distance_deg;
+use std::time::{Duration, Instant};
+use trical_journal::RunState;
+use trical_proto::v1 as pb;
+use trical_solver::{Mounting, Reading};
+
+/// The mounting whose shaft axis is `channel` (the channel that stays flat as the shaft turns).
+fn mounting_with_shaft_channel(channel: usize) -> Mounting {
+    match channel {
+        0 => Mounting::M3,
+        1 => Mounting::M1,
+        _ => Mounting::M2,
+    }
+}
+
+impl Engine {
+    pub(super) fn work(&mut self) -> Result<(), Halt> {
+        let recorded = self
+            .run
+            .with_journal(|j| j.readings())
+            .map_err(|e| Halt::Fail(format!("cannot read the journal: {e}")))?
+            .items;
+        for (i, r) in recorded.iter().enumerate() {
+            let stop = self.plan.stops.get(i);
+            if stop.map(|s| (s.mounting, s.pass, s.position))
+                != Some((r.mounting, r.pass, r.position))
+            {
+                return Err(Halt::Fail(format!(
+                    "the journal's row {} ({} pass {} position {}) is not the plan's stop {}",
+                    i + 1,
+                    r.mounting,
+                    r.pass,
+                    r.position,
+                    i + 1
+                )));
+            }
+        }
+        let mut index = recorded.len();
+        let pace = crate::run::eta::Pace {
+            prior: self
+                .settings
+                .thermal
+                .as_ref()
+                .map(|t| crate::run::eta::SoakPrior {
+                    ramp_c_per_s: t.ramp_c_per_s,
+                    band_c: if t.block_sensor {
+                        t.soak.block_band_c
+                    } else {
+                        t.soak.band_c
+                    },
+                    soak_min_s: t.soak.min.as_secs_f64(),
+                }),
+            stop_prior_s: self.settings.stop_estimate_s,
+            overdrive: self
+                .settings
+                .thermal
+                .as_ref()
+                .is_some_and(|t| t.overdrive.is_some()),
+            start_c: self
+                .hardware
+                .last_chamber_reading()
+                .map(|r| r.block_or_air_c()),
+            ..crate::run::eta::Pace::default()
+        };
+        self.run.update(|v| {
+            v.stops_done = index;
+            v.session = Some((Instant::now(), index));
+            v.pace = pace;
+            v.meta.interrupted = false;
+        });
+        self.run.set_state(RunState::Running, None);
+        let mut mounted: Option<Mounting> = None;
+        // Held readings with the wall time each took (for the stop-duration metric).
+        let mut held: Vec<(Reading, Duration)> = Vec::new();
+        while index < self.plan.stops.len() {
+            if self.pause_requested {
+                return Err(Halt::Pause);
+            }
+            let stop = self.plan.stops[index];
+            let set_point_c = self.set_points_c[index];
+            if mounted != Some(stop.mounting) {
+                self.prompt_mount(stop.mounting, None)?;
+                mounted = Some(stop.mounting);
+                // The block was handled (the chamber opened): soak again.
+                self.soaked_at = None;
+            }
+            if let Some(target) = set_point_c {
+                if self.soaked_at != Some(target) {
+                    self.soak(target)?;
+                    self.soaked_at = Some(target);
+                }
+            }
+            self.run.update(|v| v.current = Some(stop));
+            let mut started = crate::run::convert::stop_to_pb(&stop);
+            started.set_point_c = set_point_c;
+            self.run.emit(pb::run_event::Kind::StopStarted(started));
+            let taking = Instant::now();
+            let reading = self.take_stop(&stop)?;
+            let took = taking.elapsed();
+            if self.is_signature_stop(index) {
+                held.push((reading, took));
+                if held.len() == 2 {
+                    if let Some(actual) =
+                        self.signature_mismatch(stop.mounting, &held[0].0, &held[1].0)
+                    {
+                        held.clear();
+                        self.prompt_mount(stop.mounting, Some(actual))?;
+                        index = self.segment_start(index);
+                        continue;
+                    }
+                    for (r, took) in std::mem::take(&mut held) {
+                        self.record(r, set_point_c, took)?;
+                    }
+                }
+            } else {
+                self.record(reading, set_point_c, took)?;
+            }
+            index += 1;
+        }
+        self.finish()
+    }
+
+    /// The index of the first stop of the contiguous block of stops in `index`'s mounting.
+    pub(super) fn segment_start(&self, index: usize) -> usize {
+        let mounting = self.plan.stops[index].mounting;
+        let mut start = index;
+        while start > 0 && self.plan.stops[start - 1].mounting == mounting {
+            start -= 1;
+        }
+        start
+    }
+
+    /// The first two stops of a mounting's block, when their angles differ enough to see the
+    /// signature and neither is recorded yet.
+    pub(super) fn is_signature_stop(&self, index: usize) -> bool {
+        if self.check.is_some() {
+            return false;
+        }
+        let start = self.segment_start(index);
+        let done = self.run.stops_done();
+        if index > start + 1 || start < done || start + 1 >= self.plan.stops.len() {
+            return false;
+        }
+        let (a, b) = (self.plan.stops[start], self.plan.stops[start + 1]);
+        a.mounting == b.mounting && angle_distance_deg(a.phi_deg, b.phi_deg) >= 20.0
+    }
+
+    /// The mounting the block seems to be in, when it is not `expected`.
+    pub(super) fn signature_mismatch(
+        &self,
+        expected: Mounting,
+        first: &Reading,
+        second: &Reading,
+    ) -> Option<Mounting> {
+        let change: Vec<f64> = (0..3)
+            .map(|c| (second.u_v[c] - first.u_v[c]).abs())
+            .collect();
+        let flat = (0..3).min_by(|a, b| change[*a].total_cmp(&change[*b]))?;
+        let others = change
+            .iter()
+            .enumerate()
+            .filter(|(c, _)| *c != flat)
+            .map(|(_, v)| *v)
+            .fold(0.0, f64::max);
+        // A clear signature: the flattest channel moves far less than the others.
+        if change[flat] > 0.2 * others {
+            return None;
+        }
+        let actual = mounting_with_shaft_channel(flat);
+        (actual != expected).then_some(actual)
+    }
+
+    /// Journals a stop's reading and announces it; `took` (the wall time of taking it) goes to
+    /// the stop-duration metric.
+    pub(super) fn record(
+        &mut self,
+        reading: Reading,
+        set_point_c: Option<f64>,
+        took: Duration,
+    ) -> Result<(), Halt> {
+        self.run
+            .with_journal(|j| j.append_reading(&reading))
+            .map_err(|e| Halt::Fail(format!("cannot record the stop in the journal: {e}")))?;
+        self.run.update(|v| {
+            v.stops_done += 1;
+            v.pace.stop_time += took;
+            v.pace.stops_timed += 1;
+        });
+        // After the count: a scrape never sees more stops timed than done.
+        self.run.observe_stop(took);
+        let mut recorded = crate::run::convert::recorded_to_pb(&reading);
+        if let Some(stop) = recorded.stop.as_mut() {
+            stop.set_point_c = set_point_c;
+        }
+        recorded.run_eta_s = crate::run::convert::run_to_pb(&self.run.view()).eta_s;
+        self.run.emit(pb::run_event::Kind::StopRecorded(recorded));
+        Ok(())
+    }
+}

@@ -1,0 +1,266 @@
+//! A run's ETA: the stops still to take at the pace this session has measured, plus the soaks
+//! still ahead as a chamber model learned from this run's own soaks predicts them.
+//!
+//! The soak model: after a set-point step of `dT` the block settles (two first-order lags,
+//! the air and the block) roughly as `dT e^(-t/tau)`, so the time to enter the band `b` and
+//! hold it `soak_min` is `t(dT) = soak_min + c + tau ln(max(dT/b, 1))`. With two soaks of
+//! different steps both `c` and `tau` are fitted (least squares); with one, `c = 0`; before
+//! any, the configured ramp stands in (`dT / ramp + soak_min`, as the start-up estimate). A
+//! remount at the same set point costs `soak_min` (+ `c`). All times are the daemon's wall
+//! clock, so a simulated bench's time scale needs no special case.
+
+use std::time::{Duration, Instant};
+
+use trical_solver::sweep::SweepStop;
+
+/// What the engine knows of soaks before it has measured any (from `[thermal]`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SoakPrior {
+    /// The chamber's ramp, C per second.
+    pub ramp_c_per_s: f64,
+    /// The band the soak waits for (the block's when it has a sensor, else the air's), C.
+    pub band_c: f64,
+    /// How long the band must hold, seconds.
+    pub soak_min_s: f64,
+}
+
+/// One settled soak: the step it followed and how long it took.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SoakSample {
+    /// |new set point - the temperature the step started from|, C.
+    pub step_c: f64,
+    /// Wall seconds from the set point commanded to the soak settled.
+    pub seconds: f64,
+    /// Whether the overdrive drove it (see [`crate::run::overdrive`]).
+    pub overdriven: bool,
+}
+
+/// What a session of the engine has measured of its own pace.
+#[derive(Debug, Clone, Default)]
+pub struct Pace {
+    /// The soak settings, once the engine has set them (temperature runs only).
+    pub prior: Option<SoakPrior>,
+    /// The run's stop estimate before any stop was measured, seconds.
+    pub stop_prior_s: f64,
+    /// Wall time spent taking the stops recorded in this session.
+    pub stop_time: Duration,
+    /// How many stops that is.
+    pub stops_timed: usize,
+    /// This run's settled soaks.
+    pub soaks: Vec<SoakSample>,
+    /// The soak under way: when it started and its step.
+    pub soaking: Option<(Instant, f64)>,
+    /// The block's (or the air's) temperature when the session started, C.
+    pub start_c: Option<f64>,
+    /// Whether the overdrive is on: once one soak was overdriven, the steps ahead are
+    /// predicted from the overdriven ones (and the remounts), not from the plain first soak.
+    pub overdrive: bool,
+}
+
+impl Pace {
+    /// Seconds per stop: measured once there is a stop, else the prior.
+    pub fn stop_s(&self) -> f64 {
+        if self.stops_timed > 0 {
+            self.stop_time.as_secs_f64() / self.stops_timed as f64
+        } else {
+            self.stop_prior_s
+        }
+    }
+
+    /// The predicted wall seconds of a soak after a step of `step_c`.
+    pub fn soak_s(&self, step_c: f64) -> f64 {
+        let Some(prior) = self.prior else {
+            return 0.0;
+        };
+        let band = prior.band_c.max(1e-6);
+        let log_step = |step: f64| (step / band).max(1.0).ln();
+        // With the overdrive on and driving, a plain soak (the first, which it learned from)
+        // is no guide to the steps ahead; remounts (no step) are never overdriven.
+        let driven = self.overdrive && self.soaks.iter().any(|s| s.overdriven);
+        let informative: Vec<(f64, f64)> = self
+            .soaks
+            .iter()
+            .filter(|s| !driven || s.overdriven || s.step_c <= band)
+            .map(|s| (log_step(s.step_c), s.seconds - prior.soak_min_s))
+            .collect();
+        match fit(&informative) {
+            Some((offset_s, tau_s)) => {
+                prior.soak_min_s + (offset_s + tau_s * log_step(step_c)).max(0.0)
+            }
+            None => step_c / prior.ramp_c_per_s.max(1e-9) + prior.soak_min_s,
+        }
+    }
+}
+
+/// `(offset, tau)` of `y = offset + tau x` over the points: both by least squares when the
+/// points' `x` differ, `tau` alone (offset 0) through the origin when they do not; None
+/// without a point of `x > 0` or when the fit is not physical (tau <= 0).
+fn fit(points: &[(f64, f64)]) -> Option<(f64, f64)> {
+    let stepped: Vec<(f64, f64)> = points.iter().copied().filter(|(x, _)| *x > 0.0).collect();
+    if stepped.is_empty() {
+        return None;
+    }
+    let n = points.len() as f64;
+    let (sx, sy) = points
+        .iter()
+        .fold((0.0, 0.0), |(a, b), (x, y)| (a + x, b + y));
+    let (mx, my) = (sx / n, sy / n);
+    let sxx: f64 = points.iter().map(|(x, _)| (x - mx).powi(2)).sum();
+    if points.len() >= 2 && sxx > 0.25 * n {
+        let sxy: f64 = points.iter().map(|(x, y)| (x - mx) * (y - my)).sum();
+        let tau = sxy / sxx;
+        if tau > 0.0 {
+            return Some((my - tau * mx, tau));
+        }
+    }
+    let (xx, xy) = stepped
+        .iter()
+        .fold((0.0, 0.0), |(a, b), (x, y)| (a + x * x, b + x * y));
+    let tau = xy / xx;
+    (tau > 0.0).then_some((0.0, tau))
+}
+
+/// The remaining wall seconds of a run at `stops_done` of `sequence` (its set points
+/// `set_points_c`, empty for a run without temperatures), starting from `start_c` when no stop
+/// is done yet.
+pub fn remaining_s(
+    sequence: &[SweepStop],
+    set_points_c: &[f64],
+    stops_done: usize,
+    start_c: f64,
+    pace: &Pace,
+) -> f64 {
+    let left = sequence.len().saturating_sub(stops_done);
+    let stops = left as f64 * pace.stop_s();
+    if set_points_c.is_empty() || pace.prior.is_none() {
+        return stops;
+    }
+    let mut previous = stops_done
+        .checked_sub(1)
+        .and_then(|i| sequence.get(i))
+        .map(|s| (s.set_point, s.stop.mounting));
+    let mut at_c = previous.map_or(start_c, |(p, _)| set_points_c[p]);
+    let mut soaks = 0.0;
+    let mut first = true;
+    for s in sequence.iter().skip(stops_done) {
+        let key = (s.set_point, s.stop.mounting);
+        if previous != Some(key) {
+            let target = set_points_c[s.set_point];
+            let mut predicted = pace.soak_s((target - at_c).abs());
+            // The soak under way has already run for a while.
+            if first {
+                if let Some((started, _)) = pace.soaking {
+                    predicted = (predicted - started.elapsed().as_secs_f64()).max(0.0);
+                }
+            }
+            soaks += predicted;
+            at_c = target;
+            previous = Some(key);
+        }
+        first = false;
+    }
+    stops + soaks
+}
+
+/// `3 h 25 min`, `12 min`, `40 s` (`unknown` for no estimate).
+pub fn duration_text(seconds: f64) -> String {
+    if !(seconds.is_finite() && seconds > 0.0) {
+        return "unknown".to_string();
+    }
+    let s = seconds.round() as u64;
+    match s {
+        0..=119 => format!("{s} s"),
+        120..=7199 => format!("{} min", s / 60),
+        _ => format!("{} h {} min", s / 3600, (s % 3600) / 60),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use trical_solver::sweep::{SweepOrder, TemperatureSweep};
+    use trical_solver::TestPlan;
+
+    fn prior() -> SoakPrior {
+        SoakPrior {
+            ramp_c_per_s: 1.0 / 60.0,
+            band_c: 0.1,
+            soak_min_s: 60.0,
+        }
+    }
+
+    #[test]
+    fn soaks_follow_the_learned_time_constant() {
+        // A chamber with tau 600 s and an offset of 120 s: t = 60 + 120 + 600 ln(dT / 0.1).
+        let truth = |step: f64| 60.0 + 120.0 + 600.0 * (step / 0.1_f64).ln();
+        let mut pace = Pace {
+            prior: Some(prior()),
+            ..Pace::default()
+        };
+        // Before any soak: the ramp.
+        assert!((pace.soak_s(20.0) - (1200.0 + 60.0)).abs() < 1e-9);
+        pace.soaks.push(SoakSample {
+            step_c: 20.0,
+            seconds: truth(20.0),
+            overdriven: false,
+        });
+        // One soak: tau through the origin, within 4 % at a double step.
+        let one = pace.soak_s(40.0);
+        assert!(
+            (one / truth(40.0) - 1.0).abs() < 0.04,
+            "{one} vs {}",
+            truth(40.0)
+        );
+        pace.soaks.push(SoakSample {
+            step_c: 5.0,
+            seconds: truth(5.0),
+            overdriven: false,
+        });
+        // Two different steps: offset and tau both, exact for this model.
+        assert!((pace.soak_s(40.0) - truth(40.0)).abs() < 1e-6);
+        // A remount at the set point reached: the minimum soak and the offset.
+        assert!((pace.soak_s(0.0) - 180.0).abs() < 1e-6);
+        // With the overdrive driving, the plain soaks no longer count: an overdriven soak of
+        // half the time is the guide.
+        pace.overdrive = true;
+        pace.soaks.push(SoakSample {
+            step_c: 20.0,
+            seconds: 0.5 * truth(20.0),
+            overdriven: true,
+        });
+        let driven = pace.soak_s(20.0);
+        assert!(
+            (driven / (0.5 * truth(20.0)) - 1.0).abs() < 0.01,
+            "{driven}"
+        );
+    }
+
+    #[test]
+    fn the_remaining_time_counts_stops_and_the_soaks_ahead() {
+        let plan = TestPlan::standard();
+        let sweep = TemperatureSweep {
+            set_points_c: vec![0.0, 20.0, 40.0],
+            order: SweepOrder::Serpentine,
+        };
+        let sequence = sweep.sequence(&plan);
+        let pace = Pace {
+            prior: Some(prior()),
+            stop_prior_s: 10.0,
+            stop_time: Duration::from_secs(54),
+            stops_timed: 27,
+            ..Pace::default()
+        };
+        // After M1 at 0 C: 135 stops at 2 s; soaks 0->20, 20->40, remount at 40, 40->20,
+        // 20->0 by the ramp (20 min each, the remount none) plus 60 s each.
+        let left = remaining_s(&sequence, &sweep.set_points_c, 27, 25.0, &pace);
+        let expected = 135.0 * 2.0 + 4.0 * 1200.0 + 5.0 * 60.0;
+        assert!((left - expected).abs() < 1e-6, "{left} vs {expected}");
+        // Without set points: the stops only.
+        assert_eq!(remaining_s(&sequence, &[], 27, 25.0, &pace), 135.0 * 2.0);
+        // Done: nothing left.
+        assert_eq!(
+            remaining_s(&sequence, &sweep.set_points_c, 162, 25.0, &pace),
+            0.0
+        );
+    }
+}

@@ -1,0 +1,186 @@
+//! The run engine's settings, taken from the configuration: how the stand is driven, how a
+//! stop is measured, and how faults are waited out.
+
+use std::time::Duration;
+
+/// How the platform gets to an angle: the configuration's `[stand] kind`.
+pub use crate::config::StandKind;
+
+use crate::config::Config;
+
+/// Everything the engine needs to take and check stops.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EngineSettings {
+    /// Manual or motorised.
+    pub stand: StandKind,
+    /// How close the encoder must read to the target, degrees.
+    pub angle_tolerance_deg: f64,
+    /// How long the shaft must stay still before a stop is measured.
+    pub stillness_window: Duration,
+    /// How much it may move in that window (and during a measurement), degrees.
+    pub stillness_tolerance_deg: f64,
+    /// How often the encoder is read while waiting for the operator, and within the stillness
+    /// window.
+    pub poll_interval: Duration,
+    /// How often it is read in the first seconds after a turn prompt (a quick operator).
+    pub arrival_poll: Duration,
+    /// Settling time after the shaft is in place.
+    pub settle: Duration,
+    /// Samples averaged per stop.
+    pub samples_per_stop: usize,
+    /// Largest sample std of a channel before the stop is measured again, volts.
+    pub max_std_v: f64,
+    /// How many times a stop is measured again before that is a fault.
+    pub max_remeasure: u32,
+    /// First back-off of a reconnect.
+    pub backoff_initial: Duration,
+    /// Longest back-off.
+    pub backoff_max: Duration,
+    /// How long a run may stay suspended before it fails.
+    pub suspend_limit: Duration,
+    /// Local gravity, m/s^2.
+    pub g_mps2: f64,
+    /// The gravity check's tilt of the block (its Y axis away from the shaft), degrees.
+    pub check_beta_deg: f64,
+    /// Temperature runs: soak criteria, models and the chamber's set-point range (`None`
+    /// without a chamber).
+    pub thermal: Option<ThermalSettings>,
+    /// The bench's tolerances, for every result's type B uncertainty.
+    pub tolerances: trical_solver::uncertainty::BenchTolerances,
+    /// What a stop takes besides turning the head or moving the stage (settle, stillness,
+    /// integration), plus an allowance for the turn, seconds: for duration estimates.
+    pub stop_estimate_s: f64,
+}
+
+/// How temperature runs are controlled and modelled.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ThermalSettings {
+    /// When a soak is complete.
+    pub soak: crate::run::soak::SoakSettings,
+    /// How the temperature models are fitted.
+    pub models: trical_solver::thermal::ThermalOptions,
+    /// The set points the chamber accepts, C.
+    pub set_point_range_c: (f64, f64),
+    /// The chamber's ramp, C per second (for estimates).
+    pub ramp_c_per_s: f64,
+    /// The chamber also reads the block's temperature (soaks wait for it too).
+    pub block_sensor: bool,
+    /// Soak acceleration and its limits, when on (`[thermal] overdrive`).
+    pub overdrive: Option<crate::run::overdrive::Limits>,
+}
+
+impl EngineSettings {
+    /// The estimated duration of `sequence`, seconds: every stop's estimate, and at every set
+    /// point change (and remount) of a sweep a ramp from the previous temperature (the first
+    /// from `start_c`) and the minimum soak.
+    pub fn estimate_s(
+        &self,
+        sequence: &[trical_solver::sweep::SweepStop],
+        set_points_c: &[f64],
+        start_c: f64,
+    ) -> f64 {
+        let stops = sequence.len() as f64 * self.stop_estimate_s;
+        let Some(thermal) = &self.thermal else {
+            return stops;
+        };
+        if set_points_c.is_empty() {
+            return stops;
+        }
+        let mut soaks = 0.0;
+        let mut at_c = start_c;
+        let mut previous: Option<(usize, trical_solver::Mounting)> = None;
+        for s in sequence {
+            let key = (s.set_point, s.stop.mounting);
+            if previous != Some(key) {
+                let target = set_points_c[s.set_point];
+                soaks +=
+                    (target - at_c).abs() / thermal.ramp_c_per_s + thermal.soak.min.as_secs_f64();
+                at_c = target;
+                previous = Some(key);
+            }
+        }
+        stops + soaks
+    }
+}
+
+/// How often the encoder is read while waiting for the operator's turn and for stillness.
+const ENCODER_POLL: std::time::Duration = std::time::Duration::from_millis(5);
+
+/// How often it is read just after a turn prompt, when a quick operator may already be done:
+/// the time from the head arriving to the engine seeing it is part of every stop.
+const ARRIVAL_POLL: std::time::Duration = std::time::Duration::from_millis(1);
+
+/// The engine's settings from the configuration.
+pub fn engine_settings(config: &Config) -> EngineSettings {
+    EngineSettings {
+        stand: config.stand.kind,
+        angle_tolerance_deg: config.stand.angle_tolerance_deg(),
+        stillness_window: config.stand.stillness_window(),
+        stillness_tolerance_deg: config.stand.stillness_tolerance_deg(),
+        poll_interval: ENCODER_POLL,
+        arrival_poll: ARRIVAL_POLL,
+        settle: config.plan.settle(),
+        samples_per_stop: config.instruments.samples_per_stop as usize,
+        max_std_v: config.plan.max_std_v,
+        max_remeasure: config.plan.max_remeasure,
+        backoff_initial: config.faults.backoff(0),
+        backoff_max: std::time::Duration::from_secs_f64(config.faults.backoff_max_s),
+        suspend_limit: config.faults.suspend_limit(),
+        g_mps2: config.g_mps2(),
+        check_beta_deg: config.plan.check_beta_deg,
+        thermal: config
+            .instruments
+            .chamber
+            .as_ref()
+            .map(|chamber| thermal_settings(&config.thermal, chamber)),
+        tolerances: config
+            .uncertainty
+            .tolerances(config.instruments.scanner.is_some()),
+        stop_estimate_s: stop_estimate_s(config),
+    }
+}
+
+/// The soak and model settings of `[thermal]` for `chamber`.
+fn thermal_settings(
+    thermal: &crate::config::ThermalConfig,
+    chamber: &crate::config::ChamberConfig,
+) -> ThermalSettings {
+    let secs = std::time::Duration::from_secs_f64;
+    ThermalSettings {
+        soak: crate::run::soak::SoakSettings {
+            band_c: thermal.soak_band_c,
+            block_band_c: thermal.block_band_c,
+            min: secs(thermal.soak_min_s),
+            limit: secs(thermal.soak_limit_s),
+            poll: secs(thermal.poll_s),
+        },
+        models: trical_solver::thermal::ThermalOptions {
+            reference_c: thermal.reference_c,
+            max_degree: thermal.max_degree,
+            temperature_resolution_c: thermal.temperature_resolution_c,
+            ..Default::default()
+        },
+        set_point_range_c: chamber.set_point_range_c(),
+        ramp_c_per_s: thermal.ramp_c_per_min / 60.0,
+        block_sensor: chamber.has_block_sensor(),
+        overdrive: thermal.overdrive.then(|| {
+            let (lo, hi) = chamber.set_point_range_c();
+            crate::run::overdrive::Limits {
+                max_overshoot_c: thermal.max_overshoot_c,
+                min_c: thermal.block_min_c.map_or(lo, |b| b.max(lo)),
+                max_c: thermal.block_max_c.map_or(hi, |b| b.min(hi)),
+            }
+        }),
+    }
+}
+
+/// A stop's settle time, stillness window and integration (50 Hz line cycles), plus an
+/// allowance for the turn: 5 s for an operator, 3 s for the stage.
+fn stop_estimate_s(config: &Config) -> f64 {
+    let integration = config.instruments.samples_per_stop as f64 * config.instruments.nplc / 50.0;
+    let turn = match config.stand.kind {
+        StandKind::Manual => 5.0,
+        StandKind::Motorised => 3.0,
+    };
+    config.plan.settle_s + config.stand.stillness_window_s + integration + turn
+}

@@ -1,0 +1,282 @@
+//! The [`Certificate`]: everything the certificate, the passport and the DCC show, independent
+//! of gRPC and of the journal; its verdict, dates and traceability, and a temperature
+//! calibration's [`ThermalSection`].
+
+use std::collections::BTreeMap;
+
+use serde::{Deserialize, Serialize};
+use trical_solver::report::SolutionReport;
+use trical_solver::thermal::{
+    SecondOrderPoint, TemperaturePoint, ThermalError, ThermalModel, ThermalOptions,
+};
+use trical_solver::Reading;
+
+use crate::admin::{Administration, InstrumentTrace};
+use crate::format;
+
+/// Everything the certificate and the passport show, independent of gRPC and of the journal.
+///
+/// `report` serialises as the solver's own JSON (`result.json`), so a certificate round-trips
+/// through JSON.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Certificate {
+    /// The run id (the journal's directory name).
+    pub run_id: String,
+    /// Serial number of the block under test.
+    pub unit_serial: String,
+    /// Who ran the test.
+    pub operator: String,
+    /// When the run was created, RFC 3339 UTC text as recorded.
+    pub created_utc: String,
+    /// The plan's name (`standard`, `extended`, `check`, ...).
+    pub plan_name: String,
+    /// The solver asked for (`closed-form`, `least-squares`, `mounting-aware`).
+    pub solver: String,
+    /// How local g was obtained, for people: e.g. `g = 9.80665 m/s^2 (configured)`.
+    pub site: String,
+    /// Local g used, m/s^2.
+    pub g_mps2: f64,
+    /// Instrument identities by role (`dmm_x` -> its `*IDN?` reply, ...).
+    #[serde(default)]
+    pub instruments: BTreeMap<String, String>,
+    /// Version of the daemon (or tool) that made the run.
+    #[serde(default)]
+    pub daemon_version: String,
+    /// The operator's free-text notes.
+    #[serde(default)]
+    pub notes: String,
+    /// The run's state as recorded (`completed`, `aborted`, ...).
+    pub state: String,
+    /// For a check run: the run whose coefficients are checked.
+    #[serde(default)]
+    pub coefficients_from_run: Option<String>,
+    /// The solution: coefficients, uncertainties, residuals, drift, gravity check.
+    pub report: SolutionReport,
+    /// The readings the solution came from, in the solver's row order, to label stops by
+    /// mounting, pass and position; empty when not at hand (stops are then labelled by row).
+    #[serde(default)]
+    pub readings: Vec<Reading>,
+    /// Another solution of the same block to set beside this one (e.g. the standard test's),
+    /// with its label.
+    #[serde(default)]
+    pub comparison: Option<(String, SolutionReport)>,
+    /// A temperature calibration: the solution at each set point and the temperature models
+    /// of the coefficients. `report` is then the solution at the temperature nearest `T_ref`.
+    /// Absent (`None`, and absent from older JSON) for a test at one temperature.
+    #[serde(default)]
+    pub thermal: Option<ThermalSection>,
+    /// The clause 7.8 contents: laboratory, customer, item, dates, approval, traceability,
+    /// deviations (all defaulted in JSON made before they existed).
+    #[serde(default)]
+    pub admin: Administration,
+}
+
+/// The readings, when they match the report row for row (the gravity check has one attitude
+/// per reading, in order); otherwise none, and stops are labelled by row number.
+pub(crate) fn matched_readings(cert: &Certificate) -> Option<&[Reading]> {
+    let n = cert.report.gravity_check.attitudes.len();
+    (!cert.readings.is_empty() && cert.readings.len() == n).then_some(cert.readings.as_slice())
+}
+
+/// Each parameter's uncertainty (the 12 coefficients, then any second-order terms) split into
+/// the part of its own set point (type A, the angle readings, and the brackets when every set
+/// point remounts the block) and the part common to every set point of the run (the
+/// levelling, the voltmeters, the brackets of a mounting-major run), from the solution's GUM
+/// budget; `None` without a budget.
+fn split_uncertainty(
+    report: &SolutionReport,
+    bracket_common: bool,
+) -> Option<(Vec<f64>, Vec<f64>)> {
+    use trical_solver::uncertainty::UncertaintySource as S;
+    let u = report.uncertainty.as_ref()?;
+    let mut own = Vec::with_capacity(u.budget.len());
+    let mut common = Vec::with_capacity(u.budget.len());
+    for b in &u.budget {
+        let (mut o, mut c) = (0.0, 0.0);
+        for part in &b.contributions {
+            let v = part.standard_uncertainty.powi(2);
+            let is_common = match part.source {
+                S::Repeatability | S::AngleReading => false,
+                S::Bracket => bracket_common,
+                S::ShaftTilt | S::AngleZero | S::VoltmeterX | S::VoltmeterY | S::VoltmeterZ => true,
+            };
+            if is_common {
+                c += v;
+            } else {
+                o += v;
+            }
+        }
+        // A point's own uncertainty is never zero (a noiseless simulation): floor it at a
+        // millionth of the total so that the weights stay finite.
+        own.push(o.sqrt().max(1e-6 * b.standard_uncertainty).max(1e-15));
+        common.push(c.sqrt());
+    }
+    Some((own, common))
+}
+
+/// The first `N` values from `offset`, when `values` has them.
+fn block<const N: usize>(values: &[f64], offset: usize) -> Option<[f64; N]> {
+    values.get(offset..offset + N)?.try_into().ok()
+}
+
+/// A temperature's solution as a point of the temperature models.
+fn temperature_point(t: &TemperatureResult, bracket_common: bool) -> TemperaturePoint {
+    let split = split_uncertainty(&t.report, bracket_common);
+    let own = split.as_ref().map(|(own, _)| own.as_slice());
+    let common = split.as_ref().map(|(_, common)| common.as_slice());
+    let second_order = t.report.coefficients.coefficients().second_order.map(|q| {
+        let terms = q.to_array();
+        SecondOrderPoint {
+            terms_v_per_g2: terms,
+            std: own.and_then(|s| block(s, 12)),
+            common_std: common.and_then(|s| block(s, 12)),
+        }
+    });
+    TemperaturePoint {
+        temperature_c: t.temperature_c,
+        temperature_std_c: t.temperature_std_c,
+        coefficients: format::coefficient_values(&t.report.coefficients),
+        std: own
+            .and_then(|s| block(s, 0))
+            .or_else(|| t.report.std.as_ref().map(format::coefficient_values)),
+        common_std: common.and_then(|s| block(s, 0)),
+        second_order,
+    }
+}
+
+impl Certificate {
+    /// The verdict: true when the gravity check passed at every attitude and at least one
+    /// attitude was checked (an empty check proves nothing, so it is not a pass).
+    ///
+    /// With a [`ThermalSection`], the gravity check must also have passed (and not been empty)
+    /// at every temperature of the section, and the section must hold at least one
+    /// temperature: one temperature outside the band fails the whole certificate. The
+    /// temperature models' warnings are shown but do not decide the verdict.
+    pub fn passed(&self) -> bool {
+        verdict(&self.report) && self.thermal.as_ref().is_none_or(ThermalSection::passed)
+    }
+}
+
+/// The solution at one set point of a temperature calibration.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TemperatureResult {
+    /// The chamber's set point, degrees Celsius.
+    pub set_point_c: f64,
+    /// The block's mean temperature over the stops solved, degrees Celsius (the temperature
+    /// the models are fitted against).
+    pub temperature_c: f64,
+    /// Its standard uncertainty, degrees Celsius (`trical_solver::thermal::point_temperature`:
+    /// the readings' scatter and resolution); `None`: taken as exact.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub temperature_std_c: Option<f64>,
+    /// The solution at this temperature, with its own gravity check.
+    pub report: SolutionReport,
+}
+
+/// A temperature calibration: the solution at each set point and the fitted models.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ThermalSection {
+    /// Per set point: the set point, the mean block temperature, and that temperature's
+    /// solution.
+    pub temperatures: Vec<TemperatureResult>,
+    /// The fitted models.
+    pub model: ThermalModel,
+}
+
+impl ThermalSection {
+    /// Fits the temperature models to `temperatures` (each report's coefficients and, when
+    /// every report has them, their standard uncertainties) and keeps both, the temperatures
+    /// sorted by block temperature.
+    pub fn fit(
+        mut temperatures: Vec<TemperatureResult>,
+        options: &ThermalOptions,
+    ) -> Result<Self, ThermalError> {
+        temperatures.sort_by(|a, b| a.temperature_c.total_cmp(&b.temperature_c));
+        let points: Vec<TemperaturePoint> = temperatures
+            .iter()
+            .map(|t| temperature_point(t, options.bracket_common))
+            .collect();
+        let model = ThermalModel::fit(&points, options)?;
+        Ok(ThermalSection {
+            temperatures,
+            model,
+        })
+    }
+
+    /// True when there is at least one temperature and the gravity check passed (and was not
+    /// empty) at every one.
+    pub fn passed(&self) -> bool {
+        !self.temperatures.is_empty() && self.temperatures.iter().all(|t| verdict(&t.report))
+    }
+}
+
+/// The verdict of a report: its gravity check passed and was not empty.
+pub(crate) fn verdict(report: &SolutionReport) -> bool {
+    report.gravity_check.pass && !report.gravity_check.attitudes.is_empty()
+}
+
+impl Certificate {
+    /// The certificate's id: the configured one, else `TRICAL-<run id>`.
+    pub fn certificate_id(&self) -> String {
+        if self.admin.certificate_id.is_empty() {
+            format!("TRICAL-{}", self.run_id)
+        } else {
+            self.admin.certificate_id.clone()
+        }
+    }
+
+    /// The date of issue, `YYYY-MM-DD`: the approval's day; `None` for a draft.
+    pub fn issue_date(&self) -> Option<String> {
+        let approval = self.admin.approval.as_ref()?;
+        approval.at_utc.get(..10).map(str::to_string)
+    }
+
+    /// True until the certificate is approved.
+    pub fn is_draft(&self) -> bool {
+        self.admin.approval.is_none()
+    }
+
+    /// The instruments whose calibration was past due on the day the run started.
+    pub fn overdue_instruments(&self) -> Vec<&InstrumentTrace> {
+        let start = self.performance_dates().0;
+        self.admin
+            .traceability
+            .iter()
+            .filter(|t| t.overdue_on(&start))
+            .collect()
+    }
+
+    /// The first and last day of the measurements, `YYYY-MM-DD`: from the readings' time
+    /// stamps, else the run's creation time for both.
+    pub fn performance_dates(&self) -> (String, String) {
+        let mut times: Vec<&str> = self
+            .readings
+            .iter()
+            .filter_map(|r| r.time_utc.as_deref())
+            .filter(|t| t.len() >= 10)
+            .collect();
+        times.sort_unstable();
+        let day = |t: &str| t.get(..10).unwrap_or("").to_string();
+        match (times.first(), times.last()) {
+            (Some(first), Some(last)) => (day(first), day(last)),
+            _ => (day(&self.created_utc), day(&self.created_utc)),
+        }
+    }
+
+    /// The block's temperature over the stops, degrees Celsius: `(min, mean, max)`, when the
+    /// readings carry it.
+    pub fn block_temperature_c(&self) -> Option<(f64, f64, f64)> {
+        let t: Vec<f64> = self
+            .readings
+            .iter()
+            .filter_map(|r| r.temperature_c)
+            .filter(|t| t.is_finite())
+            .collect();
+        if t.is_empty() {
+            return None;
+        }
+        let min = t.iter().copied().fold(f64::INFINITY, f64::min);
+        let max = t.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        Some((min, t.iter().sum::<f64>() / t.len() as f64, max))
+    }
+}
