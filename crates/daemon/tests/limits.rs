@@ -130,8 +130,9 @@ async fn every_input_has_a_limit_and_runs_at_the_limits_are_listed() {
         .start_run(request(&ok, &ok, &huge, ""))
         .await
         .expect_err("a 600 kB request is refused");
+    assert_eq!(status.code(), Code::ResourceExhausted, "{status:?}");
     assert!(
-        matches!(status.code(), Code::ResourceExhausted | Code::OutOfRange),
+        status.message().contains("limit of 262144 bytes (256 KiB)"),
         "{status:?}"
     );
     let mut sweep = request(&ok, &ok, "standard", "");

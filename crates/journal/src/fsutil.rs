@@ -12,11 +12,20 @@ pub(crate) fn atomic_write(path: &Path, bytes: &[u8]) -> Result<(), JournalError
     let mut tmp_name = path.as_os_str().to_owned();
     tmp_name.push(".tmp");
     let tmp = Path::new(&tmp_name);
-    let mut file = File::create(tmp).at(tmp)?;
-    file.write_all(bytes).at(tmp)?;
-    file.sync_all().at(tmp)?;
-    drop(file);
-    std::fs::rename(tmp, path).at(path)?;
+    let written = (|| {
+        crate::faults::check(path, crate::faults::Op::Write).at(path)?;
+        let mut file = File::create(tmp).at(tmp)?;
+        file.write_all(bytes).at(tmp)?;
+        crate::faults::check(path, crate::faults::Op::Sync).at(path)?;
+        file.sync_all().at(tmp)?;
+        drop(file);
+        std::fs::rename(tmp, path).at(path)
+    })();
+    if written.is_err() {
+        // A full disk: the partial temporary file would hold the space the retry needs.
+        let _ = std::fs::remove_file(tmp);
+    }
+    written?;
     sync_dir(path.parent().unwrap_or(Path::new(".")))
 }
 

@@ -23,6 +23,7 @@
 #![warn(missing_docs)]
 
 mod error;
+pub mod faults;
 mod fsutil;
 mod meta;
 mod run;

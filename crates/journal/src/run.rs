@@ -99,6 +99,7 @@ impl LineFile {
     /// Fsyncs the file's data: through the open descriptor, or through a descriptor opened
     /// for the call (on Linux `fdatasync` flushes the file, whichever descriptor wrote it).
     fn sync(&self) -> Result<(), JournalError> {
+        crate::faults::check(&self.path, crate::faults::Op::Sync).at(&self.path)?;
         match &self.file {
             Some(file) => file.sync_data().at(&self.path),
             None => sync_path(&self.path),
@@ -143,16 +144,16 @@ impl LineFile {
         let path = self.path.clone();
         let file = self.writer()?;
         let before = file.metadata().at(&path)?.len();
-        let written =
-            file.write_all(line.as_bytes()).and_then(
-                |()| {
-                    if sync {
-                        file.sync_data()
-                    } else {
-                        Ok(())
-                    }
-                },
-            );
+        let written = crate::faults::check(&path, crate::faults::Op::Write)
+            .and_then(|()| file.write_all(line.as_bytes()))
+            .and_then(|()| {
+                if sync {
+                    crate::faults::check(&path, crate::faults::Op::Sync)?;
+                    file.sync_data()
+                } else {
+                    Ok(())
+                }
+            });
         if let Err(source) = written {
             // Best effort: leave no partial line behind; re-check the tail on the next append.
             let _ = file.set_len(before).and_then(|()| file.sync_data());
@@ -196,6 +197,7 @@ impl EventsSync {
 
 /// Opens `path` and fdatasyncs it.
 fn sync_path(path: &Path) -> Result<(), JournalError> {
+    crate::faults::check(path, crate::faults::Op::Sync).at(path)?;
     File::open(path).and_then(|file| file.sync_data()).at(path)
 }
 

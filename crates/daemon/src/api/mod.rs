@@ -2,7 +2,8 @@
 //!
 //! The core, free of transport: the runs it knows, starting, steering, results ([`daemon`]);
 //! the gRPC service over it ([`service`]) with bearer tokens and roles ([`auth`]) and
-//! `WatchBench` samples ([`live`]); and the daemon's start and stop: journal, core, gRPC server
+//! `WatchBench` samples ([`live`]), over-size requests refused as RESOURCE_EXHAUSTED
+//! ([`request_size`]); and the daemon's start and stop: journal, core, gRPC server
 //! and `/metrics` ([`server`]).
 //!
 //! Uses every room below it: [`crate::common`], [`crate::config`], [`crate::bench`],
@@ -11,5 +12,6 @@
 pub mod auth;
 pub mod daemon;
 pub mod live;
+pub mod request_size;
 pub mod server;
 pub mod service;

@@ -156,7 +156,9 @@ pub async fn start(config: &Config, options: StartOptions) -> Result<RunningDaem
         .build_v1()
         .map_err(|e| ServeError::Setup(format!("server reflection: {e}")))?;
 
-    let mut builder = Server::builder();
+    let mut builder = Server::builder().layer(tower::util::MapResponseLayer::new(
+        crate::api::request_size::resource_exhausted,
+    ));
     if let Some(tls) = &config.server.tls {
         let read = |p: &std::path::Path| {
             std::fs::read(p)

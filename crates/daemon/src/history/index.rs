@@ -12,7 +12,7 @@
 //! - Only runs that are being worked on, watched or asked about are held in memory (as
 //!   [`RunHandle`]s); everything else comes from here.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::Instant;
 
@@ -26,6 +26,8 @@ use crate::run::view::RunView;
 #[derive(Debug)]
 pub struct RunIndex {
     index: Index,
+    /// The index file (named in errors).
+    path: PathBuf,
     bench_id: String,
     /// Raised on every change (wakes the replay to the lab's shared database).
     changes: Arc<crate::history::signal::Signal>,
@@ -55,6 +57,7 @@ impl RunIndex {
         Ok((
             RunIndex {
                 index,
+                path,
                 bench_id: bench_id.to_string(),
                 changes: Arc::default(),
             },
@@ -78,22 +81,53 @@ impl RunIndex {
     }
 
     /// Writes a run's row from its view (after its `run.json` was rewritten).
-    pub fn run_changed(&self, view: &RunView, dir: &Path) {
+    /// A failed write is returned, naming the index file (a full or read-only data disk
+    /// suspends the run until it takes the row).
+    pub fn run_changed(&self, view: &RunView, dir: &Path) -> Result<(), String> {
         let record = self.record_of(view, &stamp_of(dir));
-        if let Err(e) = self.index.upsert_run(&record) {
+        let written = trical_journal::faults::check(&self.path, trical_journal::faults::Op::Write)
+            .map_err(|e| e.to_string())
+            .and_then(|()| self.index.upsert_run(&record).map_err(|e| e.to_string()));
+        if let Err(e) = written {
             tracing::error!(run = %view.meta.id, error = %e, "cannot update the run index");
+            return Err(self.fault_reason(&e));
         }
         self.changes.raise();
+        Ok(())
+    }
+
+    /// `e` (a failed write of the index) in the words of a data disk's fault.
+    fn fault_reason(&self, e: &str) -> String {
+        let lower = e.to_ascii_lowercase();
+        let what = if lower.contains("full") || lower.contains("no space") {
+            "data disk full"
+        } else if lower.contains("read-only") || lower.contains("readonly") {
+            "data disk read-only"
+        } else {
+            "cannot write the data disk"
+        };
+        let path = self.path.display().to_string();
+        if e.contains(&path) {
+            format!("{what}: {e}")
+        } else {
+            format!("{what}: {path}: {e}")
+        }
     }
 
     /// Writes a run's result row (after its `result.json` was written).
-    pub fn result_stored(&self, run_id: &str, result: &serde_json::Value) {
+    pub fn result_stored(&self, run_id: &str, result: &serde_json::Value) -> Result<(), String> {
         if let Some(record) = result_record_of(&self.bench_id, run_id, result) {
-            if let Err(e) = self.index.upsert_result(&record) {
+            let written =
+                trical_journal::faults::check(&self.path, trical_journal::faults::Op::Write)
+                    .map_err(|e| e.to_string())
+                    .and_then(|()| self.index.upsert_result(&record).map_err(|e| e.to_string()));
+            if let Err(e) = written {
                 tracing::error!(run = %run_id, error = %e, "cannot index the run's result");
+                return Err(self.fault_reason(&e));
             }
         }
         self.changes.raise();
+        Ok(())
     }
 
     /// The row of a run at rest.
@@ -304,11 +338,11 @@ pub fn run_from_record(record: &RunRecord) -> pb::Run {
 pub type SharedIndex = Arc<RunIndex>;
 
 impl crate::run::handle::IndexUpdates for RunIndex {
-    fn run_changed(&self, view: &RunView, dir: &Path) {
-        RunIndex::run_changed(self, view, dir);
+    fn run_changed(&self, view: &RunView, dir: &Path) -> Result<(), String> {
+        RunIndex::run_changed(self, view, dir)
     }
 
-    fn result_stored(&self, run_id: &str, result: &serde_json::Value) {
-        RunIndex::result_stored(self, run_id, result);
+    fn result_stored(&self, run_id: &str, result: &serde_json::Value) -> Result<(), String> {
+        RunIndex::result_stored(self, run_id, result)
     }
 }

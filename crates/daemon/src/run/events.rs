@@ -10,6 +10,13 @@
 //! and its prompt, share one fsync), or at the latest [`COMMIT_HOLD`] after the first pending
 //! event.
 //!
+//! A failed write or fsync of the journal (a full or read-only disk) puts the log *at fault*:
+//! from then on nothing is published, the events not known to be on disk are held in order,
+//! and new events join them without a write being tried. [`EventLog::retry`] (the engine's
+//! suspension, once the disk may take writes again) writes what the journal lacks, fsyncs, and
+//! only then publishes the held events, under the numbers they had: a watcher never sees an
+//! event the journal does not hold, and the journal never gives a number to another event.
+//!
 //! A watcher asks for the events after the last number it saw, gets the history first and then
 //! live ones, without a gap or a duplicate. Broadcasting never blocks the run: a watcher that
 //! falls behind the channel's capacity is told it lagged and reconnects with its last number.
@@ -32,8 +39,8 @@ pub const COMMIT_HOLD: Duration = Duration::from_millis(2);
 const COMMITTER_IDLE: Duration = Duration::from_secs(2);
 
 /// Makes every event written so far durable (the journal's fsync); called by the committer
-/// with no lock held. An error is logged, and the events are published all the same (as a
-/// failed journal write always was): the run's next recorded stop fails on such a disk.
+/// with no lock held. An error puts the log at fault: the events it covered are held, not
+/// published, until [`EventLog::retry`] succeeds.
 pub type SyncFn = Box<dyn Fn() -> Result<(), String> + Send + Sync>;
 
 /// One run's events.
@@ -76,6 +83,11 @@ struct State {
     in_flight: usize,
     /// Whether a committer thread is alive (it ends after [`COMMITTER_IDLE`] without work).
     committer: bool,
+    /// Why the journal cannot be trusted to hold new events (a failed write or fsync), until a
+    /// retry succeeds.
+    fault: Option<String>,
+    /// Events numbered but not published because the log is at fault, in order.
+    held: Vec<Arc<RunEvent>>,
 }
 
 fn lock(mutex: &Mutex<State>) -> MutexGuard<'_, State> {
@@ -99,6 +111,8 @@ impl EventLog {
                     requested: false,
                     in_flight: 0,
                     committer: false,
+                    fault: None,
+                    held: Vec::new(),
                 }),
                 work: Condvar::new(),
                 published: Condvar::new(),
@@ -118,13 +132,19 @@ impl EventLog {
     /// after the oldest pending event. The number is assigned under the lock, so numbers have
     /// no gaps.
     pub fn push(&self, kind: run_event::Kind) -> Arc<RunEvent> {
-        self.push_with(kind, |_| {})
+        self.push_with(kind, |_| Ok(()))
     }
 
     /// As [`EventLog::push`], calling `write` with the numbered event before it is queued for
     /// the commit (the run writes it to the journal there: every event the committer's fsync
-    /// covers was written before that fsync began).
-    pub fn push_with(&self, kind: run_event::Kind, write: impl FnOnce(&RunEvent)) -> Arc<RunEvent> {
+    /// covers was written before that fsync began). When `write` fails, or the log is already
+    /// at fault (then `write` is not called), the event is held, not published, until a
+    /// [`EventLog::retry`] succeeds.
+    pub fn push_with(
+        &self,
+        kind: run_event::Kind,
+        write: impl FnOnce(&RunEvent) -> Result<(), String>,
+    ) -> Arc<RunEvent> {
         let shared = &self.shared;
         let mut state = lock(&shared.state);
         state.last_assigned += 1;
@@ -134,7 +154,17 @@ impl EventLog {
             time_utc: crate::common::clock::now_utc(),
             kind: Some(kind),
         });
-        write(&event);
+        if state.fault.is_some() {
+            state.held.push(Arc::clone(&event));
+            return event;
+        }
+        if let Err(e) = write(&event) {
+            tracing::error!(run = %shared.run_id, seq = event.seq, error = %e,
+                "cannot journal an event; holding it and every later one until the disk takes writes");
+            state.fault = Some(e);
+            state.held.push(Arc::clone(&event));
+            return event;
+        }
         let first = state.pending.is_empty();
         if first {
             state.pending_since = Instant::now();
@@ -199,6 +229,68 @@ impl EventLog {
         }
     }
 
+    /// Why the log is at fault (nothing is published until a retry succeeds), if it is.
+    pub fn fault(&self) -> Option<String> {
+        lock(&self.shared.state).fault.clone()
+    }
+
+    /// Puts the log at fault for `reason` (another of the run's files could not be written):
+    /// events from now on are held until a retry succeeds. A fault already set is kept.
+    pub fn set_fault(&self, reason: String) {
+        let mut state = lock(&self.shared.state);
+        if state.fault.is_none() {
+            state.fault = Some(reason);
+        }
+    }
+
+    /// How many events are held, not published.
+    pub fn held(&self) -> usize {
+        lock(&self.shared.state).held.len()
+    }
+
+    /// Brings the journal up to date and, when it is, clears the fault and publishes the held
+    /// events in order: every held event whose number `present` does not report (read back
+    /// from the journal) is written with `write`, then `sync` makes them durable. Waits for a
+    /// commit in flight first. On an error the log stays at fault, every event still held.
+    pub fn retry(
+        &self,
+        present: &dyn Fn(u64) -> bool,
+        write: &mut dyn FnMut(&RunEvent) -> Result<(), String>,
+        sync: &dyn Fn() -> Result<(), String>,
+    ) -> Result<(), String> {
+        let shared = &self.shared;
+        let mut state = lock(&shared.state);
+        while state.in_flight > 0 {
+            state = shared
+                .published
+                .wait(state)
+                .unwrap_or_else(PoisonError::into_inner);
+        }
+        // Written but not yet synced events are older than the held ones.
+        let mut queue = std::mem::take(&mut state.pending);
+        queue.append(&mut state.held);
+        state.held = queue;
+        state.requested = false;
+        let written = state
+            .held
+            .iter()
+            .filter(|e| !present(e.seq))
+            .try_for_each(|e| write(e))
+            .and_then(|()| sync());
+        if let Err(e) = written {
+            state.fault = Some(e.clone());
+            return Err(e);
+        }
+        let held = std::mem::take(&mut state.held);
+        for event in held {
+            let _ = shared.live.send(Arc::clone(&event));
+            state.history.push(event);
+        }
+        state.fault = None;
+        shared.published.notify_all();
+        Ok(())
+    }
+
     /// The last sequence number given to an event (committed or not), 0 when there are none.
     pub fn last_seq(&self) -> u64 {
         lock(&self.shared.state).last_assigned
@@ -230,11 +322,28 @@ impl Shared {
     /// Syncs, then publishes `batch` (history and broadcast under the lock, so a new watcher
     /// sees each event exactly once).
     fn commit(&self, batch: Vec<Arc<RunEvent>>) {
-        if let Err(e) = (self.sync)() {
-            tracing::error!(run = %self.run_id, error = %e, events = batch.len(),
-                "cannot sync the journalled events");
-        }
+        let synced = (self.sync)();
         let mut state = lock(&self.state);
+        if let Err(e) = synced {
+            tracing::error!(run = %self.run_id, error = %e, events = batch.len(),
+                "cannot sync the journalled events; holding them until the disk takes writes");
+            if state.fault.is_none() {
+                state.fault = Some(e);
+            }
+        }
+        if state.fault.is_some() {
+            // Nothing is published while the journal is at fault: the batch, the events written
+            // after it and those held since wait for the retry, in order (a fsync that failed
+            // is never just tried again: the retry reads the file back first).
+            let mut held = batch;
+            held.append(&mut state.pending);
+            held.append(&mut state.held);
+            state.held = held;
+            state.requested = false;
+            state.in_flight = 0;
+            self.published.notify_all();
+            return;
+        }
         for event in batch {
             // No receivers is fine: nobody is watching.
             let _ = self.live.send(Arc::clone(&event));
@@ -298,6 +407,85 @@ impl Shared {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A failed write holds the event and every later one: none is published, none loses its
+    /// number; the retry writes what the journal lacks, in order, and then publishes them all.
+    #[test]
+    fn a_failed_write_holds_events_until_a_retry_publishes_them_in_order() {
+        let log = EventLog::in_memory("r");
+        let (_, mut live) = log.watch(0);
+        log.push(run_event::Kind::Fault("one".into()));
+        log.flush();
+        assert_eq!(live.try_recv().unwrap().seq, 1);
+        log.push_with(run_event::Kind::Fault("two".into()), |_| {
+            Err("data disk full: events.jsonl: No space left on device".into())
+        });
+        let mut tried = false;
+        log.push_with(run_event::Kind::Fault("three".into()), |_| {
+            tried = true;
+            Ok(())
+        });
+        assert!(!tried, "no write is tried while the log is at fault");
+        log.flush();
+        assert!(
+            live.try_recv().is_err(),
+            "nothing is published while at fault"
+        );
+        assert_eq!(log.held(), 2);
+        assert!(log.fault().unwrap().contains("No space left"));
+        // Still failing: everything stays held.
+        let mut written = Vec::new();
+        let failed = log.retry(&|_| false, &mut |_| Err("still full".into()), &|| Ok(()));
+        assert_eq!(failed, Err("still full".to_string()));
+        assert_eq!(log.held(), 2);
+        // Seq 2 turns out to be on disk already (read back): only 3 is written.
+        log.retry(
+            &|seq| seq == 2,
+            &mut |e| {
+                written.push(e.seq);
+                Ok(())
+            },
+            &|| Ok(()),
+        )
+        .unwrap();
+        assert_eq!(written, [3]);
+        assert_eq!(live.try_recv().unwrap().seq, 2);
+        assert_eq!(live.try_recv().unwrap().seq, 3);
+        assert!(log.fault().is_none());
+        let next = log.push(run_event::Kind::Fault("four".into()));
+        assert_eq!(next.seq, 4);
+        log.flush();
+        assert_eq!(live.try_recv().unwrap().seq, 4);
+        let (history, _) = log.watch(0);
+        let seqs: Vec<u64> = history.iter().map(|e| e.seq).collect();
+        assert_eq!(seqs, [1, 2, 3, 4]);
+    }
+
+    /// A failed fsync publishes nothing of its batch until a retry syncs it.
+    #[test]
+    fn a_failed_sync_holds_its_batch() {
+        let fail = Arc::new(std::sync::atomic::AtomicBool::new(true));
+        let flag = Arc::clone(&fail);
+        let log = EventLog::new(
+            "r",
+            Vec::new(),
+            Box::new(move || {
+                if flag.load(std::sync::atomic::Ordering::SeqCst) {
+                    Err("data disk I/O error".into())
+                } else {
+                    Ok(())
+                }
+            }),
+        );
+        let (_, mut live) = log.watch(0);
+        log.push(run_event::Kind::Fault("one".into()));
+        log.flush();
+        assert!(live.try_recv().is_err());
+        assert_eq!(log.fault().as_deref(), Some("data disk I/O error"));
+        fail.store(false, std::sync::atomic::Ordering::SeqCst);
+        log.retry(&|_| true, &mut |_| Ok(()), &|| Ok(())).unwrap();
+        assert_eq!(live.try_recv().unwrap().seq, 1);
+    }
     use std::sync::atomic::{AtomicUsize, Ordering};
 
     #[tokio::test]
@@ -350,6 +538,7 @@ mod tests {
         for i in 0..50 {
             log.push_with(run_event::Kind::Fault(format!("f{i}")), |_| {
                 written.fetch_add(1, Ordering::SeqCst);
+                Ok(())
             });
             if i % 5 == 0 {
                 // Let batches of different sizes form.

@@ -1,6 +1,7 @@
 //! One run as the daemon holds it: its journal, its event log, what clients see of it (state,
 //! progress, the open prompt), and the command channel of the engine thread working on it.
 
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc;
 use std::sync::Mutex;
 use std::thread::JoinHandle;
@@ -47,15 +48,37 @@ pub enum Command {
     },
     /// The daemon is stopping: leave the run paused (interrupted).
     Shutdown,
+    /// Retry the journal now (a run suspended for its data disk; `Resume` asks for it).
+    Retry,
 }
 
 /// What keeps the run index current (the history's `RunIndex`): told of each change of a run's
 /// files. The run knows nothing of the index beyond this.
 pub trait IndexUpdates: Send + Sync {
-    /// The run's `run.json` (in `dir`) now says what `view` holds.
-    fn run_changed(&self, view: &RunView, dir: &std::path::Path);
+    /// The run's `run.json` (in `dir`) now says what `view` holds; an error names the index
+    /// file and the cause.
+    fn run_changed(&self, view: &RunView, dir: &std::path::Path) -> Result<(), String>;
     /// The run's `result.json` is now `result`.
-    fn result_stored(&self, run_id: &str, result: &serde_json::Value);
+    fn result_stored(&self, run_id: &str, result: &serde_json::Value) -> Result<(), String>;
+}
+
+/// A failed write of the data disk in words: what the disk is (full, read-only, failing), the
+/// file and the OS error (`data disk full: .../readings.csv: No space left on device (os error
+/// 28)`).
+pub fn host_fault_reason(error: &JournalError) -> String {
+    match error {
+        JournalError::Io { path, source } => {
+            let what = match source.raw_os_error() {
+                Some(28) => "data disk full",
+                Some(122) => "data disk quota exceeded",
+                Some(30) => "data disk read-only",
+                Some(5) => "data disk I/O error",
+                _ => "cannot write the data disk",
+            };
+            format!("{what}: {}: {source}", path.display())
+        }
+        other => format!("cannot write the journal: {other}"),
+    }
 }
 
 /// A run: journal, events, view and engine.
@@ -74,6 +97,10 @@ pub struct RunHandle {
     index: std::sync::OnceLock<std::sync::Arc<dyn IndexUpdates>>,
     /// The daemon's metrics, fed by this run's events, once the daemon sets them.
     metrics: std::sync::OnceLock<std::sync::Arc<crate::ops::metrics::Metrics>>,
+    /// `run.json` could not be rewritten: the retry writes it from the view.
+    meta_dirty: AtomicBool,
+    /// The index row could not be written: the retry writes it.
+    index_dirty: AtomicBool,
 }
 
 impl RunHandle {
@@ -94,7 +121,7 @@ impl RunHandle {
             events: EventLog::new(
                 &meta.id,
                 events,
-                Box::new(move || sync.sync().map_err(|e| e.to_string())),
+                Box::new(move || sync.sync().map_err(|e| host_fault_reason(&e))),
             ),
             journal: Mutex::new(journal),
             view: Mutex::new(RunView {
@@ -110,6 +137,8 @@ impl RunHandle {
             notifier: std::sync::OnceLock::new(),
             index: std::sync::OnceLock::new(),
             metrics: std::sync::OnceLock::new(),
+            meta_dirty: AtomicBool::new(false),
+            index_dirty: AtomicBool::new(false),
         })
     }
 
@@ -145,17 +174,83 @@ impl RunHandle {
     fn reindex_view(&self, view: &RunView) {
         if let Some(index) = self.index.get() {
             let dir = self.with_journal(|j| j.dir().to_path_buf());
-            index.run_changed(view, &dir);
+            if let Err(e) = index.run_changed(view, &dir) {
+                self.index_dirty.store(true, Ordering::SeqCst);
+                self.events.set_fault(e);
+            }
         }
     }
 
-    /// Writes `result.json` (atomically) and then the index's result row.
-    pub fn store_result(&self, result: &serde_json::Value) -> Result<(), JournalError> {
-        self.with_journal(|j| j.write_result(result))?;
+    /// Writes `result.json` (atomically) and then the index's result row. A failed write puts
+    /// the run's journal at fault (see [`RunHandle::journal_fault`]) and is returned.
+    pub fn store_result(&self, result: &serde_json::Value) -> Result<(), String> {
+        if let Err(e) = self.with_journal(|j| j.write_result(result)) {
+            let reason = host_fault_reason(&e);
+            self.events.set_fault(reason.clone());
+            return Err(reason);
+        }
         if let Some(index) = self.index.get() {
-            index.result_stored(&self.id, result);
+            if let Err(e) = index.result_stored(&self.id, result) {
+                self.events.set_fault(e.clone());
+                return Err(e);
+            }
         }
         Ok(())
+    }
+
+    /// Why the run's journal (or its index row) could not be written, while it cannot: no
+    /// event is published then (they are held), and the engine suspends the run.
+    pub fn journal_fault(&self) -> Option<String> {
+        self.events.fault()
+    }
+
+    /// Puts the run's journal at fault for `reason` (a failed write of one of its files).
+    pub fn set_journal_fault(&self, reason: String) {
+        self.events.set_fault(reason);
+    }
+
+    /// Tries to bring the run's files up to date after a journal fault: `run.json` from the
+    /// view, the index row, then the held events (the journal's events read back first, so a
+    /// line already there is not written twice; then one fsync); only then are the held events
+    /// published. `Ok` when nothing is at fault any more.
+    pub fn retry_journal(&self) -> Result<(), String> {
+        if self.meta_dirty.load(Ordering::SeqCst) {
+            let meta = self.view().meta;
+            self.with_journal(|j| j.write_meta(&meta))
+                .map_err(|e| host_fault_reason(&e))?;
+            self.meta_dirty.store(false, Ordering::SeqCst);
+            self.index_dirty.store(true, Ordering::SeqCst);
+        }
+        if self.index_dirty.load(Ordering::SeqCst) {
+            if let Some(index) = self.index.get() {
+                let dir = self.with_journal(|j| j.dir().to_path_buf());
+                index.run_changed(&self.view(), &dir)?;
+            }
+            self.index_dirty.store(false, Ordering::SeqCst);
+        }
+        let mut journal = crate::common::lock(&self.journal);
+        // Descriptors that saw a failed write or fsync are not trusted: the next append opens
+        // the file again and cuts a torn tail.
+        journal.close_files();
+        let present: std::collections::HashSet<u64> = journal
+            .events()
+            .map_err(|e| host_fault_reason(&e))?
+            .items
+            .iter()
+            .filter_map(|event| event.get("seq").and_then(serde_json::Value::as_u64))
+            .collect();
+        let sync = journal.events_sync().map_err(|e| host_fault_reason(&e))?;
+        self.events.retry(
+            &|seq| present.contains(&seq),
+            &mut |event| {
+                let json = serde_json::to_value(event)
+                    .map_err(|e| format!("cannot encode an event: {e}"))?;
+                journal
+                    .write_event(&json)
+                    .map_err(|e| host_fault_reason(&e))
+            },
+            &|| sync.sync().map_err(|e| host_fault_reason(&e)),
+        )
     }
 
     /// Runs `f` on the journal.
@@ -186,20 +281,21 @@ impl RunHandle {
             metrics.observe_event(&kind);
         }
         let mut journal = crate::common::lock(&self.journal);
-        let notifier = self.notifier.get();
-        self.events.push_with(kind, |event| {
-            if let Some((notifier, unit)) = notifier {
-                notifier.event(&self.id, unit, event);
-            }
-            match serde_json::to_value(event) {
-                Ok(json) => {
-                    if let Err(e) = journal.write_event(&json) {
-                        tracing::error!(run = %self.id, error = %e, "cannot journal an event");
-                    }
+        let event = self
+            .events
+            .push_with(kind, |event| match serde_json::to_value(event) {
+                Ok(json) => journal
+                    .write_event(&json)
+                    .map_err(|e| host_fault_reason(&e)),
+                Err(e) => {
+                    tracing::error!(run = %self.id, error = %e, "cannot encode an event");
+                    Ok(())
                 }
-                Err(e) => tracing::error!(run = %self.id, error = %e, "cannot encode an event"),
-            }
-        });
+            });
+        // A person hears of it even while the disk holds it back (a full disk is one).
+        if let Some((notifier, unit)) = self.notifier.get() {
+            notifier.event(&self.id, unit, &event);
+        }
     }
 
     /// Sends this run's events that need a person to `notifier` from now on (once).
@@ -239,6 +335,8 @@ impl RunHandle {
             let written = self.with_journal(|j| j.write_meta(&next.meta));
             if let Err(e) = &written {
                 tracing::error!(run = %self.id, error = %e, "cannot journal the run's state");
+                self.meta_dirty.store(true, Ordering::SeqCst);
+                self.events.set_fault(host_fault_reason(e));
             }
             written.is_ok()
         };

@@ -98,6 +98,11 @@ impl Daemon {
     /// Resumes a paused run at its first unrecorded stop.
     pub fn resume(&self, id: &str) -> Result<pb::Run, ApiError> {
         let run = self.run(id)?;
+        if run.state() == RunState::Suspended && run.journal_fault().is_some() && run.has_engine() {
+            // Suspended for its data disk: the engine retries the journal now.
+            run.send(Command::Retry);
+            return Ok(self.run_pb(&run));
+        }
         if run.state() != RunState::Paused {
             return Err(ApiError::FailedPrecondition(format!(
                 "run {id} is {:?}; only a paused run can be resumed",

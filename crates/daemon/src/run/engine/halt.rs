@@ -14,6 +14,9 @@ pub enum Halt {
     Shutdown,
     /// A fault that cannot be waited out, with the reason.
     Fail(String),
+    /// The run's journal is at fault (a write of the data disk failed): the step in progress
+    /// is abandoned, and the plan's walk waits the fault out before it goes on.
+    Journal,
 }
 
 /// Why one attempt at a stop did not give a reading.

@@ -29,6 +29,8 @@ pub struct Engine {
     pub(super) hook: Option<Arc<dyn PromptHook>>,
     pub(super) check: Option<CheckSource>,
     pub(super) pause_requested: bool,
+    /// In [`Engine::wait_out_journal`]: its waits do not halt on the journal's fault.
+    pub(super) waiting_out_journal: bool,
     pub(super) prompt_counter: u64,
     /// The engine's clock for the soak history.
     pub(super) epoch: Instant,
@@ -75,6 +77,7 @@ impl Engine {
             hook,
             check,
             pause_requested: false,
+            waiting_out_journal: false,
             prompt_counter: 0,
             epoch: Instant::now(),
             soak_history: Vec::new(),
@@ -103,6 +106,10 @@ impl Engine {
                 );
             }
             Err(Halt::Abort(reason)) => run.set_state(RunState::Aborted, Some(reason)),
+            Err(Halt::Journal) => run.set_state(
+                RunState::Failed,
+                Some("the journal's fault escaped the plan's walk".to_string()),
+            ),
             Err(Halt::Fail(reason)) => {
                 run.emit(pb::run_event::Kind::Fault(reason.clone()));
                 run.set_state(RunState::Failed, Some(reason));
@@ -111,6 +118,23 @@ impl Engine {
         // Every event of the session is committed before the thread ends: a watcher that finds
         // the run ended and no engine on it finds the whole story in the history.
         run.flush_events();
+        // A last write the disk refused (the final state's run.json, its events): retried
+        // until the disk takes it, within the suspend limit (the run is at rest meanwhile;
+        // its state is in the view and the index's retry).
+        let started = std::time::Instant::now();
+        let mut backoff = self.settings.backoff_initial;
+        while let Some(reason) = run.journal_fault() {
+            if started.elapsed() >= self.settings.suspend_limit {
+                tracing::error!(run = %run.id, %reason,
+                    "the run's last writes were not taken within the suspend limit; its journal is behind its view until the daemon restarts");
+                break;
+            }
+            std::thread::sleep(backoff);
+            if let Err(e) = run.retry_journal() {
+                tracing::warn!(run = %run.id, error = %e, "the journal still cannot be written; retrying");
+            }
+            backoff = (backoff * 2).min(self.settings.backoff_max);
+        }
         // The session's last writes are done: a run at rest holds no descriptor.
         run.with_journal(|j| j.close_files());
     }
@@ -151,9 +175,9 @@ impl Engine {
             }
         }
         .map_err(|e| Halt::Fail(format!("the readings cannot be solved: {e}")))?;
-        self.run
-            .store_result(&result)
-            .map_err(|e| Halt::Fail(format!("cannot store the result: {e}")))?;
+        while let Err(reason) = self.run.store_result(&result) {
+            self.wait_out_journal(reason)?;
+        }
         self.run.emit(pb::run_event::Kind::ResultReady(solver));
         self.run.update(|v| v.current = None);
         // The certificate is on disk before anyone hears of the completion: a client that

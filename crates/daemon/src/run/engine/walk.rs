@@ -77,21 +77,38 @@ impl Engine {
         let mut mounted: Option<Mounting> = None;
         // Held readings with the wall time each took (for the stop-duration metric).
         let mut held: Vec<(Reading, Duration)> = Vec::new();
+        // A step that meets a journal fault (`Halt::Journal`) goes back to the loop's top, which
+        // waits the fault out; every other halt ends the walk.
+        macro_rules! step {
+            ($e:expr) => {
+                match $e {
+                    Err(Halt::Journal) => continue,
+                    other => other?,
+                }
+            };
+        }
         while index < self.plan.stops.len() {
+            if let Some(reason) = self.run.journal_fault() {
+                // A write of the data disk failed: wait until it takes writes, then go on from
+                // the last stop the journal holds (a stop without its row is taken again).
+                index = self.wait_out_journal(reason)?;
+                held.clear();
+                continue;
+            }
             if self.pause_requested {
                 return Err(Halt::Pause);
             }
             let stop = self.plan.stops[index];
             let set_point_c = self.set_points_c[index];
             if mounted != Some(stop.mounting) {
-                self.prompt_mount(stop.mounting, None)?;
+                step!(self.prompt_mount(stop.mounting, None));
                 mounted = Some(stop.mounting);
                 // The block was handled (the chamber opened): soak again.
                 self.soaked_at = None;
             }
             if let Some(target) = set_point_c {
                 if self.soaked_at != Some(target) {
-                    self.soak(target)?;
+                    step!(self.soak(target));
                     self.soaked_at = Some(target);
                 }
             }
@@ -100,7 +117,7 @@ impl Engine {
             started.set_point_c = set_point_c;
             self.run.emit(pb::run_event::Kind::StopStarted(started));
             let taking = Instant::now();
-            let reading = self.take_stop(&stop)?;
+            let reading = step!(self.take_stop(&stop));
             let took = taking.elapsed();
             if self.is_signature_stop(index) {
                 held.push((reading, took));
@@ -109,16 +126,21 @@ impl Engine {
                         self.signature_mismatch(stop.mounting, &held[0].0, &held[1].0)
                     {
                         held.clear();
-                        self.prompt_mount(stop.mounting, Some(actual))?;
+                        step!(self.prompt_mount(stop.mounting, Some(actual)));
                         index = self.segment_start(index);
                         continue;
                     }
                     for (r, took) in std::mem::take(&mut held) {
-                        self.record(r, set_point_c, took)?;
+                        if !step!(self.record(r, set_point_c, took)) {
+                            break;
+                        }
                     }
                 }
             } else {
-                self.record(reading, set_point_c, took)?;
+                step!(self.record(reading, set_point_c, took));
+            }
+            if self.run.journal_fault().is_some() {
+                continue;
             }
             index += 1;
         }
@@ -176,16 +198,19 @@ impl Engine {
     }
 
     /// Journals a stop's reading and announces it; `took` (the wall time of taking it) goes to
-    /// the stop-duration metric.
+    /// the stop-duration metric. False when the row could not be written (the journal is then
+    /// at fault, the stop not recorded: it is taken again once the disk takes writes).
     pub(super) fn record(
         &mut self,
         reading: Reading,
         set_point_c: Option<f64>,
         took: Duration,
-    ) -> Result<(), Halt> {
-        self.run
-            .with_journal(|j| j.append_reading(&reading))
-            .map_err(|e| Halt::Fail(format!("cannot record the stop in the journal: {e}")))?;
+    ) -> Result<bool, Halt> {
+        if let Err(e) = self.run.with_journal(|j| j.append_reading(&reading)) {
+            self.run
+                .set_journal_fault(crate::run::handle::host_fault_reason(&e));
+            return Ok(false);
+        }
         self.run.update(|v| {
             v.stops_done += 1;
             v.pace.stop_time += took;
@@ -199,6 +224,6 @@ impl Engine {
         }
         recorded.run_eta_s = crate::run::convert::run_to_pb(&self.run.view()).eta_s;
         self.run.emit(pb::run_event::Kind::StopRecorded(recorded));
-        Ok(())
+        Ok(true)
     }
 }

@@ -1,0 +1,374 @@
+//! The bench's own computer: a data disk that fills up mid-run (a real tmpfs the test mounts),
+//! and a write or fsync failing in each of the run's files (`trical_journal::faults`, for the
+//! cases a real disk stages only by chance). Each time the run is SUSPENDED naming the file
+//! and the OS error, nothing is published that the journal does not hold, and once the disk
+//! takes writes again the run resumes by itself and completes 54/54: every stop recorded once,
+//! the events gapless, the live stream equal to the journal.
+
+mod common;
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::Duration;
+
+use prost::Message;
+use trical_journal::faults::{self, Op};
+use trical_proto::v1 as pb;
+
+use common::{
+    bench, client, config, config_text, daemon, operate, wait_for_state, wait_for_stops, Stand,
+};
+
+/// The test configuration, with a suspend limit long enough to wait out a full disk.
+fn config_text_for_faults() -> String {
+    config_text(Stand::Manual, "").replace("suspend_limit_s = 3.0", "suspend_limit_s = 30.0")
+}
+
+/// The events journalled for the run, as a daemon started afresh on the data directory replays
+/// them (from `events.jsonl`); the first daemon is shut down first.
+async fn journalled_events(
+    running: tricald::api::server::RunningDaemon,
+    config: &tricald::config::Config,
+    bench: &Arc<trical_sim::RunningBench>,
+    run_id: &str,
+) -> Vec<pb::RunEvent> {
+    running.shutdown().await;
+    let again = daemon(config, bench).await;
+    let mut api = client(&again).await;
+    let mut stream = api
+        .watch_run(pb::WatchRunRequest {
+            run_id: run_id.to_string(),
+            after_seq: 0,
+        })
+        .await
+        .unwrap()
+        .into_inner();
+    let mut out = Vec::new();
+    while let Some(event) = stream.message().await.unwrap() {
+        out.push(event);
+    }
+    out
+}
+
+fn readings_rows(data_dir: &Path, run_id: &str) -> Vec<String> {
+    let text = std::fs::read_to_string(data_dir.join("runs").join(run_id).join("readings.csv"))
+        .expect("readings.csv");
+    text.lines()
+        .skip(1)
+        .filter(|l| !l.starts_with('#') && !l.is_empty())
+        .map(str::to_string)
+        .collect()
+}
+
+/// What every fault must leave: 54 stops each recorded once, events 1..n without a gap, and
+/// every event seen live exactly as the journal holds it (nothing published that is not on
+/// disk), the journal holding no event the watcher missed.
+fn assert_whole(data_dir: &Path, run_id: &str, live: &[pb::RunEvent], journal: &[pb::RunEvent]) {
+    for (i, e) in live.iter().enumerate() {
+        assert_eq!(e.seq, i as u64 + 1, "live events are gapless");
+    }
+    assert_eq!(
+        journal.len(),
+        live.len(),
+        "the journal holds every event seen live, and no other"
+    );
+    for (j, l) in journal.iter().zip(live) {
+        assert_eq!(
+            j.encode_to_vec(),
+            l.encode_to_vec(),
+            "seq {}: journal {j:?}\nlive {l:?}",
+            l.seq
+        );
+    }
+    let mut recorded: Vec<(String, u32, u32)> = live
+        .iter()
+        .filter_map(|e| match &e.kind {
+            Some(pb::run_event::Kind::StopRecorded(r)) => r
+                .stop
+                .as_ref()
+                .map(|s| (s.mounting.clone(), s.pass, s.position)),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(recorded.len(), 54, "54 stops recorded");
+    recorded.sort();
+    recorded.dedup();
+    assert_eq!(recorded.len(), 54, "each stop recorded once");
+    assert_eq!(
+        readings_rows(data_dir, run_id).len(),
+        54,
+        "54 rows in readings.csv"
+    );
+}
+
+async fn start_standard(
+    api: &mut pb::bench_client::BenchClient<tonic::transport::Channel>,
+    unit: &str,
+) -> pb::Run {
+    api.start_run(pb::StartRunRequest {
+        unit_serial: unit.into(),
+        operator: "test".into(),
+        plan: "standard".into(),
+        ..Default::default()
+    })
+    .await
+    .unwrap()
+    .into_inner()
+}
+
+/// Waits until the run is SUSPENDED; returns it then.
+async fn wait_suspended(
+    api: &mut pb::bench_client::BenchClient<tonic::transport::Channel>,
+    run_id: &str,
+) -> pb::Run {
+    wait_for_state(
+        api,
+        run_id,
+        pb::RunState::Suspended,
+        Duration::from_secs(30),
+    )
+    .await
+}
+
+/// Mounts a tmpfs of `size_kib` at `at`; a test that cannot fails saying why.
+struct Tmpfs(PathBuf);
+
+impl Tmpfs {
+    fn mount(at: &Path, size_kib: u64) -> Tmpfs {
+        std::fs::create_dir_all(at).unwrap();
+        let out = std::process::Command::new("mount")
+            .args(["-t", "tmpfs", "-o", &format!("size={size_kib}k"), "tmpfs"])
+            .arg(at)
+            .output()
+            .expect("mount(8) runs (util-linux)");
+        assert!(
+            out.status.success(),
+            "this test mounts a small tmpfs as the data disk and needs root (CAP_SYS_ADMIN): \
+             mount said {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        Tmpfs(at.to_path_buf())
+    }
+}
+
+impl Drop for Tmpfs {
+    fn drop(&mut self) {
+        let _ = std::process::Command::new("umount")
+            .arg("-l")
+            .arg(&self.0)
+            .status();
+    }
+}
+
+/// Fills the file system of `dir` to the last byte with `filler`.
+fn fill(filler: &Path) {
+    use std::io::Write;
+    let mut file = std::fs::File::create(filler).unwrap();
+    let block = vec![0u8; 64 * 1024];
+    loop {
+        if file.write_all(&block).is_err() {
+            break;
+        }
+    }
+    // The last partial block.
+    let small = vec![0u8; 512];
+    while file.write_all(&small).is_ok() {}
+    let _ = file.flush();
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_data_disk_that_fills_mid_run_suspends_it_and_it_resumes_once_space_is_freed() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("data");
+    let _tmpfs = Tmpfs::mount(&data, 16 * 1024);
+    let bench = bench(dir.path(), Stand::Manual);
+    let config = config(dir.path(), &config_text_for_faults());
+    let running = daemon(&config, &bench).await;
+    let mut api = client(&running).await;
+    let run = start_standard(&mut api, "SN-FULL").await;
+    let watcher = tokio::spawn(operate(
+        client(&running).await,
+        Arc::clone(&bench),
+        run.id.clone(),
+    ));
+    wait_for_stops(&mut api, &run.id, 12, Duration::from_secs(60)).await;
+
+    let filler = data.join("filler.bin");
+    fill(&filler);
+    let suspended = wait_suspended(&mut api, &run.id).await;
+    assert!(
+        suspended.last_fault.contains("data disk full")
+            && (suspended.last_fault.contains("No space left on device")
+                || suspended.last_fault.contains("disk is full")),
+        "the reason names the disk's state and the OS error: {:?}",
+        suspended.last_fault
+    );
+    assert!(
+        suspended.last_fault.contains(&data.display().to_string()),
+        "and the file: {:?}",
+        suspended.last_fault
+    );
+    // While full, the run stays suspended and records nothing.
+    let stops = suspended.stops_done;
+    tokio::time::sleep(Duration::from_millis(800)).await;
+    let still = api
+        .get_run(pb::GetRunRequest {
+            run_id: run.id.clone(),
+        })
+        .await
+        .unwrap()
+        .into_inner();
+    assert_eq!(still.state(), pb::RunState::Suspended, "{still:?}");
+    assert_eq!(still.stops_done, stops);
+
+    std::fs::remove_file(&filler).unwrap();
+    let live = tokio::time::timeout(Duration::from_secs(120), watcher)
+        .await
+        .expect("the run ends once space is back")
+        .unwrap();
+    let done = wait_for_state(
+        &mut api,
+        &run.id,
+        pb::RunState::Completed,
+        Duration::from_secs(10),
+    )
+    .await;
+    assert_eq!(done.stops_done, 54);
+    let texts: Vec<String> = live
+        .iter()
+        .filter_map(|e| match &e.kind {
+            Some(pb::run_event::Kind::Fault(t) | pb::run_event::Kind::Recovered(t)) => {
+                Some(t.clone())
+            }
+            _ => None,
+        })
+        .collect();
+    assert!(
+        texts
+            .iter()
+            .any(|t| t.contains("data disk full") && t.contains("suspended")),
+        "{texts:?}"
+    );
+    assert!(
+        texts
+            .iter()
+            .any(|t| t.starts_with("the data disk takes writes again")),
+        "{texts:?}"
+    );
+    drop(api);
+    let journal = journalled_events(running, &config, &bench, &run.id).await;
+    assert_whole(&data, &run.id, &live, &journal);
+}
+
+/// A standard run in which, after 10 stops, the next `times` `op`s on `file` fail with
+/// `errno` (and, when given, a second fault at the same time).
+async fn run_with_injected(faults_to_inject: &[(&str, Op, i32, u32)], says: &str) {
+    let dir = tempfile::tempdir().unwrap();
+    let bench = bench(dir.path(), Stand::Manual);
+    let config = config(dir.path(), &config_text_for_faults());
+    let data = config.storage.data_dir.clone();
+    let running = daemon(&config, &bench).await;
+    let mut api = client(&running).await;
+    let run = start_standard(&mut api, "SN-INJECT").await;
+    let watcher = tokio::spawn(operate(
+        client(&running).await,
+        Arc::clone(&bench),
+        run.id.clone(),
+    ));
+    wait_for_stops(&mut api, &run.id, 10, Duration::from_secs(60)).await;
+    for (file, op, errno, times) in faults_to_inject {
+        faults::inject(&data, file, *op, *errno, *times);
+    }
+    let live = tokio::time::timeout(Duration::from_secs(120), watcher)
+        .await
+        .expect("the run ends")
+        .unwrap();
+    assert_eq!(
+        faults::remaining(&data),
+        0,
+        "every injected failure was met"
+    );
+    let done = wait_for_state(
+        &mut api,
+        &run.id,
+        pb::RunState::Completed,
+        Duration::from_secs(10),
+    )
+    .await;
+    assert_eq!(done.stops_done, 54, "{done:?}");
+    let faults_seen: Vec<&str> = live
+        .iter()
+        .filter_map(|e| match &e.kind {
+            Some(pb::run_event::Kind::Fault(t)) => Some(t.as_str()),
+            _ => None,
+        })
+        .collect();
+    assert!(
+        faults_seen
+            .iter()
+            .any(|t| t.contains(says) && t.contains("suspended")),
+        "a fault naming {says:?}: {faults_seen:?}"
+    );
+    let states: Vec<pb::RunState> = live
+        .iter()
+        .filter_map(|e| match &e.kind {
+            Some(pb::run_event::Kind::StateChanged(s)) => pb::RunState::try_from(*s).ok(),
+            _ => None,
+        })
+        .collect();
+    assert!(states.contains(&pb::RunState::Suspended), "{states:?}");
+    assert_eq!(states.last(), Some(&pb::RunState::Completed));
+    drop(api);
+    let journal = journalled_events(running, &config, &bench, &run.id).await;
+    assert_whole(&data, &run.id, &live, &journal);
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_failed_write_of_the_events_suspends_the_run_until_it_takes() {
+    run_with_injected(
+        &[("events.jsonl", Op::Write, 28, 3)],
+        "events.jsonl: No space left on device",
+    )
+    .await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_failed_fsync_of_the_events_holds_them_until_they_are_read_back_and_synced() {
+    run_with_injected(&[("events.jsonl", Op::Sync, 5, 2)], "data disk I/O error").await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_failed_write_of_the_readings_takes_the_stop_again() {
+    run_with_injected(
+        &[("readings.csv", Op::Write, 28, 2)],
+        "readings.csv: No space left on device",
+    )
+    .await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_failed_fsync_of_the_readings_takes_the_stop_again() {
+    run_with_injected(&[("readings.csv", Op::Sync, 5, 1)], "readings.csv").await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_failed_rewrite_of_run_json_is_retried_with_the_rest() {
+    // The events' failure suspends the run; the suspension's run.json fails twice more.
+    run_with_injected(
+        &[
+            ("events.jsonl", Op::Write, 30, 1),
+            ("run.json", Op::Write, 30, 2),
+        ],
+        "data disk read-only",
+    )
+    .await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_failed_write_of_the_index_suspends_the_run_until_it_takes() {
+    run_with_injected(
+        &[(trical_store::INDEX_FILE, Op::Write, 28, 2)],
+        trical_store::INDEX_FILE,
+    )
+    .await;
+}
