@@ -152,6 +152,7 @@ impl LiveView {
             Kind::ResultReady(solver) => self.note(&format!("result ready ({solver})")),
             Kind::Soak(text) => self.important(&format!("chamber: {text}")),
             Kind::Approved(text) => self.note(&format!("certificate approved: {text}")),
+            Kind::Warning(text) => self.important(&format!("warning: {text}")),
         }
     }
 

@@ -102,6 +102,14 @@ pub async fn bench(args: BenchArgs) -> Result<(), CliError> {
             format!("run {} active", info.active_run_id)
         }
     );
+    if info.data_disk_total_bytes > 0 {
+        println!(
+            "  data {}: {:.1} MB free of {:.1} MB",
+            info.data_dir,
+            info.data_disk_free_bytes as f64 / 1e6,
+            info.data_disk_total_bytes as f64 / 1e6
+        );
+    }
     println!(
         "  {:<8} {:<16} {:<10} {:<30} identity / last error",
         "role", "driver", "state", "port"

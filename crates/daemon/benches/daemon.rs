@@ -284,6 +284,7 @@ fn kind_name(event: &pb::RunEvent) -> &'static str {
         Some(Kind::PromptAnswered(_)) => "prompt_answered",
         Some(Kind::Soak(_)) => "soak",
         Some(Kind::Approved(_)) => "approved",
+        Some(Kind::Warning(_)) => "warning",
         None => "none",
     }
 }

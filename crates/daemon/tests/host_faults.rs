@@ -372,3 +372,171 @@ async fn a_failed_write_of_the_index_suspends_the_run_until_it_takes() {
     )
     .await;
 }
+
+/// `GET /metrics` of the daemon, as text.
+async fn scrape(addr: std::net::SocketAddr) -> String {
+    use tokio::io::{AsyncReadExt, AsyncWriteExt};
+    let mut stream = tokio::net::TcpStream::connect(addr).await.unwrap();
+    stream
+        .write_all(b"GET /metrics HTTP/1.0\r\nHost: localhost\r\n\r\n")
+        .await
+        .unwrap();
+    let mut text = String::new();
+    stream.read_to_string(&mut text).await.unwrap();
+    text
+}
+
+/// The value of an unlabelled gauge in a scrape.
+fn gauge(scrape: &str, name: &str) -> f64 {
+    scrape
+        .lines()
+        .find_map(|l| l.strip_prefix(&format!("{name} ")))
+        .unwrap_or_else(|| panic!("{name} in the scrape"))
+        .trim()
+        .parse()
+        .unwrap()
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_run_the_data_disk_has_no_room_for_is_refused_with_the_numbers() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("data");
+    let _tmpfs = Tmpfs::mount(&data, 3 * 1024);
+    let bench = bench(dir.path(), Stand::Manual);
+    let text = format!(
+        "{}\n[metrics]\nlisten = \"127.0.0.1:0\"\n",
+        config_text_for_faults()
+    );
+    let config = config(dir.path(), &text);
+    let running = daemon(&config, &bench).await;
+    let mut api = client(&running).await;
+    let info = api
+        .get_bench(pb::GetBenchRequest {})
+        .await
+        .unwrap()
+        .into_inner();
+    assert_eq!(info.data_dir, data.display().to_string());
+    assert_eq!(info.data_disk_total_bytes, 3 * 1024 * 1024);
+    assert!(
+        info.data_disk_free_bytes > 0 && info.data_disk_free_bytes < info.data_disk_total_bytes,
+        "{info:?}"
+    );
+    let metrics = scrape(running.metrics_addr.unwrap()).await;
+    assert_eq!(
+        gauge(&metrics, "trical_data_disk_total_bytes"),
+        (3 * 1024 * 1024) as f64
+    );
+    let free = gauge(&metrics, "trical_data_disk_free_bytes");
+    assert!(
+        (free - info.data_disk_free_bytes as f64).abs() < 256.0 * 1024.0,
+        "{free}"
+    );
+    // A standard run asks for 2 x (2 MB + 54 x 6 kB) = 4.6 MB: more than the disk has.
+    let status = api
+        .start_run(pb::StartRunRequest {
+            unit_serial: "SN-ROOM".into(),
+            operator: "test".into(),
+            plan: "standard".into(),
+            ..Default::default()
+        })
+        .await
+        .expect_err("no room for the run");
+    assert_eq!(status.code(), tonic::Code::FailedPrecondition, "{status:?}");
+    let says = status.message();
+    assert!(says.contains(&data.display().to_string()), "{says}");
+    assert!(says.contains("free of 3.1 MB"), "{says}");
+    assert!(says.contains("54 stops needs about 4.6 MB"), "{says}");
+    let runs = api
+        .list_runs(pb::ListRunsRequest::default())
+        .await
+        .unwrap()
+        .into_inner();
+    assert!(runs.runs.is_empty(), "no run was made");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_running_run_warns_when_the_data_disk_runs_low() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("data");
+    let _tmpfs = Tmpfs::mount(&data, 16 * 1024);
+    let bench = bench(dir.path(), Stand::Manual);
+    // Warn below 15 MB: the 16 MiB disk is below it once the run has written a little.
+    let text = config_text_for_faults().replace(
+        "data_dir = \"data\"",
+        "data_dir = \"data\"\nlow_space_warning_mb = 16.7",
+    );
+    let config = config(dir.path(), &text);
+    let running = daemon(&config, &bench).await;
+    let mut api = client(&running).await;
+    let run = start_standard(&mut api, "SN-LOW").await;
+    let live = operate(client(&running).await, Arc::clone(&bench), run.id.clone()).await;
+    let warnings: Vec<&str> = live
+        .iter()
+        .filter_map(|e| match &e.kind {
+            Some(pb::run_event::Kind::Warning(t)) => Some(t.as_str()),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(
+        warnings.len(),
+        1,
+        "one warning while the space stays low: {warnings:?}"
+    );
+    assert!(warnings[0].starts_with("data disk low: "), "{warnings:?}");
+    assert!(
+        warnings[0].contains("(warning below 16.7 MB)"),
+        "{warnings:?}"
+    );
+    let done = wait_for_state(
+        &mut api,
+        &run.id,
+        pb::RunState::Completed,
+        Duration::from_secs(10),
+    )
+    .await;
+    assert_eq!(done.stops_done, 54);
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_read_only_data_directory_is_refused_at_start_naming_the_path() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("data");
+    std::fs::create_dir_all(&data).unwrap();
+    let out = std::process::Command::new("mount")
+        .args(["-t", "tmpfs", "-o", "ro,size=1024k", "tmpfs"])
+        .arg(&data)
+        .output()
+        .expect("mount(8) runs");
+    assert!(
+        out.status.success(),
+        "this test mounts a read-only tmpfs and needs root: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let _unmount = Tmpfs(data.clone());
+    let bench = bench(dir.path(), Stand::Manual);
+    let config = config(dir.path(), &config_text_for_faults());
+    let err = match tricald::api::server::start(
+        &config,
+        tricald::api::server::StartOptions {
+            sim: Some(Arc::clone(&bench)),
+            listen: Some("127.0.0.1:0".parse().unwrap()),
+            ..Default::default()
+        },
+    )
+    .await
+    {
+        Ok(_) => panic!("a read-only data directory must be refused"),
+        Err(e) => e.to_string(),
+    };
+    assert!(
+        err.contains(&format!(
+            "the data directory {} cannot be written",
+            data.display()
+        )),
+        "{err}"
+    );
+    assert!(
+        err.contains("data disk read-only") && err.contains("Read-only file system"),
+        "{err}"
+    );
+}

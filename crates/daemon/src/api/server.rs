@@ -39,6 +39,27 @@ pub enum ServeError {
     },
 }
 
+/// Checks that the data directory takes a write (a disk remounted read-only, a full one, a
+/// directory of another user), naming the path and the OS error.
+fn writable(data_dir: &std::path::Path) -> Result<(), ServeError> {
+    let probe = data_dir.join(".tricald-write-check");
+    let written = std::fs::create_dir_all(data_dir)
+        .and_then(|()| std::fs::write(&probe, b"ok\n"))
+        .and_then(|()| std::fs::File::open(&probe)?.sync_all())
+        .map_err(|source| trical_journal::JournalError::Io {
+            path: probe.clone(),
+            source,
+        });
+    let _ = std::fs::remove_file(&probe);
+    written.map_err(|e| {
+        ServeError::Setup(format!(
+            "the data directory {} cannot be written ({}): check [storage] data_dir and the disk",
+            data_dir.display(),
+            crate::run::handle::host_fault_reason(&e)
+        ))
+    })
+}
+
 /// Options of a start beyond the configuration.
 #[derive(Default)]
 pub struct StartOptions {
@@ -118,6 +139,7 @@ pub async fn start(config: &Config, options: StartOptions) -> Result<RunningDaem
             .map_err(|e| ServeError::Setup(e.to_string()))?,
     );
     crate::bench::hardware::open_in_background(&hardware);
+    writable(&config.storage.data_dir)?;
     let journal =
         Journal::open(&config.storage.data_dir).map_err(|e| ServeError::Setup(e.to_string()))?;
     let daemon = Daemon::open(

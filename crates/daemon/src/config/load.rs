@@ -16,7 +16,9 @@ use super::server::{build_metrics, build_server, MetricsConfig, ServerConfig};
 use super::sim::{build_sim, SimSettings};
 use super::source::Source;
 use super::stand::{build_site, check_stand, SiteConfig, StandConfig};
-use super::store::{build_store, check_bench, BenchConfig, StorageConfig, StoreConfig};
+use super::store::{
+    build_store, check_bench, BenchConfig, StorageConfig, StoreConfig, DEFAULT_LOW_SPACE_WARNING_MB,
+};
 
 /// The daemon's whole configuration, validated, with paths resolved and secrets read.
 #[derive(Debug, Clone, Serialize)]
@@ -129,6 +131,16 @@ pub(super) fn build(
     let server = build_server(src, &dir, raw.server, env)?;
     let storage = StorageConfig {
         data_dir: resolve(&dir, &raw.storage.data_dir.unwrap_or_else(|| "data".into())),
+        low_space_warning_mb: match raw.storage.low_space_warning_mb {
+            Some(mb) if !(mb.is_finite() && mb >= 0.0) => return Err(src.invalid(
+                "storage.low_space_warning_mb",
+                format!(
+                    "[storage] low_space_warning_mb = {mb} must be zero or a positive number of MB"
+                ),
+            )),
+            Some(mb) => mb,
+            None => DEFAULT_LOW_SPACE_WARNING_MB,
+        },
     };
     let site = build_site(src, raw.site)?;
     check_bench(src, &raw.bench)?;

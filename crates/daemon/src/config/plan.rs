@@ -5,9 +5,10 @@ use super::prelude::*;
 use super::source::Source;
 
 /// The event kinds a hook can be given, as `[notify] events` names them.
-pub const EVENT_KINDS: [&str; 7] = [
+pub const EVENT_KINDS: [&str; 8] = [
     "needs_operator",
     "fault",
+    "warning",
     "suspended",
     "resumed",
     "completed",

@@ -60,17 +60,24 @@ pub(super) struct RawStore {
 }
 
 /// `[storage]`: where runs are kept.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct StorageConfig {
     /// The data directory (`<data_dir>/runs/<run_id>/...`); loaded configs hold it absolute,
     /// resolved against the config file's directory. Default `data`.
     pub data_dir: PathBuf,
+    /// A running run warns (a `warning` event, once per run until the space is back) when the
+    /// data disk has less free than this, MB (10^6 bytes). Default 100.
+    pub low_space_warning_mb: f64,
 }
+
+/// The default of `[storage] low_space_warning_mb`.
+pub const DEFAULT_LOW_SPACE_WARNING_MB: f64 = 100.0;
 
 impl Default for StorageConfig {
     fn default() -> Self {
         StorageConfig {
             data_dir: PathBuf::from("data"),
+            low_space_warning_mb: DEFAULT_LOW_SPACE_WARNING_MB,
         }
     }
 }
@@ -151,4 +158,5 @@ pub(super) fn check_bench(src: &Source<'_>, bench: &BenchConfig) -> Result<(), C
 #[serde(deny_unknown_fields)]
 pub(super) struct RawStorage {
     pub(super) data_dir: Option<PathBuf>,
+    pub(super) low_space_warning_mb: Option<f64>,
 }

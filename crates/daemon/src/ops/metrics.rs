@@ -72,6 +72,8 @@ pub struct Metrics {
     chamber_block: GaugeVec,
     chamber_set_point: GaugeVec,
     chamber_age: GaugeVec,
+    disk_free: GaugeVec,
+    disk_total: GaugeVec,
 }
 
 impl Metrics {
@@ -186,6 +188,16 @@ impl Metrics {
                 "Seconds since the chamber's last reading.",
                 &[],
             ),
+            disk_free: gauges(
+                "trical_data_disk_free_bytes",
+                "Bytes the daemon may still write on its data directory's disk.",
+                &[],
+            ),
+            disk_total: gauges(
+                "trical_data_disk_total_bytes",
+                "Size of the data directory's disk, bytes.",
+                &[],
+            ),
             registry,
         }
     }
@@ -213,9 +225,24 @@ impl Metrics {
     }
 
     /// Every series now, in the Prometheus text format: the kept ones as they stand and the
-    /// read-at-scrape ones from the `active` run and the bench's `hardware`.
-    pub fn render(&self, active: Option<pb::Run>, hardware: &Hardware) -> String {
+    /// read-at-scrape ones from the `active` run, the bench's `hardware` and the data `disk`.
+    pub fn render(
+        &self,
+        active: Option<pb::Run>,
+        hardware: &Hardware,
+        disk: Option<crate::ops::disk::DiskSpace>,
+    ) -> String {
         self.read_bench(active, hardware);
+        self.disk_free.reset();
+        self.disk_total.reset();
+        if let Some(d) = disk {
+            self.disk_free
+                .with_label_values::<&str>(&[])
+                .set(d.free_bytes as f64);
+            self.disk_total
+                .with_label_values::<&str>(&[])
+                .set(d.total_bytes as f64);
+        }
         let mut out = Vec::new();
         if let Err(e) = TextEncoder::new().encode(&self.registry.gather(), &mut out) {
             tracing::error!(error = %e, "cannot encode the metrics");

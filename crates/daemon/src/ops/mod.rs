@@ -2,11 +2,12 @@
 //!
 //! `/metrics` for Prometheus: counters and histograms fed by the runs' events, gauges read from
 //! the bench at each scrape ([`metrics`]); the `[notify]` command run on the events that need a
-//! person ([`notify`]).
+//! person ([`notify`]); the data disk's free space ([`disk`]).
 //!
 //! Uses: [`crate::common`], [`crate::config`], [`crate::bench`] (the instruments' state for the
 //! gauges). Must not use runs, the history or the API: the active run is handed to
 //! [`metrics::Metrics::render`], and what renders at a scrape is the caller's closure.
 
+pub mod disk;
 pub mod metrics;
 pub mod notify;

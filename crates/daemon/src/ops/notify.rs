@@ -50,6 +50,7 @@ pub fn classify(event: &pb::RunEvent) -> Option<(&'static str, String)> {
             Some(("needs_operator", prompt.text.clone()))
         }
         Kind::Fault(text) => Some(("fault", text.clone())),
+        Kind::Warning(text) => Some(("warning", text.clone())),
         Kind::Recovered(text) => Some(("resumed", text.clone())),
         Kind::StateChanged(state) => {
             let kind = match pb::RunState::try_from(*state).ok()? {

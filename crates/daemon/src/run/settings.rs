@@ -50,6 +50,11 @@ pub struct EngineSettings {
     /// What a stop takes besides turning the head or moving the stage (settle, stillness,
     /// integration), plus an allowance for the turn, seconds: for duration estimates.
     pub stop_estimate_s: f64,
+    /// The data directory, whose disk the engine watches as the run goes on.
+    pub data_dir: std::path::PathBuf,
+    /// Below this many free bytes on the data disk, a running run warns (`[storage]
+    /// low_space_warning_mb`).
+    pub low_space_warning_bytes: u64,
 }
 
 /// How temperature runs are controlled and modelled.
@@ -137,6 +142,8 @@ pub fn engine_settings(config: &Config) -> EngineSettings {
             .uncertainty
             .tolerances(config.instruments.scanner.is_some()),
         stop_estimate_s: stop_estimate_s(config),
+        data_dir: config.storage.data_dir.clone(),
+        low_space_warning_bytes: (config.storage.low_space_warning_mb * 1e6) as u64,
     }
 }
 

@@ -177,6 +177,7 @@ impl Daemon {
 
     /// The bench's description.
     pub fn bench_info(&self) -> pb::BenchInfo {
+        let disk = crate::ops::disk::space(self.data_dir()).ok();
         pb::BenchInfo {
             daemon_version: env!("CARGO_PKG_VERSION").to_string(),
             stand_kind: self.settings.stand.name().to_string(),
@@ -195,7 +196,16 @@ impl Daemon {
                 .collect(),
             g_mps2: self.settings.g_mps2,
             active_run_id: self.active_run().map(|r| r.id.clone()).unwrap_or_default(),
+            data_dir: self.data_dir().display().to_string(),
+            data_disk_free_bytes: disk.map_or(0, |d| d.free_bytes),
+            data_disk_total_bytes: disk.map_or(0, |d| d.total_bytes),
         }
+    }
+
+    /// The data directory (the journal's `runs/` is under it).
+    pub fn data_dir(&self) -> &std::path::Path {
+        let runs = self.journal.runs_dir();
+        runs.parent().unwrap_or(runs)
     }
 
     /// The daemon's metrics (served by `[metrics]`).
@@ -206,7 +216,11 @@ impl Daemon {
     /// The metrics in the Prometheus text format, with the active run and the bench as they
     /// are now.
     pub fn render_metrics(&self) -> String {
-        self.metrics.render(self.active_run_pb(), &self.hardware)
+        self.metrics.render(
+            self.active_run_pb(),
+            &self.hardware,
+            crate::ops::disk::space(self.data_dir()).ok(),
+        )
     }
 
     /// The hardware, for live bench samples.

@@ -13,6 +13,33 @@ use trical_proto::v1 as pb;
 use trical_solver::SolverKind;
 
 impl Daemon {
+    /// Refuses a run of `stops` stops when the data disk has less free space than it needs
+    /// (FAILED_PRECONDITION with the numbers); a disk whose space cannot be read is let be.
+    fn check_disk_space(&self, stops: usize) -> Result<(), ApiError> {
+        use crate::ops::disk::{mb, run_needs_bytes, space, MARGIN};
+        let dir = self.journal.runs_dir();
+        match space(dir) {
+            Ok(s) => {
+                let needs = run_needs_bytes(stops);
+                if s.free_bytes < needs {
+                    return Err(ApiError::FailedPrecondition(format!(
+                        "the data disk ({}) has {} free of {}; a run of {stops} stops needs about {} \
+                         (its estimate x{MARGIN}): free some space or move [storage] data_dir",
+                        dir.display(),
+                        mb(s.free_bytes),
+                        mb(s.total_bytes),
+                        mb(needs),
+                    )));
+                }
+                Ok(())
+            }
+            Err(e) => {
+                tracing::warn!(dir = %dir.display(), error = %e, "cannot read the data disk's free space");
+                Ok(())
+            }
+        }
+    }
+
     /// Starts a run.
     pub fn start_run(&self, request: &pb::StartRunRequest) -> Result<pb::Run, ApiError> {
         use crate::common::limits::{check_text, MAX_NAME_CHARS, MAX_NOTE_CHARS};
@@ -80,6 +107,9 @@ impl Daemon {
                 active.state()
             )));
         }
+        self.check_disk_space(
+            plan.stops.len() * sweep.as_ref().map_or(1, |s| s.set_points_c.len().max(1)),
+        )?;
         // The instruments' identities go into run.json: open the ones not open yet.
         self.hardware.identify();
         let now = crate::common::clock::now_utc();
@@ -132,10 +162,12 @@ impl Daemon {
                 .map(|c| c.block_or_air_c())
                 .unwrap_or(20.0),
         );
-        let journal = self
-            .journal
-            .create_run(&meta)
-            .map_err(|e| ApiError::Internal(e.to_string()))?;
+        let journal = self.journal.create_run(&meta).map_err(|e| match &e {
+            trical_journal::JournalError::Io { .. } => {
+                ApiError::FailedPrecondition(crate::run::handle::host_fault_reason(&e))
+            }
+            _ => ApiError::Internal(e.to_string()),
+        })?;
         let run = Arc::new(
             RunHandle::new(journal, meta, Vec::new(), 0)
                 .map_err(|e| ApiError::Internal(e.to_string()))?,

@@ -31,6 +31,8 @@ pub struct Engine {
     pub(super) pause_requested: bool,
     /// In [`Engine::wait_out_journal`]: its waits do not halt on the journal's fault.
     pub(super) waiting_out_journal: bool,
+    /// This session warned of the data disk's low space (once, until the space is back).
+    pub(super) warned_low_space: bool,
     pub(super) prompt_counter: u64,
     /// The engine's clock for the soak history.
     pub(super) epoch: Instant,
@@ -78,6 +80,7 @@ impl Engine {
             check,
             pause_requested: false,
             waiting_out_journal: false,
+            warned_low_space: false,
             prompt_counter: 0,
             epoch: Instant::now(),
             soak_history: Vec::new(),

@@ -224,6 +224,25 @@ impl Engine {
         }
         recorded.run_eta_s = crate::run::convert::run_to_pb(&self.run.view()).eta_s;
         self.run.emit(pb::run_event::Kind::StopRecorded(recorded));
+        self.watch_disk();
         Ok(true)
+    }
+
+    /// Warns (once, until the space is back above the threshold) when the data disk has less
+    /// free than `[storage] low_space_warning_mb`.
+    pub(super) fn watch_disk(&mut self) {
+        let Ok(space) = crate::ops::disk::space(&self.settings.data_dir) else {
+            return;
+        };
+        let low = space.free_bytes < self.settings.low_space_warning_bytes;
+        if low && !self.warned_low_space {
+            self.run.emit(pb::run_event::Kind::Warning(format!(
+                "data disk low: {} free on {} (warning below {}); the run suspends if it fills",
+                crate::ops::disk::mb(space.free_bytes),
+                self.settings.data_dir.display(),
+                crate::ops::disk::mb(self.settings.low_space_warning_bytes),
+            )));
+        }
+        self.warned_low_space = low;
     }
 }
