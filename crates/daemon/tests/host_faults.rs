@@ -401,7 +401,7 @@ fn gauge(scrape: &str, name: &str) -> f64 {
 async fn a_run_the_data_disk_has_no_room_for_is_refused_with_the_numbers() {
     let dir = tempfile::tempdir().unwrap();
     let data = dir.path().join("data");
-    let _tmpfs = Tmpfs::mount(&data, 3 * 1024);
+    let _tmpfs = Tmpfs::mount(&data, 1024);
     let bench = bench(dir.path(), Stand::Manual);
     let text = format!(
         "{}\n[metrics]\nlisten = \"127.0.0.1:0\"\n",
@@ -416,7 +416,7 @@ async fn a_run_the_data_disk_has_no_room_for_is_refused_with_the_numbers() {
         .unwrap()
         .into_inner();
     assert_eq!(info.data_dir, data.display().to_string());
-    assert_eq!(info.data_disk_total_bytes, 3 * 1024 * 1024);
+    assert_eq!(info.data_disk_total_bytes, 1024 * 1024);
     assert!(
         info.data_disk_free_bytes > 0 && info.data_disk_free_bytes < info.data_disk_total_bytes,
         "{info:?}"
@@ -424,14 +424,14 @@ async fn a_run_the_data_disk_has_no_room_for_is_refused_with_the_numbers() {
     let metrics = scrape(running.metrics_addr.unwrap()).await;
     assert_eq!(
         gauge(&metrics, "trical_data_disk_total_bytes"),
-        (3 * 1024 * 1024) as f64
+        (1024 * 1024) as f64
     );
     let free = gauge(&metrics, "trical_data_disk_free_bytes");
     assert!(
         (free - info.data_disk_free_bytes as f64).abs() < 256.0 * 1024.0,
         "{free}"
     );
-    // A standard run asks for 2 x (2 MB + 54 x 6 kB) = 4.6 MB: more than the disk has.
+    // A standard run asks for 2 x (0.5 MB + 54 x 3 kB) = 1.3 MB: more than the disk has.
     let status = api
         .start_run(pb::StartRunRequest {
             unit_serial: "SN-ROOM".into(),
@@ -444,8 +444,8 @@ async fn a_run_the_data_disk_has_no_room_for_is_refused_with_the_numbers() {
     assert_eq!(status.code(), tonic::Code::FailedPrecondition, "{status:?}");
     let says = status.message();
     assert!(says.contains(&data.display().to_string()), "{says}");
-    assert!(says.contains("free of 3.1 MB"), "{says}");
-    assert!(says.contains("54 stops needs about 4.6 MB"), "{says}");
+    assert!(says.contains("free of 1.0 MB"), "{says}");
+    assert!(says.contains("54 stops needs about 1.3 MB"), "{says}");
     let runs = api
         .list_runs(pb::ListRunsRequest::default())
         .await

@@ -132,12 +132,14 @@ pub(super) fn build(
     let storage = StorageConfig {
         data_dir: resolve(&dir, &raw.storage.data_dir.unwrap_or_else(|| "data".into())),
         low_space_warning_mb: match raw.storage.low_space_warning_mb {
-            Some(mb) if !(mb.is_finite() && mb >= 0.0) => return Err(src.invalid(
-                "storage.low_space_warning_mb",
-                format!(
+            Some(mb) if !(mb.is_finite() && mb >= 0.0) => {
+                return Err(src.invalid(
+                    "storage.low_space_warning_mb",
+                    format!(
                     "[storage] low_space_warning_mb = {mb} must be zero or a positive number of MB"
                 ),
-            )),
+                ))
+            }
             Some(mb) => mb,
             None => DEFAULT_LOW_SPACE_WARNING_MB,
         },

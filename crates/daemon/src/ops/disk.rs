@@ -5,12 +5,14 @@ use std::path::Path;
 
 /// A run's files beyond its stops: `run.json` with the configuration's snapshot, `result.json`,
 /// the certificate (`report.html`, `passport.txt`, `dcc.xml`) and the index's rows, bytes.
-/// Measured on the simulated bench: about 0.9 MB for a standard run's certificate and result.
-pub const RUN_BASE_BYTES: u64 = 2_000_000;
+/// Measured (`trical demo`, a standard run on a manual head): 0.23 MB; room is left for a
+/// temperature run's larger result and a re-solve's kept certificate.
+pub const RUN_BASE_BYTES: u64 = 500_000;
 
 /// One stop's share of the journal: its `readings.csv` row and its events (started, prompts,
-/// answers, recorded), bytes. Measured: about 2.5 kB a stop on a manual head.
-pub const STOP_BYTES: u64 = 6_000;
+/// answers, recorded), bytes. Measured: 1.3 kB a stop on a manual head (events 1.15 kB, the
+/// row 0.17 kB).
+pub const STOP_BYTES: u64 = 3_000;
 
 /// How much more than the estimate a run asks of the disk before it starts.
 pub const MARGIN: u64 = 2;
@@ -49,8 +51,8 @@ mod tests {
 
     #[test]
     fn a_standard_run_asks_for_a_few_megabytes() {
-        assert_eq!(run_needs_bytes(54), 2 * (2_000_000 + 54 * 6_000));
-        assert_eq!(mb(4_648_000), "4.6 MB");
+        assert_eq!(run_needs_bytes(54), 2 * (500_000 + 54 * 3_000));
+        assert_eq!(mb(run_needs_bytes(54)), "1.3 MB");
     }
 
     #[test]
