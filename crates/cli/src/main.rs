@@ -80,6 +80,8 @@ enum Command {
 }
 
 fn main() -> ExitCode {
+    // `trical demo` runs the daemon in this process.
+    tricald::ops::memory::limit_malloc_arenas();
     let cli = Cli::parse();
     let outcome = match cli.command {
         Command::Solve(args) => solve::run(args),

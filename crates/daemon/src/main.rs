@@ -85,6 +85,7 @@ fn init_logging(config: &Config) {
 }
 
 fn main() -> ExitCode {
+    tricald::ops::memory::limit_malloc_arenas();
     let cli = Cli::parse();
     let config = match Config::load(&cli.config) {
         Ok(c) => c,

@@ -35,19 +35,7 @@ async fn journalled_events(
     running.shutdown().await;
     let again = daemon(config, bench).await;
     let mut api = client(&again).await;
-    let mut stream = api
-        .watch_run(pb::WatchRunRequest {
-            run_id: run_id.to_string(),
-            after_seq: 0,
-        })
-        .await
-        .unwrap()
-        .into_inner();
-    let mut out = Vec::new();
-    while let Some(event) = stream.message().await.unwrap() {
-        out.push(event);
-    }
-    out
+    common::process::all_events(&mut api, run_id).await
 }
 
 fn readings_rows(data_dir: &Path, run_id: &str) -> Vec<String> {

@@ -13,26 +13,6 @@ use trical_proto::v1 as pb;
 
 use common::{bench, client, config, config_text, daemon, operate, wait_for_state, Stand};
 
-/// Every event of `run_id` from seq 0, as a new watcher gets them.
-async fn replay(
-    api: &mut trical_proto::v1::bench_client::BenchClient<tonic::transport::Channel>,
-    run_id: &str,
-) -> Vec<pb::RunEvent> {
-    let mut stream = api
-        .watch_run(pb::WatchRunRequest {
-            run_id: run_id.to_string(),
-            after_seq: 0,
-        })
-        .await
-        .unwrap()
-        .into_inner();
-    let mut out = Vec::new();
-    while let Some(event) = stream.message().await.unwrap() {
-        out.push(event);
-    }
-    out
-}
-
 fn assert_same_bytes(live: &[pb::RunEvent], replayed: &[pb::RunEvent]) {
     assert_eq!(
         live.len(),
@@ -100,7 +80,7 @@ async fn a_standard_runs_replay_from_the_journal_equals_its_live_stream() {
 
     let again = daemon(&config, &bench).await;
     let mut api = client(&again).await;
-    let replayed = replay(&mut api, &run.id).await;
+    let replayed = common::process::all_events(&mut api, &run.id).await;
     assert_same_bytes(&live, &replayed);
 }
 
@@ -135,6 +115,6 @@ async fn a_temperature_runs_replay_from_the_journal_equals_its_live_stream() {
 
     let again = thermal_daemon(&config, &bench).await;
     let mut api = client(&again).await;
-    let replayed = replay(&mut api, &run.id).await;
+    let replayed = common::process::all_events(&mut api, &run.id).await;
     assert_same_bytes(&live, &replayed);
 }

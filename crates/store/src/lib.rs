@@ -112,6 +112,9 @@ fn redacted(url: &str) -> String {
     }
 }
 
+/// The embedded index's page cache, KiB (as `PRAGMA cache_size` takes it: negative).
+const SQLITE_CACHE_KIB: i64 = -512;
+
 impl Index {
     /// Opens (creating and migrating as needed) the embedded index at `path`, and marks it
     /// open, so a crash before [`Index::close_cleanly`] shows as [`OpenState::Unclean`] next
@@ -129,6 +132,12 @@ impl Index {
             .map_err(at)?;
         sqlite
             .pragma_update(None, "foreign_keys", "ON")
+            .map_err(at)?;
+        // SQLite's page cache grows with the file up to its limit (2 MB by default): bounded
+        // lower, a daemon's resident set stops growing with the runs it indexes sooner (the
+        // kernel's page cache still holds the file for reads).
+        sqlite
+            .pragma_update(None, "cache_size", SQLITE_CACHE_KIB)
             .map_err(at)?;
         sqlite
             .busy_timeout(std::time::Duration::from_secs(5))
