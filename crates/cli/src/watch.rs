@@ -136,10 +136,26 @@ pub async fn follow(
     let mut open_prompt: Option<pb::Prompt> = None;
     let mut last_seq = 0;
     let mut stream = watch_from(remote, run_id, last_seq).await?;
+    // While the daemon's data disk refuses writes its events are held (none is shown before it
+    // is on disk): a quiet stream asks GetRun, so the last line says what the run is.
+    let mut quiet = Box::pin(tokio::time::sleep(QUIET));
+    let mut told_fault = String::new();
     loop {
         tokio::select! {
+            () = &mut quiet => {
+                quiet.as_mut().reset(tokio::time::Instant::now() + QUIET);
+                let now = get_run(remote, run_id).await?;
+                if run_state(&now) == pb::RunState::Suspended && now.last_fault != told_fault {
+                    view.important(&format!(
+                        "run is SUSPENDED: {} (the daemon retries; the events follow once it clears)",
+                        now.last_fault
+                    ));
+                    told_fault = now.last_fault;
+                }
+            }
             message = stream.message() => match message {
                 Ok(Some(event)) => {
+                    quiet.as_mut().reset(tokio::time::Instant::now() + QUIET);
                     last_seq = event.seq;
                     view.event(&event);
                     match &event.kind {
@@ -170,6 +186,9 @@ pub async fn follow(
     view.finish();
     get_run(remote, run_id).await
 }
+
+/// How long a watch waits without an event before it asks the daemon for the run's state.
+const QUIET: std::time::Duration = std::time::Duration::from_secs(1);
 
 /// Mounting prompts need an answer; `turn` prompts end by themselves when the encoder reads
 /// the angle.
