@@ -382,3 +382,56 @@ fn a_draft_says_so_on_every_page_and_a_temperature_run_has_its_models() {
         "DRAFT: not approved, not issued"
     );
 }
+
+/// The validation can fail: a DCC without a required element, or with a quantity that is not
+/// one, is rejected by the schema (so every `validate` above checks more than well-formedness).
+#[test]
+fn an_invalid_dcc_is_rejected_by_the_schema() {
+    let dir = tempfile::tempdir().unwrap();
+    let good = dcc_xml(&common::standard_closed_form()).unwrap();
+    let path = dir.path().join("good.xml");
+    std::fs::write(&path, &good).unwrap();
+    trical_testkit::dcc::check_dcc(&path).expect("the DCC as written validates");
+
+    let cut = |xml: &str, open: &str, close: &str| -> String {
+        let start = xml
+            .find(open)
+            .unwrap_or_else(|| panic!("{open} in the DCC"));
+        let end = xml[start..].find(close).unwrap() + start + close.len();
+        format!("{}{}", &xml[..start], &xml[end..])
+    };
+    let cases = [
+        (
+            "no administrativeData",
+            cut(
+                &good,
+                "<dcc:administrativeData>",
+                "</dcc:administrativeData>",
+            ),
+        ),
+        (
+            "no measurementResults",
+            cut(
+                &good,
+                "<dcc:measurementResults>",
+                "</dcc:measurementResults>",
+            ),
+        ),
+        (
+            "a value that is not a number",
+            good.replacen("<si:value>", "<si:value>0.1 V ", 1),
+        ),
+        (
+            "a real without its unit",
+            cut(&good, "<si:unit>", "</si:unit>"),
+        ),
+    ];
+    for (what, xml) in cases {
+        assert_ne!(xml, good, "{what}: the DCC was changed");
+        let bad = dir.path().join("bad.xml");
+        std::fs::write(&bad, &xml).unwrap();
+        let why = trical_testkit::dcc::check_dcc(&bad)
+            .expect_err(&format!("a DCC with {what} is rejected"));
+        assert!(why.contains("does not validate against"), "{what}: {why}");
+    }
+}

@@ -3,23 +3,19 @@
 //! `scripts/install-test-deps.sh` installs) validates against the PTB's DCC 3.3.0 schema and
 //! reads values back by XPath.
 //!
-//! The schema is the shared one, `shared/schemas/dcc/v3.3.0/dcc.xsd` in the checkout's parent
-//! folder (or one above it), or the file `TRICAL_DCC_SCHEMA` names. When neither is there,
-//! [`validate_dcc`] says so loudly on stderr and checks well-formedness only.
+//! The schema is the repository's copy, `tests/schemas/dcc/v3.3.0/dcc.xsd` (with the D-SI and
+//! signature schemas it imports), or the file `TRICAL_DCC_SCHEMA` names. Validation is always
+//! against it: a missing schema fails the test, saying where it should be.
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
-/// The DCC schema, when it can be found.
-pub fn dcc_schema() -> Option<PathBuf> {
+/// The DCC schema: `TRICAL_DCC_SCHEMA`, else the repository's copy.
+pub fn dcc_schema() -> PathBuf {
     if let Ok(path) = std::env::var("TRICAL_DCC_SCHEMA") {
-        return Some(PathBuf::from(path));
+        return PathBuf::from(path);
     }
-    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
-    [root.join(".."), root.join("../..")]
-        .into_iter()
-        .map(|dir| dir.join("shared/schemas/dcc/v3.3.0/dcc.xsd"))
-        .find(|p| p.is_file())
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tests/schemas/dcc/v3.3.0/dcc.xsd")
 }
 
 fn xmllint(args: &[&str]) -> Output {
@@ -31,38 +27,38 @@ fn xmllint(args: &[&str]) -> Output {
         })
 }
 
-/// Panics unless `path` validates against the DCC schema (see the module's note when the
-/// schema is not at hand).
+/// Panics unless `path` validates against the DCC schema.
 pub fn validate_dcc(path: &Path) {
-    match dcc_schema() {
-        Some(xsd) => {
-            let out = xmllint(&[
-                "--noout",
-                "--schema",
-                xsd.to_str().expect("a UTF-8 path"),
-                path.to_str().expect("a UTF-8 path"),
-            ]);
-            assert!(
-                out.status.success(),
-                "{} does not validate against {}:\n{}",
-                path.display(),
-                xsd.display(),
-                String::from_utf8_lossy(&out.stderr)
-            );
-        }
-        None => {
-            eprintln!(
-                "WARNING: the DCC schema (../shared/schemas/dcc) is not beside this checkout \
-                 and TRICAL_DCC_SCHEMA is not set: {} is checked for well-formedness only",
-                path.display()
-            );
-            let out = xmllint(&["--noout", path.to_str().expect("a UTF-8 path")]);
-            assert!(
-                out.status.success(),
-                "{}",
-                String::from_utf8_lossy(&out.stderr)
-            );
-        }
+    if let Err(why) = check_dcc(path) {
+        panic!("{why}");
+    }
+}
+
+/// Whether `path` validates against the DCC schema: `Err` with xmllint's words when it does
+/// not. Panics when the schema is missing or xmllint cannot run.
+pub fn check_dcc(path: &Path) -> Result<(), String> {
+    let xsd = dcc_schema();
+    assert!(
+        xsd.is_file(),
+        "the DCC schema is not at {} (the repository's tests/schemas/dcc, or TRICAL_DCC_SCHEMA)",
+        xsd.display()
+    );
+    let out = xmllint(&[
+        "--noout",
+        "--nonet",
+        "--schema",
+        xsd.to_str().expect("a UTF-8 path"),
+        path.to_str().expect("a UTF-8 path"),
+    ]);
+    if out.status.success() {
+        Ok(())
+    } else {
+        Err(format!(
+            "{} does not validate against {}:\n{}",
+            path.display(),
+            xsd.display(),
+            String::from_utf8_lossy(&out.stderr)
+        ))
     }
 }
 
