@@ -2,7 +2,7 @@
 //! `https://ptb.de/dcc`), with its quantities in D-SI 2.2.1 (`https://ptb.de/si`).
 //!
 //! The document follows the schema's order element by element (see
-//! `../shared/schemas/dcc/v3.3.0/dcc.xsd`): `administrativeData` (the software, the core data
+//! `tests/schemas/dcc/v3.3.0/dcc.xsd`): `administrativeData` (the software, the core data
 //! with the certificate's unique id and its dates, the item, the laboratory, the responsible
 //! persons, the customer, the statements: the conformity statement with its decision rule,
 //! the item-only statement, traceability, and DRAFT while unapproved) and `measurementResults`
