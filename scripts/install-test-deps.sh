@@ -5,6 +5,8 @@
 #   - Debian's postgresql (the server binaries initdb, pg_ctl, postgres): the lab's shared
 #     history is tested against a real server, a throwaway cluster each test starts
 #     (crates/testkit); no service is enabled or started here;
+#   - Debian's systemd (systemd-analyze): the example unit is verified
+#     (crates/daemon/tests/binary.rs);
 #   - Debian's libxml2-utils (xmllint): every DCC the tests write is validated against the
 #     PTB's DCC schema and read back with XPath (crates/report/tests/dcc.rs);
 #   - the Python packages grpcio and grpcio-tools (pip, for python3): the Python example
@@ -30,6 +32,7 @@ if ! ls /usr/lib/postgresql/*/bin/initdb >/dev/null 2>&1 && ! command -v initdb 
 fi
 
 command -v xmllint >/dev/null 2>&1 || missing+=(libxml2-utils)
+command -v systemd-analyze >/dev/null 2>&1 || missing+=(systemd)
 
 if ! python3 -c "import grpc, grpc_tools" >/dev/null 2>&1; then
   echo "== installing the Python packages for the tests: grpcio grpcio-tools"
@@ -47,7 +50,7 @@ grpcurl_present() {
 grpcurl_present || command -v go >/dev/null 2>&1 || missing+=(golang-go)
 
 if [ "${#missing[@]}" -eq 0 ]; then
-  echo "== Debian packages for the tests present (chromium, postgresql, xmllint)"
+  echo "== Debian packages for the tests present (chromium, postgresql, xmllint, systemd-analyze)"
 else
   echo "== installing Debian packages for the tests: ${missing[*]}"
   as_root apt-get update -qq

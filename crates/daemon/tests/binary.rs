@@ -227,14 +227,13 @@ fn the_systemd_unit_verifies() {
     ] {
         assert!(unit.contains(needle), "the unit lacks {needle}");
     }
-    if Command::new("systemd-analyze")
-        .arg("--version")
-        .output()
-        .is_err()
-    {
-        eprintln!("WARNING: systemd-analyze is not installed: the unit is not verified");
-        return;
-    }
+    assert!(
+        Command::new("systemd-analyze")
+            .arg("--version")
+            .output()
+            .is_ok(),
+        "systemd-analyze is not installed: install Debian's systemd (scripts/install-test-deps.sh)"
+    );
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("tricald.service");
     std::fs::write(
