@@ -268,9 +268,11 @@ impl DaemonProcess {
 
     /// How many file descriptors the daemon holds open now (Linux `/proc`).
     pub fn open_descriptors(&self) -> usize {
-        std::fs::read_dir(format!("/proc/{}/fd", self.pid()))
-            .map(|d| d.count())
-            .unwrap_or(0)
+        let dir = format!("/proc/{}/fd", self.pid());
+        // A count that cannot be read must not pass a "fewer than" check.
+        std::fs::read_dir(&dir)
+            .unwrap_or_else(|e| panic!("cannot count the daemon's descriptors in {dir}: {e}"))
+            .count()
     }
 
     /// SIGTERM (a graceful stop) and reap.
