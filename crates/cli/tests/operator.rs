@@ -506,8 +506,24 @@ fn json_output_is_what_grpcurl_prints_field_for_field() {
     assert_eq!(runs["runs"][0]["state"], "RUN_STATE_COMPLETED");
     assert_eq!(runs["runs"][0]["stopsDone"], 54);
 
-    // The bench: GetBench as grpcurl prints it.
-    let bench = lab.json(&["bench"]);
-    let got = grpcurl_call(&lab, "trical.v1.Bench/GetBench", "{}");
+    // The bench: GetBench as grpcurl prints it (the data disk's free bytes, a live reading
+    // that other writers change between the two calls, compared apart).
+    let mut bench = lab.json(&["bench"]);
+    let mut got = grpcurl_call(&lab, "trical.v1.Bench/GetBench", "{}");
+    assert_eq!(got.len(), 1);
+    let free = |v: &mut serde_json::Value| -> u64 {
+        let text = v
+            .as_object_mut()
+            .unwrap()
+            .remove("dataDiskFreeBytes")
+            .expect("the data disk's free bytes");
+        text.as_str()
+            .expect("a 64-bit integer as a string")
+            .parse()
+            .unwrap()
+    };
+    let (ours, theirs) = (free(&mut bench), free(&mut got[0]));
+    assert!(ours > 0 && theirs > 0);
+    assert!(ours.abs_diff(theirs) < 1 << 30, "{ours} vs {theirs}");
     assert_eq!(vec![bench], got);
 }
