@@ -208,6 +208,26 @@ async fn a_data_disk_that_fills_mid_run_suspends_it_and_it_resumes_once_space_is
         .into_inner();
     assert_eq!(still.state(), pb::RunState::Suspended, "{still:?}");
     assert_eq!(still.stops_done, stops);
+    // Resume asks for a retry now (a run suspended for its disk has its engine): still full,
+    // so still suspended, with the same reason.
+    let resumed = api
+        .resume_run(pb::ResumeRunRequest {
+            run_id: run.id.clone(),
+        })
+        .await
+        .expect("resume retries a run suspended for its disk")
+        .into_inner();
+    assert_eq!(resumed.state(), pb::RunState::Suspended, "{resumed:?}");
+    tokio::time::sleep(Duration::from_millis(100)).await;
+    let after = api
+        .get_run(pb::GetRunRequest {
+            run_id: run.id.clone(),
+        })
+        .await
+        .unwrap()
+        .into_inner();
+    assert_eq!(after.state(), pb::RunState::Suspended);
+    assert_eq!(after.stops_done, stops);
 
     std::fs::remove_file(&filler).unwrap();
     let live = tokio::time::timeout(Duration::from_secs(120), watcher)
