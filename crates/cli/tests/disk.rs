@@ -6,41 +6,18 @@
 mod common;
 
 use std::io::BufRead;
-use std::path::Path;
 use std::process::{Command, Stdio};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use common::Lab;
-
-fn mount_tmpfs(at: &Path, size_kib: u64) {
-    std::fs::create_dir_all(at).unwrap();
-    let out = Command::new("mount")
-        .args(["-t", "tmpfs", "-o", &format!("size={size_kib}k"), "tmpfs"])
-        .arg(at)
-        .output()
-        .expect("mount(8) runs (util-linux)");
-    assert!(
-        out.status.success(),
-        "this test mounts a small tmpfs as the data disk and needs root (CAP_SYS_ADMIN): {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-}
-
-struct Unmount<'a>(&'a Path);
-
-impl Drop for Unmount<'_> {
-    fn drop(&mut self) {
-        let _ = Command::new("umount").arg("-l").arg(self.0).status();
-    }
-}
+use trical_testkit::tmpfs::{fill, Tmpfs};
 
 #[test]
 fn a_watch_says_when_the_run_waits_for_its_data_disk() {
     let dir = tempfile::tempdir().unwrap();
     let data = dir.path().join("data");
-    mount_tmpfs(&data, 16 * 1024);
-    let _unmount = Unmount(&data);
+    let _tmpfs = Tmpfs::mount(&data, 16 * 1024);
     let lab = Lab::start(dir.path(), "");
     let started = lab.json(&["run", "start", "--unit", "SN-DISK"]);
     let id = started["id"].as_str().unwrap().to_string();
@@ -76,14 +53,7 @@ fn a_watch_says_when_the_run_waits_for_its_data_disk() {
     }
     // Fill the disk; the config's suspend limit is 3 s, so space comes back within 2.5 s.
     let filler = data.join("filler.bin");
-    {
-        use std::io::Write;
-        let mut file = std::fs::File::create(&filler).unwrap();
-        let block = vec![0u8; 64 * 1024];
-        while file.write_all(&block).is_ok() {}
-        let small = vec![0u8; 512];
-        while file.write_all(&small).is_ok() {}
-    }
+    fill(&filler);
     let full = Instant::now();
     while !seen("run is SUSPENDED: data disk full") && full.elapsed() < Duration::from_millis(2500)
     {

@@ -7,13 +7,14 @@
 
 mod common;
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::sync::Arc;
 use std::time::Duration;
 
 use prost::Message;
 use trical_journal::faults::{self, Op};
 use trical_proto::v1 as pb;
+use trical_testkit::tmpfs::{fill, Tmpfs};
 
 use common::{
     bench, client, config, config_text, daemon, operate, wait_for_state, wait_for_stops, Stand,
@@ -116,52 +117,6 @@ async fn wait_suspended(
         Duration::from_secs(30),
     )
     .await
-}
-
-/// Mounts a tmpfs of `size_kib` at `at`; a test that cannot fails saying why.
-struct Tmpfs(PathBuf);
-
-impl Tmpfs {
-    fn mount(at: &Path, size_kib: u64) -> Tmpfs {
-        std::fs::create_dir_all(at).unwrap();
-        let out = std::process::Command::new("mount")
-            .args(["-t", "tmpfs", "-o", &format!("size={size_kib}k"), "tmpfs"])
-            .arg(at)
-            .output()
-            .expect("mount(8) runs (util-linux)");
-        assert!(
-            out.status.success(),
-            "this test mounts a small tmpfs as the data disk and needs root (CAP_SYS_ADMIN): \
-             mount said {}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-        Tmpfs(at.to_path_buf())
-    }
-}
-
-impl Drop for Tmpfs {
-    fn drop(&mut self) {
-        let _ = std::process::Command::new("umount")
-            .arg("-l")
-            .arg(&self.0)
-            .status();
-    }
-}
-
-/// Fills the file system of `dir` to the last byte with `filler`.
-fn fill(filler: &Path) {
-    use std::io::Write;
-    let mut file = std::fs::File::create(filler).unwrap();
-    let block = vec![0u8; 64 * 1024];
-    loop {
-        if file.write_all(&block).is_err() {
-            break;
-        }
-    }
-    // The last partial block.
-    let small = vec![0u8; 512];
-    while file.write_all(&small).is_ok() {}
-    let _ = file.flush();
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -509,18 +464,7 @@ async fn a_running_run_warns_when_the_data_disk_runs_low() {
 async fn a_read_only_data_directory_is_refused_at_start_naming_the_path() {
     let dir = tempfile::tempdir().unwrap();
     let data = dir.path().join("data");
-    std::fs::create_dir_all(&data).unwrap();
-    let out = std::process::Command::new("mount")
-        .args(["-t", "tmpfs", "-o", "ro,size=1024k", "tmpfs"])
-        .arg(&data)
-        .output()
-        .expect("mount(8) runs");
-    assert!(
-        out.status.success(),
-        "this test mounts a read-only tmpfs and needs root: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let _unmount = Tmpfs(data.clone());
+    let _tmpfs = Tmpfs::mount_read_only(&data);
     let bench = bench(dir.path(), Stand::Manual);
     let config = config(dir.path(), &config_text_for_faults());
     let err = match tricald::api::server::start(

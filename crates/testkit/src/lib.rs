@@ -12,10 +12,13 @@
 //!
 //! [`dcc`]: a written Digital Calibration Certificate validated against the PTB's schema and
 //! read back, by `xmllint`.
+//!
+//! [`tmpfs`]: a tmpfs of its own for a test's data directory, to fill or make read-only.
 
 #![warn(missing_docs)]
 
 pub mod dcc;
+pub mod tmpfs;
 
 use std::net::TcpListener;
 use std::path::{Path, PathBuf};
