@@ -12,6 +12,11 @@
 #   - the Python packages grpcio and grpcio-tools (pip, for python3): the Python example
 #     client (examples/python) is run against the daemon (crates/daemon/tests/binary.rs);
 #     prometheus_client: its parser reads the daemon's /metrics (crates/daemon/tests/thermal.rs);
+#   - Node.js and npm (Debian's nodejs, npm when missing), then `npm ci` in crates/console/web
+#     (esbuild, buf, protoc-gen-es, connect-web, Playwright from package-lock.json): the
+#     browser console is rebuilt and compared with the committed bundle
+#     (crates/console/tests/bundle.rs) and driven in Debian's chromium by Playwright
+#     (crates/cli/tests/console.rs, crates/daemon/tests/console.rs);
 #   - grpcurl (go install, into Go's bin directory; Debian's golang-go first when there is no
 #     Go): the CLI's --json is compared with what grpcurl prints (crates/cli/tests/operator.rs).
 # Runs apt-get as root (directly, or through sudo).
@@ -33,6 +38,8 @@ fi
 
 command -v xmllint >/dev/null 2>&1 || missing+=(libxml2-utils)
 command -v systemd-analyze >/dev/null 2>&1 || missing+=(systemd)
+command -v node >/dev/null 2>&1 || missing+=(nodejs)
+command -v npm >/dev/null 2>&1 || missing+=(npm)
 
 if ! python3 -c "import grpc, grpc_tools" >/dev/null 2>&1; then
   echo "== installing the Python packages for the tests: grpcio grpcio-tools"
@@ -50,11 +57,17 @@ grpcurl_present() {
 grpcurl_present || command -v go >/dev/null 2>&1 || missing+=(golang-go)
 
 if [ "${#missing[@]}" -eq 0 ]; then
-  echo "== Debian packages for the tests present (chromium, postgresql, xmllint, systemd-analyze)"
+  echo "== Debian packages for the tests present (chromium, postgresql, xmllint, systemd-analyze, node)"
 else
   echo "== installing Debian packages for the tests: ${missing[*]}"
   as_root apt-get update -qq
   as_root apt-get install -y -qq "${missing[@]}"
+fi
+
+console_web="$(cd "$(dirname "$0")/.." && pwd)/crates/console/web"
+if ! (cd "$console_web" && npm ls --depth=0 >/dev/null 2>&1); then
+  echo "== installing the console's build and browser-test packages (npm ci in ${console_web})"
+  (cd "$console_web" && npm ci --no-audit --no-fund --loglevel=error)
 fi
 
 if ! grpcurl_present; then

@@ -127,6 +127,9 @@ async fn serve(config: &Config, insecure: bool) -> ExitCode {
         env!("CARGO_PKG_VERSION"),
         running.addr
     );
+    if let Some(url) = &running.web_url {
+        eprintln!("the console: open {url} in a browser");
+    }
     wait_for_signal().await;
     tracing::info!("stopping: active runs are paused at a consistent point");
     running.shutdown().await;

@@ -14,9 +14,12 @@
 //! read back, by `xmllint`.
 //!
 //! [`tmpfs`]: a tmpfs of its own for a test's data directory, to fill or make read-only.
+//!
+//! [`browser`]: the console's Playwright scripts run in Debian's Chromium, their result parsed.
 
 #![warn(missing_docs)]
 
+pub mod browser;
 pub mod dcc;
 pub mod tmpfs;
 

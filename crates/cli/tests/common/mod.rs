@@ -59,6 +59,8 @@ pub struct Lab {
     pub dir: PathBuf,
     /// The daemon's address.
     pub addr: String,
+    /// The browser console's URL (`http://127.0.0.1:PORT/`).
+    pub web_url: String,
     runtime: tokio::runtime::Runtime,
     daemon: Option<RunningDaemon>,
 }
@@ -72,6 +74,16 @@ impl Lab {
     /// Starts a daemon in `dir` whose simulated block has offsets `u0_v`.
     pub fn start_with_block(dir: &Path, extra: &str, u0_v: [f64; 3]) -> Lab {
         Self::start_with_bench(dir, extra, &bench_config_text(u0_v))
+    }
+
+    /// Starts a daemon in `dir` whose simulated bench is deterministic (no voltmeter noise, no
+    /// angle-setting error, an exact encoder; the bench's errors drawn with a fixed seed): two
+    /// such daemons running the same plan record the same readings.
+    pub fn start_deterministic(dir: &Path) -> Lab {
+        let bench = "time_scale = 0.0005\nseed = 5\n[operator]\ndelay_s = 0.0\n[block]\n\
+                     noise_v = 0.0\n[bench]\nangle_setting_sigma_arcsec = 0.0\n\
+                     encoder_resolution_arcsec = 0.0\n";
+        Self::start_with_bench(dir, "", bench)
     }
 
     /// Starts a daemon in `dir` with the thermal example block in a fast simulated chamber
@@ -104,6 +116,7 @@ impl Lab {
                 &config,
                 StartOptions {
                     listen: Some("127.0.0.1:0".parse().unwrap()),
+                    web_listen: Some("127.0.0.1:0".parse().unwrap()),
                     ..Default::default()
                 },
             ))
@@ -111,6 +124,7 @@ impl Lab {
         Lab {
             dir: dir.to_path_buf(),
             addr: daemon.addr.to_string(),
+            web_url: daemon.web_url.clone().expect("the console is served"),
             runtime,
             daemon: Some(daemon),
         }

@@ -22,6 +22,16 @@ pub enum Role {
     Viewer,
 }
 
+impl Role {
+    /// The role's name in the API (`BenchInfo.caller_role`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Role::Operator => "operator",
+            Role::Viewer => "viewer",
+        }
+    }
+}
+
 /// The configured tokens; none means no authentication (loopback use).
 #[derive(Clone, Default)]
 pub struct Tokens {
@@ -49,10 +59,11 @@ impl Tokens {
         !self.entries.is_empty()
     }
 
-    /// Checks a request's token for the access it needs.
-    pub fn check<T>(&self, request: &Request<T>, access: Access) -> Result<(), Status> {
+    /// Checks a request's token for the access it needs; the token's role when it passes
+    /// (operator for everyone when no tokens are configured).
+    pub fn check<T>(&self, request: &Request<T>, access: Access) -> Result<Role, Status> {
         if self.entries.is_empty() {
-            return Ok(());
+            return Ok(Role::Operator);
         }
         let header = request.metadata().get("authorization").ok_or_else(|| {
             Status::unauthenticated(
@@ -76,7 +87,7 @@ impl Tokens {
                 "a viewer token may only read and watch",
             ));
         }
-        Ok(())
+        Ok(role)
     }
 }
 

@@ -1,7 +1,7 @@
 //! Starting and stopping the daemon: configuration to parts (see [`crate::bench::wiring`]), the journal
 //! and the daemon core, and the gRPC server (`trical.v1.Bench`, `grpc.health.v1.Health`, server
-//! reflection) on the configured address, with TLS when configured; and `/metrics` when
-//! `[metrics]` is configured.
+//! reflection) on the configured address, with TLS when configured; the browser console (see
+//! [`crate::api::web`]) when `[web]` is configured; and `/metrics` when `[metrics]` is.
 
 use std::net::SocketAddr;
 use std::sync::Arc;
@@ -69,6 +69,9 @@ pub struct StartOptions {
     pub sim: Option<Arc<RunningBench>>,
     /// Listen here instead of the configured address (tests: `127.0.0.1:0`).
     pub listen: Option<SocketAddr>,
+    /// Serve the browser console here whether `[web]` is configured or not (tests:
+    /// `127.0.0.1:0`).
+    pub web_listen: Option<SocketAddr>,
     /// Let the simulated operator turn the simulated head and remount the block when prompted
     /// (always on when `[sim]` starts the bench; tests that play the operator leave it off).
     pub sim_operator: bool,
@@ -84,7 +87,10 @@ pub struct RunningDaemon {
     pub sim: Option<Arc<RunningBench>>,
     /// Where `/metrics` is served, when `[metrics]` is configured.
     pub metrics_addr: Option<SocketAddr>,
+    /// The browser console's URL (`http://127.0.0.1:50052/`), when it is served.
+    pub web_url: Option<String>,
     metrics_task: Option<JoinHandle<()>>,
+    web_task: Option<JoinHandle<Result<(), tonic::transport::Error>>>,
     stop: Option<oneshot::Sender<()>>,
     task: Option<JoinHandle<Result<(), tonic::transport::Error>>>,
 }
@@ -98,6 +104,9 @@ impl RunningDaemon {
         }
         if let Some(metrics) = self.metrics_task.take() {
             metrics.abort();
+        }
+        if let Some(web) = self.web_task.take() {
+            web.abort();
         }
         if let Some(mut task) = self.task.take() {
             // Graceful: in-flight calls finish; endless streams (WatchBench) are cut after a
@@ -118,7 +127,11 @@ impl RunningDaemon {
 pub async fn start(config: &Config, options: StartOptions) -> Result<RunningDaemon, ServeError> {
     let listen = options.listen.unwrap_or(config.server.listen);
     if config.requires_insecure_flag() && !options.insecure && options.listen.is_none() {
-        return Err(ServeError::Insecure(listen));
+        let exposed = match &config.web {
+            Some(web) if listen.ip().is_loopback() => web.listen,
+            _ => listen,
+        };
+        return Err(ServeError::Insecure(exposed));
     }
     let (sim, sim_operator) = match options.sim {
         Some(sim) => (Some(sim), options.sim_operator),
@@ -178,29 +191,29 @@ pub async fn start(config: &Config, options: StartOptions) -> Result<RunningDaem
         .build_v1()
         .map_err(|e| ServeError::Setup(format!("server reflection: {e}")))?;
 
+    let tls = tls_config(config)?;
+    let bench = BenchServer::new(service)
+        // On purpose: requests are small (the largest is a StartRun with a custom plan), and
+        // every response is kept under the clients' usual 4 MiB (pages are cut short).
+        .max_decoding_message_size(crate::common::limits::MAX_REQUEST_BYTES)
+        .max_encoding_message_size(4 * 1024 * 1024);
     let mut builder = Server::builder().layer(tower::util::MapResponseLayer::new(
         crate::api::request_size::resource_exhausted,
     ));
-    if let Some(tls) = &config.server.tls {
-        let read = |p: &std::path::Path| {
-            std::fs::read(p)
-                .map_err(|e| ServeError::Setup(format!("cannot read {}: {e}", p.display())))
-        };
-        let identity = Identity::from_pem(read(&tls.cert_path)?, read(&tls.key_path)?);
+    if let Some(tls) = &tls {
         builder = builder
-            .tls_config(ServerTlsConfig::new().identity(identity))
+            .tls_config(tls.clone())
             .map_err(|e| ServeError::Setup(format!("TLS: {e}")))?;
     }
-    let listener = tokio::net::TcpListener::bind(listen)
-        .await
-        .map_err(|source| ServeError::Bind {
-            addr: listen,
-            source,
-        })?;
-    let addr = listener.local_addr().map_err(|source| ServeError::Bind {
-        addr: listen,
-        source,
-    })?;
+    let listener = bind(listen).await?;
+    let addr = local_addr(&listener, listen)?;
+    let (web_url, web_task) = match options.web_listen.or(config.web.as_ref().map(|w| w.listen)) {
+        Some(web_listen) => {
+            let (url, task) = serve_console(web_listen, bench.clone(), tls.clone()).await?;
+            (Some(url), Some(task))
+        }
+        None => (None, None),
+    };
     let (metrics_addr, metrics_task) = match &config.metrics {
         Some(metrics) => {
             let bound = crate::ops::metrics::bind(metrics.listen)
@@ -226,16 +239,60 @@ pub async fn start(config: &Config, options: StartOptions) -> Result<RunningDaem
     let router = builder
         .add_service(health_service)
         .add_service(reflection)
-        .add_service(
-            // On purpose: requests are small (the largest is a StartRun with a custom plan), and
-            // every response is kept under the clients' usual 4 MiB (pages are cut short).
-            BenchServer::new(service)
-                .max_decoding_message_size(crate::common::limits::MAX_REQUEST_BYTES)
-                .max_encoding_message_size(4 * 1024 * 1024),
-        );
-    // TCP_NODELAY on every connection: a prompt's answer and the events after it are small
-    // writes that Nagle's algorithm would hold back by tens of milliseconds.
-    let incoming = tokio_stream::StreamExt::map(
+        .add_service(bench);
+    let task = tokio::spawn(
+        router.serve_with_incoming_shutdown(no_delay(listener), async {
+            let _ = stopped.await;
+        }),
+    );
+    tracing::info!(%addr, "tricald listening");
+    Ok(RunningDaemon {
+        addr,
+        daemon,
+        sim,
+        metrics_addr,
+        web_url,
+        metrics_task,
+        web_task,
+        stop: Some(stop),
+        task: Some(task),
+    })
+}
+
+/// The TLS configuration of `[server]`, when its certificate and key are configured.
+fn tls_config(config: &Config) -> Result<Option<ServerTlsConfig>, ServeError> {
+    let Some(tls) = &config.server.tls else {
+        return Ok(None);
+    };
+    let read = |p: &std::path::Path| {
+        std::fs::read(p).map_err(|e| ServeError::Setup(format!("cannot read {}: {e}", p.display())))
+    };
+    let identity = Identity::from_pem(read(&tls.cert_path)?, read(&tls.key_path)?);
+    Ok(Some(ServerTlsConfig::new().identity(identity)))
+}
+
+async fn bind(addr: SocketAddr) -> Result<tokio::net::TcpListener, ServeError> {
+    tokio::net::TcpListener::bind(addr)
+        .await
+        .map_err(|source| ServeError::Bind { addr, source })
+}
+
+fn local_addr(
+    listener: &tokio::net::TcpListener,
+    asked: SocketAddr,
+) -> Result<SocketAddr, ServeError> {
+    listener.local_addr().map_err(|source| ServeError::Bind {
+        addr: asked,
+        source,
+    })
+}
+
+/// The listener's connections with TCP_NODELAY: a prompt's answer and the events after it are
+/// small writes that Nagle's algorithm would hold back by tens of milliseconds.
+fn no_delay(
+    listener: tokio::net::TcpListener,
+) -> impl tokio_stream::Stream<Item = std::io::Result<tokio::net::TcpStream>> {
+    tokio_stream::StreamExt::map(
         tokio_stream::wrappers::TcpListenerStream::new(listener),
         |conn| {
             if let Ok(stream) = &conn {
@@ -243,18 +300,44 @@ pub async fn start(config: &Config, options: StartOptions) -> Result<RunningDaem
             }
             conn
         },
+    )
+}
+
+/// Serves the browser console and `bench` over gRPC-Web on `listen` (HTTP/1.1 and HTTP/2; TLS
+/// as `[server]`); returns the console's URL and the serving task.
+async fn serve_console(
+    listen: SocketAddr,
+    bench: BenchServer<BenchService>,
+    tls: Option<ServerTlsConfig>,
+) -> Result<(String, JoinHandle<Result<(), tonic::transport::Error>>), ServeError> {
+    let scheme = if tls.is_some() {
+        crate::api::web::Scheme::Https
+    } else {
+        crate::api::web::Scheme::Http
+    };
+    let mut builder =
+        Server::builder()
+            .accept_http1(true)
+            .layer(tower::util::MapResponseLayer::new(
+                crate::api::request_size::resource_exhausted,
+            ));
+    if let Some(tls) = tls {
+        builder = builder
+            .tls_config(tls)
+            .map_err(|e| ServeError::Setup(format!("TLS of the console: {e}")))?;
+    }
+    let listener = bind(listen).await?;
+    let addr = local_addr(&listener, listen)?;
+    let url = match scheme {
+        crate::api::web::Scheme::Http => format!("http://{addr}/"),
+        crate::api::web::Scheme::Https => format!("https://{addr}/"),
+    };
+    let routes = tonic::service::Routes::from(crate::api::web::app(bench, scheme));
+    let task = tokio::spawn(
+        builder
+            .add_routes(routes)
+            .serve_with_incoming(no_delay(listener)),
     );
-    let task = tokio::spawn(router.serve_with_incoming_shutdown(incoming, async {
-        let _ = stopped.await;
-    }));
-    tracing::info!(%addr, "tricald listening");
-    Ok(RunningDaemon {
-        addr,
-        daemon,
-        sim,
-        metrics_addr,
-        metrics_task,
-        stop: Some(stop),
-        task: Some(task),
-    })
+    tracing::info!(%url, "the console at {url}");
+    Ok((url, task))
 }

@@ -144,8 +144,11 @@ impl Bench for BenchService {
         &self,
         request: Request<pb::GetBenchRequest>,
     ) -> Result<Response<pb::BenchInfo>, Status> {
-        self.tokens.check(&request, Access::Read)?;
-        Ok(Response::new(self.blocking(|d| Ok(d.bench_info())).await?))
+        let role = self.tokens.check(&request, Access::Read)?;
+        let mut info = self.blocking(|d| Ok(d.bench_info())).await?;
+        info.caller_role = role.name().to_string();
+        info.tokens_required = self.tokens.enabled();
+        Ok(Response::new(info))
     }
 
     async fn start_run(
@@ -324,6 +327,17 @@ impl Bench for BenchService {
         let b = request.into_inner();
         Ok(Response::new(
             self.blocking(move |d| d.approve(&b.run_id, &b.by)).await?,
+        ))
+    }
+
+    async fn get_certificate(
+        &self,
+        request: Request<pb::GetCertificateRequest>,
+    ) -> Result<Response<pb::CertificateDocuments>, Status> {
+        self.tokens.check(&request, Access::Read)?;
+        let id = request.into_inner().run_id;
+        Ok(Response::new(
+            self.blocking(move |d| d.certificate_documents(&id)).await?,
         ))
     }
 

@@ -9,6 +9,8 @@ pub const DEFAULT_LISTEN: &str = "127.0.0.1:50051";
 /// Where `[metrics]` serves `/metrics` when it names no address: loopback, Prometheus's
 /// registered default port range.
 pub const DEFAULT_METRICS_LISTEN: &str = "127.0.0.1:9464";
+/// Where `[web]` serves the browser console when it names no address: loopback.
+pub const DEFAULT_WEB_LISTEN: &str = "127.0.0.1:50052";
 
 /// Standard gravity, m/s^2: `[site]` when neither `g_mps2` nor `latitude_deg` is given.
 pub const STANDARD_GRAVITY_MPS2: f64 = trical_solver::units::STANDARD_GRAVITY_MPS2;

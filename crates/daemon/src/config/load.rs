@@ -12,7 +12,9 @@ use super::plan::{
 };
 use super::prelude::*;
 use super::raw::RawConfig;
-use super::server::{build_metrics, build_server, MetricsConfig, ServerConfig};
+use super::server::{
+    build_metrics, build_server, build_web, MetricsConfig, ServerConfig, WebConfig,
+};
 use super::sim::{build_sim, SimSettings};
 use super::source::Source;
 use super::stand::{build_site, check_stand, SiteConfig, StandConfig};
@@ -57,6 +59,8 @@ pub struct Config {
     pub lab: trical_report::Laboratory,
     /// `[metrics]`: the Prometheus endpoint, when the section is present (off without it).
     pub metrics: Option<MetricsConfig>,
+    /// `[web]`: the browser console, when the section is present (off without it).
+    pub web: Option<WebConfig>,
 }
 
 impl Config {
@@ -94,11 +98,15 @@ impl Config {
         self.site.g_mps2
     }
 
-    /// True when the daemon must not start without `--insecure`: the listen address is not
-    /// loopback and TLS or tokens are missing.
+    /// True when the daemon must not start without `--insecure`: the gRPC or the console's
+    /// address is not loopback and TLS or tokens are missing.
     pub fn requires_insecure_flag(&self) -> bool {
-        !self.server.listen.ip().is_loopback()
-            && (self.server.tls.is_none() || self.server.tokens.is_empty())
+        let beyond_loopback = !self.server.listen.ip().is_loopback()
+            || self
+                .web
+                .as_ref()
+                .is_some_and(|w| !w.listen.ip().is_loopback());
+        beyond_loopback && (self.server.tls.is_none() || self.server.tokens.is_empty())
     }
 
     /// The directory of the config file (against which relative paths were resolved).
@@ -169,6 +177,10 @@ pub(super) fn build(
         Some(m) => Some(build_metrics(src, m)?),
         None => None,
     };
+    let web = match raw.web {
+        Some(w) => Some(build_web(src, w)?),
+        None => None,
+    };
     Ok(Config {
         origin: src.path.to_path_buf(),
         server,
@@ -187,5 +199,6 @@ pub(super) fn build(
         uncertainty: raw.uncertainty,
         lab: raw.lab,
         metrics,
+        web,
     })
 }

@@ -4,7 +4,7 @@ use super::instruments::RawInstruments;
 use super::log::LogConfig;
 use super::plan::{FaultsConfig, NotifyConfig, PlanDefaults, ThermalConfig, UncertaintyConfig};
 use super::prelude::*;
-use super::server::{RawMetrics, RawServer};
+use super::server::{RawMetrics, RawServer, RawWeb};
 use super::sim::RawSim;
 use super::stand::{RawSite, StandConfig};
 use super::store::{BenchConfig, RawStorage, RawStore};
@@ -40,4 +40,5 @@ pub(super) struct RawConfig {
     #[serde(default)]
     pub(super) lab: trical_report::Laboratory,
     pub(super) metrics: Option<RawMetrics>,
+    pub(super) web: Option<RawWeb>,
 }

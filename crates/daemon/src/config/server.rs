@@ -1,6 +1,7 @@
-//! `[server]` and `[metrics]`: the gRPC endpoint, its TLS and tokens, and the Prometheus endpoint.
+//! `[server]`, `[web]` and `[metrics]`: the gRPC endpoint, its TLS and tokens, the browser
+//! console's endpoint, and the Prometheus endpoint.
 
-use super::defaults::{DEFAULT_LISTEN, DEFAULT_METRICS_LISTEN};
+use super::defaults::{DEFAULT_LISTEN, DEFAULT_METRICS_LISTEN, DEFAULT_WEB_LISTEN};
 use super::error::ConfigError;
 use super::paths::resolve;
 use super::prelude::*;
@@ -10,6 +11,14 @@ use super::source::Source;
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct MetricsConfig {
     /// The socket address to serve on. Default [`DEFAULT_METRICS_LISTEN`] (loopback).
+    pub listen: SocketAddr,
+}
+
+/// `[web]`: the operator's console in the browser (see [`crate::api::web`]): its page and the
+/// same `trical.v1` API over gRPC-Web, with `[server]`'s TLS and tokens.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct WebConfig {
+    /// The socket address to serve on. Default [`DEFAULT_WEB_LISTEN`] (loopback).
     pub listen: SocketAddr,
 }
 
@@ -178,6 +187,22 @@ pub(super) fn build_metrics(
     Ok(MetricsConfig { listen })
 }
 
+pub(super) fn build_web(src: &Source<'_>, raw: RawWeb) -> Result<WebConfig, ConfigError> {
+    let listen = match raw.listen {
+        None => DEFAULT_WEB_LISTEN.parse().expect("valid default address"),
+        Some(text) => text.trim().parse::<SocketAddr>().map_err(|_| {
+            src.invalid(
+                "web.listen",
+                format!(
+                    "[web] listen = \"{text}\" is not an IP:port socket address \
+                     (e.g. {DEFAULT_WEB_LISTEN})"
+                ),
+            )
+        })?,
+    };
+    Ok(WebConfig { listen })
+}
+
 pub(super) fn build_server(
     src: &Source<'_>,
     dir: &Path,
@@ -297,6 +322,12 @@ pub(super) fn build_server(
 #[derive(Default, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub(super) struct RawMetrics {
+    pub(super) listen: Option<String>,
+}
+
+#[derive(Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawWeb {
     pub(super) listen: Option<String>,
 }
 

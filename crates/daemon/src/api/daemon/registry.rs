@@ -199,6 +199,9 @@ impl Daemon {
             data_dir: self.data_dir().display().to_string(),
             data_disk_free_bytes: disk.map_or(0, |d| d.free_bytes),
             data_disk_total_bytes: disk.map_or(0, |d| d.total_bytes),
+            // Filled in by the service, which knows the caller's token.
+            caller_role: String::new(),
+            tokens_required: false,
         }
     }
 

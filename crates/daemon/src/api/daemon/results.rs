@@ -193,6 +193,46 @@ impl Daemon {
     }
 
     /// A run's readings.csv, byte for byte.
+    /// The run's current certificate rendered as `trical report` writes it: report.html,
+    /// passport.txt and dcc.xml.
+    pub fn certificate_documents(&self, id: &str) -> Result<pb::CertificateDocuments, ApiError> {
+        let run = self.run(id)?;
+        let json = run
+            .with_journal(|j| j.result())
+            .map_err(|e| ApiError::Internal(e.to_string()))?
+            .ok_or_else(|| {
+                ApiError::FailedPrecondition(format!(
+                    "run {id} has no result yet ({:?}): its certificate comes with the result",
+                    run.state()
+                ))
+            })?;
+        let readings = run
+            .with_journal(|j| j.readings())
+            .map_err(|e| ApiError::Internal(e.to_string()))?
+            .items;
+        let events = run
+            .with_journal(|j| j.events())
+            .map_err(|e| ApiError::Internal(e.to_string()))?
+            .items;
+        let meta = run.view().meta;
+        let cert = crate::run::results::certificate(&meta, &json, readings, &events)
+            .map_err(|e| ApiError::Internal(format!("the certificate of run {id}: {e}")))?;
+        let render = |e: trical_report::ReportError| {
+            ApiError::Internal(format!("the certificate of run {id}: {e}"))
+        };
+        Ok(pb::CertificateDocuments {
+            run_id: id.to_string(),
+            certificate_id: cert.certificate_id(),
+            draft: cert.is_draft(),
+            pass: cert.passed(),
+            report_html: trical_report::certificate_html(&cert).map_err(render)?,
+            passport_txt: trical_report::passport_text(&cert),
+            dcc_xml: trical_report::dcc_xml(&cert)
+                .map_err(|e| ApiError::Internal(format!("the DCC of run {id}: {e}")))?,
+        })
+    }
+
+    /// The run's readings.csv, byte for byte.
     pub fn export(&self, id: &str) -> Result<Vec<u8>, ApiError> {
         self.run(id)?
             .with_journal(|j| j.readings_csv_bytes())

@@ -1,0 +1,264 @@
+//! The operator's console in headless Chromium (issue 27), against a real daemon on the
+//! simulated bench: a full standard calibration from the page alone, equal to the same run
+//! started from the CLI; a viewer token that can watch but not act; every view free of console
+//! errors and warnings. The browser is Debian's `chromium`, driven by Playwright
+//! (`crates/console/web/tests/*.mjs`); both come from `scripts/install-test-deps.sh`.
+
+mod common;
+
+use common::Lab;
+use trical_testkit::browser::run_script;
+
+const SERIAL: &str = "CONSOLE-1";
+/// The linear least-squares estimator: the deterministic bench (no noise) leaves the
+/// mounting-aware estimator's nuisance angles undetermined.
+const SOLVER: &str = "least-squares";
+const APPROVER: &str = "Q. Manager";
+
+/// The 12 coefficients of the `trical result --json` report, by the page's names
+/// (`u0_v[i]`, `k_v_per_g[3 row + column]`).
+fn cli_coefficients(lab: &Lab, run_id: &str) -> Vec<(String, f64)> {
+    let result = lab.json(&["result", run_id]);
+    let c = &result["coefficients"];
+    let mut out = Vec::new();
+    for i in 0..3 {
+        out.push((format!("u0_v[{i}]"), c["u0_v"][i].as_f64().unwrap()));
+    }
+    for n in 0..9 {
+        out.push((
+            format!("k_v_per_g[{n}]"),
+            c["k_v_per_g"][n / 3][n % 3].as_f64().unwrap(),
+        ));
+    }
+    out
+}
+
+fn page_coefficients(shown: &serde_json::Value) -> Vec<(String, f64)> {
+    let map = shown["coefficients"].as_object().unwrap();
+    let mut out: Vec<(String, f64)> = map
+        .iter()
+        .map(|(k, v)| (k.clone(), v.as_f64().unwrap()))
+        .collect();
+    let order = |name: &str| {
+        let index: usize = name[name.find('[').unwrap() + 1..name.len() - 1]
+            .parse()
+            .unwrap();
+        (name.starts_with('k'), index)
+    };
+    out.sort_by_key(|(k, _)| order(k));
+    out
+}
+
+fn assert_no_console_problems(shown: &serde_json::Value) {
+    let problems = shown["problems"].as_array().unwrap();
+    assert!(
+        problems.is_empty(),
+        "Chromium's console: {}",
+        serde_json::to_string_pretty(problems).unwrap()
+    );
+}
+
+#[test]
+fn a_standard_calibration_from_the_page_alone_equals_the_same_run_from_the_cli() {
+    let dir = tempfile::tempdir().unwrap();
+    let lab = Lab::start_deterministic(dir.path());
+    let screenshots = std::env::var("TRICAL_SCREENSHOTS").unwrap_or_default();
+    let mut env = vec![
+        ("CONSOLE_URL", lab.web_url.as_str()),
+        ("UNIT", SERIAL),
+        ("SOLVER", SOLVER),
+        ("APPROVER", APPROVER),
+    ];
+    if !screenshots.is_empty() {
+        env.push(("SCREENSHOTS", screenshots.as_str()));
+    }
+    let shown = run_script("calibrate.mjs", &env);
+    assert_no_console_problems(&shown);
+    assert_eq!(shown["finalState"], "COMPLETED", "{shown}");
+    assert_eq!(shown["stops"], "54 / 54");
+    let prompts: Vec<(&str, &str)> = shown["prompts"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| (p["kind"].as_str().unwrap(), p["mounting"].as_str().unwrap()))
+        .collect();
+    assert_eq!(
+        prompts,
+        [("mount", "M1"), ("mount", "M2")],
+        "both mounting prompts were accepted by clicking, with their drawings"
+    );
+    let run_id = shown["runId"].as_str().unwrap();
+
+    // Every event shown once, in order, as the journal holds them.
+    let seqs: Vec<u64> = shown["seqs"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|s| s.as_u64().unwrap())
+        .collect();
+    assert!(seqs.len() > 250, "{} events shown", seqs.len());
+    assert_eq!(seqs, (1..=seqs.len() as u64).collect::<Vec<_>>());
+
+    // What the page shows is the daemon's result, to the last bit.
+    let page = page_coefficients(&shown);
+    assert_eq!(page.len(), 12, "{page:?}");
+    assert_eq!(page, cli_coefficients(&lab, run_id));
+
+    // The approval from the page is the certificate's.
+    assert_eq!(shown["draftMentionsApprover"], false);
+    assert_eq!(shown["approvedMentionsApprover"], true);
+    let approved = lab.json(&[
+        "report",
+        run_id,
+        "--out",
+        dir.path().join("cert").to_str().unwrap(),
+    ]);
+    assert_eq!(approved["draft"], false, "{approved}");
+    let html = std::fs::read_to_string(approved["report_html"].as_str().unwrap()).unwrap();
+    assert!(html.contains(APPROVER), "report.html names the approver");
+    lab.stop();
+
+    // The same run started from the CLI on a fresh daemon with the same seed.
+    let dir_cli = tempfile::tempdir().unwrap();
+    let lab_cli = Lab::start_deterministic(dir_cli.path());
+    let cli_id = lab_cli.calibrate(SERIAL, SOLVER);
+    for ((name, from_page), (_, from_cli)) in page.iter().zip(cli_coefficients(&lab_cli, &cli_id)) {
+        assert!(
+            (from_page - from_cli).abs() <= 1e-12,
+            "{name}: the page's run {from_page:e}, the CLI's run of the same bench {from_cli:e}"
+        );
+    }
+}
+
+#[test]
+fn a_viewer_token_watches_the_run_and_every_action_is_disabled_and_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let tokens = "[[server.tokens]]\ntoken = \"op-secret\"\nrole = \"operator\"\n\
+                  [[server.tokens]]\ntoken = \"view-secret\"\nrole = \"viewer\"\n";
+    let lab = Lab::start(dir.path(), tokens);
+    let operator = |args: &[&str]| {
+        let out = lab
+            .trical()
+            .env("TRICAL_TOKEN", "op-secret")
+            .args(args)
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        String::from_utf8(out.stdout).unwrap()
+    };
+    // A completed run (for Approve), then one left waiting at its first mounting prompt.
+    let started: serde_json::Value =
+        serde_json::from_str(operator(&["run", "start", "--unit", "VIEW-1", "--json"]).trim())
+            .unwrap();
+    let done_id = started["id"].as_str().unwrap().to_string();
+    let watched = operator(&["watch", &done_id, "--yes", "--plain"]);
+    assert!(watched.contains("is completed"), "{watched}");
+    let waiting: serde_json::Value =
+        serde_json::from_str(operator(&["run", "start", "--unit", "VIEW-2", "--json"]).trim())
+            .unwrap();
+    let run_id = waiting["id"].as_str().unwrap().to_string();
+
+    let shown = run_script(
+        "viewer.mjs",
+        &[
+            ("CONSOLE_URL", lab.web_url.as_str()),
+            ("TOKEN", "view-secret"),
+            ("RUN_ID", &run_id),
+            ("DONE_ID", &done_id),
+        ],
+    );
+    // The wrong token is refused, the right one kept in this tab only, never in a URL.
+    assert!(
+        shown["wrongTokenError"]
+            .as_str()
+            .unwrap()
+            .contains("UNAUTHENTICATED"),
+        "{shown}"
+    );
+    assert_eq!(shown["storage"]["session"], "view-secret");
+    assert_eq!(shown["storage"]["local"], 0);
+    assert_eq!(shown["storage"]["cookie"], "");
+    assert_eq!(shown["tokenInUrl"], false);
+    // Watching works: the run's events are on the page.
+    assert!(!shown["liveSeqs"].as_array().unwrap().is_empty());
+    // Every control that acts is disabled and says why.
+    for (id, control) in shown["controls"].as_object().unwrap() {
+        assert_eq!(control["disabled"], true, "{id} is disabled for a viewer");
+        assert!(
+            control["title"].as_str().unwrap_or("").contains("viewer"),
+            "{id} says why: {control}"
+        );
+    }
+    // Forced anyway: the daemon refuses each, and the page says so.
+    for action in ["start", "answer", "pause", "abort", "approve"] {
+        let text = shown["refusals"][action].as_str().unwrap();
+        assert!(
+            text.contains("PERMISSION_DENIED") && text.contains("viewer"),
+            "{action}: {text}"
+        );
+    }
+    // And nothing changed: the run still waits for its operator, the result is a draft.
+    assert_eq!(shown["stateAfter"], "AWAITING_OPERATOR");
+    let result = lab
+        .trical()
+        .env("TRICAL_TOKEN", "op-secret")
+        .args([
+            "report",
+            &done_id,
+            "--out",
+            dir.path().join("c").to_str().unwrap(),
+            "--json",
+        ])
+        .output()
+        .unwrap();
+    let report: serde_json::Value = serde_json::from_slice(&result.stdout).unwrap();
+    assert_eq!(
+        report["draft"], true,
+        "the viewer's Approve changed nothing"
+    );
+    // Console problems: the refused calls are answered with a gRPC status, not a failed load.
+    assert_no_console_problems(&shown);
+}
+
+#[test]
+fn every_view_of_a_temperature_run_is_free_of_console_errors_on_a_laptop_and_a_touch_screen() {
+    let dir = tempfile::tempdir().unwrap();
+    let lab = Lab::start_with_chamber(dir.path());
+    let started = lab.json(&["run", "start", "--unit", "SWEEP-1", "--set-points", "20,30"]);
+    let id = started["id"].as_str().unwrap().to_string();
+    let out = lab.ok(&["watch", &id, "--yes", "--plain"]);
+    assert!(out.contains("is completed"), "{out}");
+    let screenshots = std::env::var("TRICAL_SCREENSHOTS").unwrap_or_default();
+    let mut env = vec![
+        ("CONSOLE_URL", lab.web_url.as_str()),
+        ("RUN_ID", id.as_str()),
+        ("UNIT", "SWEEP-1"),
+    ];
+    if !screenshots.is_empty() {
+        env.push(("SCREENSHOTS", screenshots.as_str()));
+    }
+    let shown = run_script("views.mjs", &env);
+    assert_no_console_problems(&shown);
+    assert!(
+        shown["failed"].as_array().unwrap().is_empty(),
+        "failed requests: {}",
+        shown["failed"]
+    );
+    let seen = shown["seen"].as_object().unwrap();
+    assert_eq!(seen.len(), 14, "7 views at 2 sizes: {seen:?}");
+    for (view, facts) in seen {
+        assert!(
+            // null: the view has no button (Math.min of none).
+            facts["narrowest"].as_f64().is_none_or(|h| h >= 44.0),
+            "{view}: a button under 44 px high is hard to touch: {facts}"
+        );
+        assert!(
+            facts["overflow"].as_f64().unwrap() <= 0.0,
+            "{view}: the page is wider than the screen: {facts}"
+        );
+    }
+}

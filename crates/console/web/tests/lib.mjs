@@ -1,0 +1,71 @@
+// Shared by the console's browser scripts: Debian's Chromium driven by Playwright, every console
+// message and page error collected, the result printed as one JSON line for the Rust test.
+import { chromium } from "playwright";
+
+/** Debian's Chromium (Playwright cannot download its own here). */
+export const CHROMIUM = process.env.CHROMIUM || "/usr/bin/chromium";
+
+/** Launches headless Chromium. */
+export async function launch() {
+  return chromium.launch({ executablePath: CHROMIUM, args: ["--no-sandbox"] });
+}
+
+/** A page whose console warnings/errors and uncaught errors land in `problems`. */
+export async function watchedPage(context, problems, label = "page") {
+  const page = await context.newPage();
+  globalThis.lastPage = page;
+  page.on("console", (m) => {
+    if (m.type() === "error" || m.type() === "warning") {
+      problems.push(`${label} console ${m.type()}: ${m.text()}`);
+    }
+  });
+  page.on("pageerror", (e) => problems.push(`${label} page error: ${e.message}`));
+  return page;
+}
+
+/** The environment variable `name`, or a failure saying it is needed. */
+export function need(name) {
+  const v = process.env[name];
+  if (!v) throw new Error(`${name} is not set`);
+  return v;
+}
+
+/** Prints the script's result for the Rust test (the last line of stdout). */
+export function report(value) {
+  process.stdout.write(`RESULT ${JSON.stringify(value)}\n`);
+}
+
+/** A screenshot into $SCREENSHOTS (the README's pictures), when set. */
+export async function shot(page, name) {
+  const dir = process.env.SCREENSHOTS;
+  if (dir) await page.screenshot({ path: `${dir}/${name}.png` });
+}
+
+/** The run view's ordered event sequence numbers. */
+export async function shownSeqs(page) {
+  return page.$$eval('[data-testid="event-log"] > li', (items) => items.map((li) => Number(li.dataset.seq)));
+}
+
+/** Every coefficient the result view shows, by name, as the full double. */
+export async function shownCoefficients(page) {
+  return page.$$eval('[data-testid="coef"]', (cells) =>
+    Object.fromEntries(cells.map((c) => [c.dataset.name, Number(c.dataset.value)])),
+  );
+}
+
+/** Runs `body`, and on failure reports the error with a screenshot path for the test. */
+export async function main(body) {
+  try {
+    await body();
+  } catch (e) {
+    process.stderr.write(`${e.stack || e}\n`);
+    const page = globalThis.lastPage;
+    if (page && !page.isClosed()) {
+      const path = `${process.env.FAILURE_DIR || "/tmp"}/console-failure.png`;
+      await page.screenshot({ path, fullPage: true }).catch(() => {});
+      const text = await page.locator("body").innerText().catch(() => "");
+      process.stderr.write(`page at failure (${page.url()}), screenshot ${path}:\n${text.slice(0, 3000)}\n`);
+    }
+    process.exit(1);
+  }
+}
