@@ -61,6 +61,11 @@ pub struct Args {
     /// `trical approve` does); without it the certificate is a DRAFT.
     #[arg(long)]
     pub approve_by: Option<String>,
+    /// Serve the operator's console in the browser during the calibration (its URL printed
+    /// first) and keep the demo's daemon up after it, until Ctrl-C. Optionally at ADDR
+    /// (default 127.0.0.1:50052, config/sim.toml's `[web] listen`; port 0 picks a free one).
+    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = "127.0.0.1:50052")]
+    pub console: Option<std::net::SocketAddr>,
 }
 
 /// What the demo found, for `--json` (and the closing lines).
@@ -76,6 +81,9 @@ struct Summary {
     certificate: PathBuf,
     passport: PathBuf,
     seconds: f64,
+    /// The console's URL, with `--console`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    console_url: Option<String>,
 }
 
 /// Prints unless the demo is asked for JSON.
@@ -105,21 +113,34 @@ pub async fn run(args: Args) -> Result<(), CliError> {
         &config,
         StartOptions {
             listen: Some(([127, 0, 0, 1], 0).into()),
+            web_listen: args.console,
             ..StartOptions::default()
         },
     )
     .await
     .map_err(|e| CliError::Internal(format!("cannot start the demo's daemon: {e}")))?;
+    if let Some(url) = &daemon.web_url {
+        say!(args, "the console: open {url} in a browser");
+    }
     let connect = ConnectArgs {
         addr: daemon.addr.to_string(),
         token: None,
         ca_cert: None,
     };
     let outcome = calibrate(&args, &connect, &daemon).await;
-    daemon.shutdown().await;
+    let console_url = daemon.web_url.clone();
+    // With the console, the daemon stays up after a calibration for the browser.
+    let kept = match (&outcome, &console_url) {
+        (Ok(_), Some(_)) => Some(daemon),
+        _ => {
+            daemon.shutdown().await;
+            None
+        }
+    };
     let (cert, mut summary) = outcome?;
     summary.seed = seed;
     summary.seconds = started.elapsed().as_secs_f64();
+    summary.console_url = console_url;
     let scale = args
         .time_scale
         .map(|s| format!(" --time-scale {s}"))
@@ -133,7 +154,31 @@ pub async fn run(args: Args) -> Result<(), CliError> {
     if args.json {
         crate::live::print_json_line(&summary);
     }
+    if let (Some(daemon), Some(url)) = (kept, &summary.console_url) {
+        say!(
+            args,
+            "the demo's daemon stays up for the console at {url}: Ctrl-C stops it"
+        );
+        wait_for_interrupt().await;
+        daemon.shutdown().await;
+    }
     verdict(&cert)
+}
+
+/// Until Ctrl-C (SIGINT) or SIGTERM.
+async fn wait_for_interrupt() {
+    use tokio::signal::unix::{signal, SignalKind};
+    match signal(SignalKind::terminate()) {
+        Ok(mut term) => {
+            tokio::select! {
+                _ = tokio::signal::ctrl_c() => {}
+                _ = term.recv() => {}
+            }
+        }
+        Err(_) => {
+            let _ = tokio::signal::ctrl_c().await;
+        }
+    }
 }
 
 /// Runs the calibration against the demo's daemon and writes its certificate.
@@ -268,6 +313,8 @@ fn demo_config(args: &Args, seed: u64) -> Result<Config, CliError> {
     )?;
     let mut config = Config::load(&path).map_err(|e| CliError::Internal(e.to_string()))?;
     config.storage.data_dir = absolute(&args.out.join("data"));
+    // The console only on request (`--console`): demos side by side must not share its port.
+    config.web = None;
     let sim = config
         .sim
         .as_mut()

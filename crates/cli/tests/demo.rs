@@ -168,3 +168,73 @@ fn the_demo_speaks_json_for_scripts() {
     let certificate = std::path::PathBuf::from(summary["certificate"].as_str().unwrap());
     assert!(certificate.starts_with(dir.path()) && certificate.exists());
 }
+
+/// `GET /` of the console at `url` (`http://host:port/`): the status line.
+fn console_status(url: &str) -> String {
+    use std::io::{Read, Write};
+    let host = url.trim_start_matches("http://").trim_end_matches('/');
+    let mut stream = std::net::TcpStream::connect(host).unwrap();
+    write!(
+        stream,
+        "GET / HTTP/1.1\r\nHost: {host}\r\nConnection: close\r\n\r\n"
+    )
+    .unwrap();
+    let mut text = String::new();
+    stream.read_to_string(&mut text).unwrap();
+    text.lines().next().unwrap_or_default().to_string()
+}
+
+#[test]
+fn the_console_demo_serves_the_page_during_and_after_its_calibration_until_ctrl_c() {
+    use std::io::BufRead;
+    let dir = tempfile::tempdir().unwrap();
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_trical"))
+        .args(["demo", "--plain", "--seed", "3", "--time-scale", "0.0005"])
+        .args(["--console", "127.0.0.1:0", "--out"])
+        .arg(dir.path().join("demo"))
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let mut lines = std::io::BufReader::new(child.stdout.take().unwrap()).lines();
+    let mut next_line = |what: &str| loop {
+        let line = lines
+            .next()
+            .unwrap_or_else(|| panic!("the demo ended before {what}"))
+            .unwrap();
+        if line.contains(what) {
+            return line;
+        }
+    };
+    let announced = next_line("the console: open ");
+    let url = announced
+        .split_whitespace()
+        .find(|w| w.starts_with("http://"))
+        .unwrap()
+        .to_string();
+    assert_eq!(
+        console_status(&url),
+        "HTTP/1.1 200 OK",
+        "during the calibration"
+    );
+    next_line("stays up for the console");
+    assert_eq!(
+        console_status(&url),
+        "HTTP/1.1 200 OK",
+        "after the calibration"
+    );
+    assert!(
+        child.try_wait().unwrap().is_none(),
+        "the demo waits for Ctrl-C"
+    );
+    let _ = std::process::Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status();
+    let status = child.wait().unwrap();
+    assert!(status.success(), "Ctrl-C ends the demo cleanly: {status}");
+    assert!(
+        std::net::TcpStream::connect(url.trim_start_matches("http://").trim_end_matches('/'))
+            .is_err(),
+        "the console is gone after Ctrl-C"
+    );
+}

@@ -103,3 +103,18 @@ export function perFrame(fn: () => void): () => void {
     });
   };
 }
+
+/** Wraps `fn` so that it runs at most once per `ms` (the last call always runs). */
+export function throttled(fn: () => void, ms: number): () => void {
+  let timer: ReturnType<typeof setTimeout> | null = null;
+  let last = 0;
+  return () => {
+    if (timer) return;
+    const wait = Math.max(0, last + ms - Date.now());
+    timer = setTimeout(() => {
+      timer = null;
+      last = Date.now();
+      requestAnimationFrame(fn);
+    }, wait);
+  };
+}

@@ -2,7 +2,7 @@
 import { RunState, type Prompt, type Run, type RunEvent, type RunResult, type StopRef } from "../../gen/trical/v1/bench_pb";
 import { actionButton } from "../access";
 import { client, errorText, isAbort } from "../api";
-import { fill, h, perFrame, setText } from "../dom";
+import { fill, h, perFrame, setText, throttled } from "../dom";
 import { eventDetails, eventKind } from "../events";
 import { DASH, dateTime, duration, isTerminal, stateName, stopText, timeOfDay, trimNum } from "../format";
 import { mountingDrawing, turnDial } from "../mounting";
@@ -178,7 +178,9 @@ export function runView(root: HTMLElement, route: Route, signal: AbortSignal): v
     setText(positionEl, stopText(st));
   };
 
-  const redrawPlot = perFrame(() => {
+  // The plot is redrawn at most once a second: with many pages open on one machine, a full SVG
+  // per stop costs more than the event lines that must reach the screen first.
+  const redrawPlot = throttled(() => {
     if (signal.aborted) return;
     const series: Series[] = ["x", "y", "z"].map((axis, i) => ({
       name: `U${axis} (V)`,
@@ -187,7 +189,7 @@ export function runView(root: HTMLElement, route: Route, signal: AbortSignal): v
       points: points.map((u, n) => ({ x: n + 1, y: u[i], title: `stop ${n + 1}: U${axis} = ${u[i]} V` })).filter((p) => p.y !== undefined),
     }));
     drawPlot(plot, { xLabel: "recorded stop", yLabel: "mean U (V)", empty: "no stop recorded yet" }, series);
-  });
+  }, 1000);
   redrawPlot();
 
   const fetchResult = () => {
@@ -274,7 +276,9 @@ export function runView(root: HTMLElement, route: Route, signal: AbortSignal): v
         if (state === RunState.FAILED) setBanner("fault", `FAILED${run?.lastFault ? `: ${run.lastFault}` : ""}`);
         if (state === RunState.COMPLETED && !resultFetched) fetchResult();
         renderHeader();
-        refresh();
+        // The event carries the state; the run's fault text and final counts come with GetRun.
+        // Not on the turn prompts' RUNNING <-> AWAITING_OPERATOR: twice a stop, for every page.
+        if (state !== RunState.RUNNING && state !== RunState.AWAITING_OPERATOR) refresh();
         break;
       case "stopStarted":
         showCurrent(k.value);
