@@ -74,6 +74,15 @@ fn a_standard_calibration_from_the_page_alone_equals_the_same_run_from_the_cli()
     }
     let shown = run_script("calibrate.mjs", &env);
     assert_no_console_problems(&shown);
+    // The start form sent without an operator: the daemon's refusal, at its field.
+    assert!(
+        shown["operatorRefusal"]
+            .as_str()
+            .unwrap()
+            .contains("is empty"),
+        "{}",
+        shown["operatorRefusal"]
+    );
     assert_eq!(shown["finalState"], "COMPLETED", "{shown}");
     assert_eq!(shown["stops"], "54 / 54");
     let prompts: Vec<(&str, &str)> = shown["prompts"]

@@ -1,7 +1,8 @@
 //! The browser console as served by `tricald` (issue 27): the page open in headless Chromium
 //! while the daemon is killed (SIGKILL) and restarted mid-run shows every event exactly once;
 //! requests from another origin are refused without CORS; the page and its files carry their
-//! content types and a Content-Security-Policy that allows nothing from outside.
+//! content types and a Content-Security-Policy that allows nothing from outside; with TLS
+//! configured the console is served over TLS only.
 
 mod common;
 
@@ -342,5 +343,75 @@ fn the_console_answers_its_own_origin_only_and_serves_nothing_from_outside() {
         assert_eq!(status, 403, "a preflight from {origin}");
         assert_eq!(header(&headers, "access-control-allow-origin"), None);
     }
+    runtime.block_on(daemon.shutdown());
+}
+
+#[test]
+fn with_tls_configured_the_console_is_served_over_tls_only() {
+    trical_testkit::browser::require_browser_tools();
+    let dir = tempfile::tempdir().unwrap();
+    let certified = rcgen::generate_simple_self_signed(vec!["127.0.0.1".to_string()]).unwrap();
+    std::fs::write(dir.path().join("cert.pem"), certified.cert.pem()).unwrap();
+    std::fs::write(
+        dir.path().join("key.pem"),
+        certified.key_pair.serialize_pem(),
+    )
+    .unwrap();
+    std::fs::write(dir.path().join("sim-bench.toml"), SIM_BENCH_TOML).unwrap();
+    let config_path = dir.path().join("tricald.toml");
+    std::fs::write(
+        &config_path,
+        daemon_toml(free_port()).replacen(
+            "[server]\n",
+            "[server]\ntls_cert = \"cert.pem\"\ntls_key = \"key.pem\"\n\
+             tokens = [{ role = \"viewer\", token = \"tls-view-1\" }]\n",
+            1,
+        ),
+    )
+    .unwrap();
+    let config = tricald::config::Config::load(&config_path).unwrap();
+    let runtime = tokio::runtime::Runtime::new().unwrap();
+    let daemon = runtime
+        .block_on(tricald::api::server::start(
+            &config,
+            tricald::api::server::StartOptions {
+                listen: Some("127.0.0.1:0".parse().unwrap()),
+                web_listen: Some("127.0.0.1:0".parse().unwrap()),
+                ..Default::default()
+            },
+        ))
+        .unwrap();
+    let url = daemon.web_url.clone().expect("the console is served");
+    assert!(url.starts_with("https://"), "{url}");
+    let shown = trical_testkit::browser::run_script(
+        "tls.mjs",
+        &[("CONSOLE_URL", url.as_str()), ("TOKEN", "tls-view-1")],
+    );
+    assert_eq!(shown["role"], "viewer", "{shown}");
+    assert!(shown["instruments"].as_u64().unwrap() >= 4, "{shown}");
+    let protocols = shown["protocols"].as_array().unwrap();
+    assert!(
+        protocols.iter().all(|p| p == "h2"),
+        "the page and its calls over HTTP/2 on TLS: {protocols:?}"
+    );
+    // The certificate is the test's own: that is the only thing the browser was told to forgive.
+    assert!(shown["problems"].as_array().unwrap().is_empty(), "{shown}");
+    // Plain HTTP to the console's port gets no page.
+    let host = url.trim_start_matches("https://").trim_end_matches('/');
+    let mut stream = TcpStream::connect(host).unwrap();
+    stream
+        .set_read_timeout(Some(Duration::from_secs(5)))
+        .unwrap();
+    stream
+        .write_all(
+            format!("GET / HTTP/1.1\r\nHost: {host}\r\nConnection: close\r\n\r\n").as_bytes(),
+        )
+        .unwrap();
+    let mut raw = Vec::new();
+    let _ = stream.read_to_end(&mut raw);
+    assert!(
+        !String::from_utf8_lossy(&raw).contains("<!doctype html>"),
+        "plain HTTP must not serve the page"
+    );
     runtime.block_on(daemon.shutdown());
 }

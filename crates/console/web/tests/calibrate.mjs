@@ -19,6 +19,10 @@ main(async () => {
 
   await page.click('[data-testid="nav-start"]');
   await page.fill('[data-testid="start-unit"]', need("UNIT"));
+  // A refusal first: the daemon's message shown at the field it names.
+  await page.click('[data-testid="start-submit"]');
+  await page.waitForFunction(() => document.querySelector('[data-testid="error-operator"]')?.textContent?.trim());
+  const operatorRefusal = (await page.textContent('[data-testid="error-operator"]')).trim();
   await page.fill('[data-testid="start-operator"]', "console test");
   await page.selectOption('[data-testid="start-plan"]', "standard");
   await page.selectOption('[data-testid="start-solver"]', need("SOLVER"));
@@ -96,6 +100,7 @@ main(async () => {
   await page.waitForTimeout(300);
   await browser.close();
   report({
+    operatorRefusal,
     runId,
     finalState,
     stops,
