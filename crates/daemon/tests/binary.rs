@@ -319,3 +319,71 @@ async fn the_python_example_runs_a_calibration_through_the_api() {
     assert!(stdout.contains(&kxx), "{kxx} not in\n{stdout}");
     assert!(stdout.contains(&format!("certificate {}", result.certificate_id)));
 }
+
+/// The log without terminal colour codes.
+fn plain(text: &str) -> String {
+    let mut out = String::with_capacity(text.len());
+    let mut chars = text.chars();
+    while let Some(c) = chars.next() {
+        if c == '\u{1b}' {
+            for c in chars.by_ref() {
+                if c.is_ascii_alphabetic() {
+                    break;
+                }
+            }
+        } else {
+            out.push(c);
+        }
+    }
+    out
+}
+
+#[test]
+fn a_soft_open_files_limit_below_the_hard_one_is_raised_and_logged() {
+    let (_, hard) = rlimit::Resource::NOFILE.get().unwrap();
+    assert!(
+        hard > 256,
+        "the test needs a hard limit above 256 (it is {hard})"
+    );
+    let dir = tempfile::tempdir().unwrap();
+    let port = common::process::free_port();
+    let config = write_config(
+        dir.path(),
+        &config_text(
+            Stand::Manual,
+            &format!("[server]\nlisten = \"127.0.0.1:{port}\"\n"),
+        ),
+    );
+    let log = dir.path().join("tricald.log");
+    let mut child = Command::new("sh")
+        .arg("-c")
+        .arg("ulimit -Sn 256 && exec \"$0\" \"$@\"")
+        .arg(env!("CARGO_BIN_EXE_tricald"))
+        .arg("--config")
+        .arg(&config)
+        .stdin(std::process::Stdio::null())
+        .stdout(std::process::Stdio::null())
+        .stderr(std::fs::File::create(&log).unwrap())
+        .spawn()
+        .unwrap();
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(20);
+    let line = loop {
+        let text = plain(&std::fs::read_to_string(&log).unwrap_or_default());
+        if let Some(line) = text.lines().find(|l| l.contains("open files limit")) {
+            break line.to_string();
+        }
+        if std::time::Instant::now() > deadline || child.try_wait().unwrap().is_some() {
+            let _ = child.kill();
+            panic!("no open-files line in the log:\n{text}");
+        }
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    };
+    let _ = child.kill();
+    let _ = child.wait();
+    assert!(
+        line.contains("soft_was=256")
+            && line.contains(&format!("hard={hard}"))
+            && line.contains(&format!("soft_now={hard}")),
+        "the raise from 256 to the hard limit {hard} is logged: {line}"
+    );
+}

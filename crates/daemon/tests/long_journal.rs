@@ -3,7 +3,9 @@
 //! real run's files): it builds its index, lists every run page by page, shows a unit's
 //! history, completes a new calibration, and holds a few dozen descriptors, not one per run.
 //! Restarted, it reconciles without re-reading the completed runs; with the index deleted, it
-//! rebuilds it.
+//! rebuilds it. Each copy carries 4,000 characters of notes, so that a page of 1,000 runs would
+//! pass the 3 MiB a page is kept under: the listing is cut short and continues on the next page.
+//! A run whose directory is removed leaves the index at the next start.
 
 mod common;
 
@@ -69,6 +71,7 @@ fn copy_runs(data: &Path, source: &str) {
         let mut meta = meta.clone();
         meta["id"] = id.clone().into();
         meta["unit_serial"] = format!("SN-{}", i % 10).into();
+        meta["notes"] = format!("copy {i:04}: {}", "a long note. ".repeat(307)).into();
         meta["created_utc"] = format!(
             "2025-01-{:02}T{:02}:{:02}:00Z",
             1 + i / 1440,
@@ -101,6 +104,12 @@ async fn list_all(api: &mut BenchClient<Channel>, page_size: i32) -> (Vec<pb::Ru
             .into_inner();
         pages += 1;
         assert!(page.runs.len() <= page_size as usize);
+        let bytes = prost::Message::encoded_len(&page);
+        assert!(
+            bytes < 3 * 1024 * 1024,
+            "a page of {} runs is {bytes} bytes, above 3 MiB",
+            page.runs.len()
+        );
         runs.extend(page.runs);
         if page.next_page_token.is_empty() {
             return (runs, pages);
@@ -243,13 +252,57 @@ async fn scenario() {
         Some(OPEN_FILES_LIMIT),
     );
     let mut api = again.connect().await;
-    let (runs, _) = list_all(&mut api, 1000).await;
+    // 1,002 runs of about 4 kB each do not fit one page of 3 MiB: cut short, then continued.
+    let (runs, pages) = list_all(&mut api, 1000).await;
     assert_eq!(runs.len(), COPIES + 2);
+    assert!(
+        pages >= 2,
+        "a page of 1000 runs with long notes was not cut: {pages} page"
+    );
+    let mut ids: Vec<_> = runs.iter().map(|r| r.id.clone()).collect();
+    ids.sort();
+    ids.dedup();
+    assert_eq!(
+        ids.len(),
+        COPIES + 2,
+        "the cut page loses and repeats no run"
+    );
     drop(api);
     assert!(again.terminate().success());
     let log = again.log_text();
     assert!(
         log.contains("reindexed=0"),
         "a clean restart re-reads nothing:\n{log}"
+    );
+
+    // A run removed from the journal leaves the index at the next start.
+    std::fs::remove_dir_all(data.join("runs/copy-0500")).unwrap();
+    let mut pruned = DaemonProcess::start(
+        dir.path(),
+        "pruned",
+        daemon_toml,
+        SIM_BENCH_TOML,
+        Some(OPEN_FILES_LIMIT),
+    );
+    let mut api = pruned.connect().await;
+    let (runs, _) = list_all(&mut api, 100).await;
+    assert_eq!(runs.len(), COPIES + 1);
+    assert!(
+        !runs.iter().any(|r| r.id == "copy-0500"),
+        "the removed run is not listed"
+    );
+    let gone = api
+        .get_run(pb::GetRunRequest {
+            run_id: "copy-0500".into(),
+        })
+        .await
+        .unwrap_err();
+    assert_eq!(gone.code(), tonic::Code::NotFound, "{gone:?}");
+    drop(api);
+    assert!(pruned.terminate().success());
+    let log = pruned.log_text();
+    assert!(
+        log.contains("removed=1"),
+        "the reconciliation says so:\n{log}"
     );
 }

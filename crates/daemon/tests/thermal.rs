@@ -526,6 +526,18 @@ async fn metrics_in_the_prometheus_text_format_follow_a_sweep() {
         after.stops_done
     );
     assert_eq!(value(&mid, "trical_run_stops_planned", &[]), Some(108.0));
+    // The ETA gauge is GetRun's eta_s at the moment of the scrape: between the two calls round it.
+    let eta = value(&mid, "trical_run_eta_seconds", &[]).expect("an active run has an ETA");
+    let (low, high) = (before.eta_s.min(after.eta_s), before.eta_s.max(after.eta_s));
+    assert!(
+        eta > 0.0 && (low - 1e-6..=high + 1e-6).contains(&eta),
+        "trical_run_eta_seconds {eta} outside GetRun's eta_s {} .. {}",
+        before.eta_s,
+        after.eta_s
+    );
+    let age = value(&mid, "trical_chamber_reading_age_seconds", &[])
+        .expect("the chamber is read during a sweep");
+    assert!((0.0..5.0).contains(&age), "the chamber read {age} s ago");
     assert_eq!(
         value(
             &mid,
@@ -607,6 +619,48 @@ async fn metrics_in_the_prometheus_text_format_follow_a_sweep() {
         value(&end, "trical_suspensions_total", &[]),
         Some(suspensions)
     );
+
+    // A voltmeter that vanishes shows as down (the bench's live samples read it), and as up
+    // again once it is back.
+    let mut samples_stream = api
+        .watch_bench(pb::WatchBenchRequest { rate_hz: 20.0 })
+        .await
+        .unwrap()
+        .into_inner();
+    let reader =
+        tokio::spawn(async move { while let Ok(Some(_)) = samples_stream.message().await {} });
+    bench.inject(Fault::Vanish { role: Role::DmmY }).unwrap();
+    let up = |scrape: &serde_json::Value, role: &str| {
+        value(scrape, "trical_instrument_up", &[("role", role)])
+    };
+    let deadline = std::time::Instant::now() + Duration::from_secs(20);
+    let gone = loop {
+        let now = scrape(addr);
+        if up(&now, "dmm_y") == Some(0.0) {
+            break now;
+        }
+        assert!(
+            std::time::Instant::now() < deadline,
+            "a vanished dmm_y is never down: {:?}",
+            up(&now, "dmm_y")
+        );
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    };
+    assert_eq!(
+        up(&gone, "dmm_x"),
+        Some(1.0),
+        "only the vanished meter is down"
+    );
+    bench.reappear(Role::DmmY).unwrap();
+    let deadline = std::time::Instant::now() + Duration::from_secs(30);
+    while up(&scrape(addr), "dmm_y") != Some(1.0) {
+        assert!(
+            std::time::Instant::now() < deadline,
+            "dmm_y never comes back up"
+        );
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+    reader.abort();
     daemon.shutdown().await;
 }
 
@@ -706,4 +760,65 @@ fn assert_slopes_match_truth(json: &serde_json::Value, bench: &trical_sim::Runni
             model["name"]
         );
     }
+}
+
+/// The ETA a sweep shows against the time that really remained, at a quarter, half and three
+/// quarters of its stops: within 15 % (the benchmark's sweeps stay within about 6 %; the rest
+/// is room for a loaded 2-core machine).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_eta_is_within_15_percent_of_the_time_that_really_remained() {
+    let dir = tempfile::tempdir().unwrap();
+    let bench = thermal_bench(dir.path(), 100.0);
+    let config = thermal_config(dir.path(), 20.0, "");
+    let daemon = daemon(&config, &bench).await;
+    let mut api = client(&daemon).await;
+    let run = api
+        .start_run(pb::StartRunRequest {
+            order: String::new(),
+            ..sweep_request("SN-ETA", &[0.0, 20.0, 45.0])
+        })
+        .await
+        .unwrap()
+        .into_inner();
+    // A second watcher stamps each recorded stop as it arrives.
+    let mut stream = api
+        .watch_run(pb::WatchRunRequest {
+            run_id: run.id.clone(),
+            after_seq: 0,
+        })
+        .await
+        .unwrap()
+        .into_inner();
+    let stamps = tokio::spawn(async move {
+        let mut stamps = Vec::new();
+        while let Some(event) = stream.message().await.unwrap() {
+            if let Some(pb::run_event::Kind::StopRecorded(r)) = &event.kind {
+                stamps.push((std::time::Instant::now(), r.run_eta_s));
+            }
+        }
+        stamps
+    });
+    operate(api.clone(), Arc::clone(&bench), run.id.clone()).await;
+    let stamps = stamps.await.unwrap();
+    assert_eq!(stamps.len(), 162);
+    let (last, _) = *stamps.last().unwrap();
+    for fraction in [0.25, 0.5, 0.75] {
+        let k = (162.0 * fraction) as usize;
+        let (at, eta_s) = stamps[k];
+        let remained_s = last.duration_since(at).as_secs_f64();
+        let error = (eta_s - remained_s) / remained_s;
+        eprintln!(
+            "at {:.0} %: ETA {eta_s:.2} s, remained {remained_s:.2} s ({:+.1} %)",
+            fraction * 100.0,
+            error * 100.0
+        );
+        assert!(
+            error.abs() <= 0.15,
+            "at {:.0} % of the sweep the ETA said {eta_s:.2} s, {remained_s:.2} s remained \
+             ({:+.1} %)",
+            fraction * 100.0,
+            error * 100.0
+        );
+    }
+    daemon.shutdown().await;
 }

@@ -269,7 +269,11 @@ fn watlow_faults_are_typed_and_the_next_request_recovers() {
         ),
         "{error}"
     );
-    assert!(started.elapsed() < Duration::from_secs(5));
+    trical_testkit::assert_gave_up_after(
+        started.elapsed(),
+        Duration::from_millis(100),
+        "a silent chamber",
+    );
 
     assert!((chamber.read_temperature_c().unwrap() - 23.5).abs() < 1e-12);
 }

@@ -79,10 +79,7 @@ fn transport_times_out_on_silence() {
         matches!(&error, Error::Timeout { command, timeout_ms: 100, .. } if command == "*IDN?"),
         "{error:?}"
     );
-    assert!(
-        elapsed >= Duration::from_millis(95) && elapsed < Duration::from_secs(5),
-        "{elapsed:?}"
-    );
+    trical_testkit::assert_gave_up_after(elapsed, Duration::from_millis(100), "*IDN? unanswered");
     assert!(
         error.to_string().starts_with(&format!("{}: ", peer.path)),
         "{error}"
@@ -306,7 +303,11 @@ fn dmm_timeout_names_port_and_command() {
     let mut dmm = Dmm34401a::open(&peer.path, dmm_settings(), options).unwrap();
     let started = Instant::now();
     let error = dmm.read_volts().unwrap_err();
-    assert!(started.elapsed() < Duration::from_secs(5));
+    trical_testkit::assert_gave_up_after(
+        started.elapsed(),
+        Duration::from_millis(100),
+        "the 34401A's READ? unanswered",
+    );
     assert!(
         matches!(&error, Error::Timeout { command, .. } if command == "READ?"),
         "{error:?}"
@@ -862,7 +863,11 @@ fn stage_move_timeout_stops_the_stage() {
     let mut stage = open_stage(&peer, options);
     let started = Instant::now();
     let error = stage.move_to_deg(90.0).unwrap_err();
-    assert!(started.elapsed() < Duration::from_secs(5));
+    trical_testkit::assert_gave_up_after(
+        started.elapsed(),
+        Duration::from_millis(60),
+        "the SMC100's move that never ends",
+    );
     assert!(
         matches!(&error, Error::Timeout { command, timeout_ms: 60, .. } if command.contains("1PA90")),
         "{error:?}"

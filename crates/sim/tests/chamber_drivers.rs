@@ -166,7 +166,11 @@ fn exceptions_crc_errors_and_silence_are_typed() {
         ),
         "{error}"
     );
-    assert!(started.elapsed() < Duration::from_secs(5));
+    trical_testkit::assert_gave_up_after(
+        started.elapsed(),
+        Duration::from_millis(100),
+        "the emulated chamber's dropped reply",
+    );
 
     // The next request is answered again.
     assert!(chamber.read_temperature_c().is_ok());

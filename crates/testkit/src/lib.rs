@@ -272,3 +272,17 @@ impl Drop for PgCluster {
         }
     }
 }
+
+/// Asserts that an operation bounded by a configured timeout gave up after about that long: at
+/// least 95 % of `configured`, and at most three times it plus 250 ms (room for a loaded 2-core
+/// machine, no more). A driver that ignores its timeout, or waits it out ten times over by
+/// retrying, fails here; so does one that reports a timeout it never waited for.
+pub fn assert_gave_up_after(elapsed: Duration, configured: Duration, what: &str) {
+    let at_least = configured.mul_f64(0.95);
+    let at_most = configured * 3 + Duration::from_millis(250);
+    assert!(
+        elapsed >= at_least && elapsed <= at_most,
+        "{what}: gave up after {elapsed:?}, but its timeout is {configured:?} (expected \
+         {at_least:?} ..= {at_most:?})"
+    );
+}
