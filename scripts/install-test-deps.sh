@@ -12,6 +12,8 @@
 #   - the Python packages grpcio and grpcio-tools (pip, for python3): the Python example
 #     client (examples/python) is run against the daemon (crates/daemon/tests/binary.rs);
 #     prometheus_client: its parser reads the daemon's /metrics (crates/daemon/tests/thermal.rs);
+#   - Debian's man-db (man): the generated man pages are rendered with `man -l`
+#     (crates/cli/tests/generate.rs);
 #   - Node.js and npm (Debian's nodejs, npm when missing), then `npm ci` in crates/console/web
 #     (esbuild, buf, protoc-gen-es, connect-web, Playwright from package-lock.json): the
 #     browser console is rebuilt and compared with the committed bundle
@@ -38,6 +40,7 @@ fi
 
 command -v xmllint >/dev/null 2>&1 || missing+=(libxml2-utils)
 command -v systemd-analyze >/dev/null 2>&1 || missing+=(systemd)
+command -v man >/dev/null 2>&1 || missing+=(man-db)
 command -v node >/dev/null 2>&1 || missing+=(nodejs)
 command -v npm >/dev/null 2>&1 || missing+=(npm)
 

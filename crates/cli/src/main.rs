@@ -13,6 +13,7 @@ mod control;
 mod demo;
 mod exit;
 mod format;
+mod generate;
 mod history;
 mod live;
 mod names;
@@ -26,7 +27,7 @@ mod watch;
 
 use std::process::ExitCode;
 
-use clap::{Parser, Subcommand};
+use clap::{CommandFactory, Parser, Subcommand};
 
 use crate::exit::CliError;
 
@@ -77,6 +78,9 @@ enum Command {
     Budget(budget::Args),
     /// Open one instrument, run its set-up, print its identity and a few readings.
     Probe(probe::Args),
+    /// Write shell completions (bash, zsh, fish) to stdout or the man pages into a directory
+    /// (for packagers).
+    Generate(generate::Args),
 }
 
 fn main() -> ExitCode {
@@ -87,6 +91,7 @@ fn main() -> ExitCode {
         Command::Solve(args) => solve::run(args),
         Command::Budget(args) => budget::run(args),
         Command::Probe(args) => probe::run(args),
+        Command::Generate(args) => generate::run(args, Cli::command()),
         remote => on_runtime(remote),
     };
     match outcome {
@@ -122,7 +127,7 @@ fn on_runtime(command: Command) -> Result<(), CliError> {
             Command::Export(args) => query::export(args).await,
             Command::History(args) => history::run(args).await,
             Command::Report(args) => certificate::report(args).await,
-            Command::Solve(_) | Command::Budget(_) | Command::Probe(_) => {
+            Command::Solve(_) | Command::Budget(_) | Command::Probe(_) | Command::Generate(_) => {
                 unreachable!("offline commands run without the runtime")
             }
         }

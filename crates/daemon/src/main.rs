@@ -4,12 +4,13 @@
 //! tricald [--config config/sim.toml] [--insecure]     serve until SIGINT/SIGTERM
 //! tricald check [--config FILE]                       open every instrument, print identities
 //! tricald reindex [--config FILE]                     rebuild the run index from the journal
+//! tricald generate-man DIR                            write the man pages (for packagers)
 //! ```
 
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use clap::{Parser, Subcommand};
+use clap::{CommandFactory, Parser, Subcommand};
 use tricald::config::{Config, LogFormat, DEFAULT_CONFIG_PATH};
 
 /// The trical daemon: runs calibrations on the bench and serves them over gRPC.
@@ -33,6 +34,12 @@ enum Command {
     /// Rebuild the run index (`<data_dir>/index.sqlite3`) from every run's journal files, and
     /// exit. Stop the daemon first.
     Reindex,
+    /// Write the man pages (`tricald.1`, `tricald-check.1`, ...) into DIR, and exit (for
+    /// packagers; no configuration is read).
+    GenerateMan {
+        /// Where to write them.
+        dir: PathBuf,
+    },
 }
 
 /// Raises the soft limit of open files to the hard limit and logs both: the daemon holds a
@@ -87,6 +94,18 @@ fn init_logging(config: &Config) {
 fn main() -> ExitCode {
     tricald::ops::memory::limit_malloc_arenas();
     let cli = Cli::parse();
+    if let Some(Command::GenerateMan { dir }) = &cli.command {
+        return match tricald::ops::manual::write_man_pages(Cli::command(), dir) {
+            Ok(_) => ExitCode::SUCCESS,
+            Err(e) => {
+                eprintln!(
+                    "tricald generate-man: cannot write into {}: {e}",
+                    dir.display()
+                );
+                ExitCode::from(1)
+            }
+        };
+    }
     let config = match Config::load(&cli.config) {
         Ok(c) => c,
         Err(e) => {
@@ -106,6 +125,7 @@ fn main() -> ExitCode {
     match cli.command {
         Some(Command::Check) => tricald::bench::check::run(&config),
         Some(Command::Reindex) => reindex(&config),
+        Some(Command::GenerateMan { .. }) => unreachable!("handled before the configuration"),
         None => runtime.block_on(serve(&config, cli.insecure)),
     }
 }

@@ -387,3 +387,30 @@ fn a_soft_open_files_limit_below_the_hard_one_is_raised_and_logged() {
         "the raise from 256 to the hard limit {hard} is logged: {line}"
     );
 }
+
+#[test]
+fn generate_man_writes_a_page_for_the_daemon_and_each_subcommand_without_a_config() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = tricald()
+        .args(["--config", "/nonexistent/tricald.toml", "generate-man"])
+        .arg(dir.path())
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    for page in ["tricald.1", "tricald-check.1", "tricald-reindex.1"] {
+        let text = std::fs::read_to_string(dir.path().join(page)).unwrap();
+        assert!(
+            text.starts_with(".ie") || text.contains(".TH"),
+            "{page} is a man page"
+        );
+    }
+    let top = std::fs::read_to_string(dir.path().join("tricald.1")).unwrap();
+    assert!(
+        top.contains("\\-\\-config") && top.contains("tricald\\-check(1)"),
+        "{top}"
+    );
+}
