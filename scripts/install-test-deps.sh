@@ -12,6 +12,8 @@
 #   - the Python packages grpcio and grpcio-tools (pip, for python3): the Python example
 #     client (examples/python) is run against the daemon (crates/daemon/tests/binary.rs);
 #     prometheus_client: its parser reads the daemon's /metrics (crates/daemon/tests/thermal.rs);
+#   - Debian's lintian and cargo-deb 3.8.0 (cargo install): the Debian package is built, linted
+#     and installed into a throwaway root (scripts/test-deb.sh);
 #   - Debian's man-db (man): the generated man pages are rendered with `man -l`
 #     (crates/cli/tests/generate.rs);
 #   - Node.js and npm (Debian's nodejs, npm when missing), then `npm ci` in crates/console/web
@@ -41,6 +43,7 @@ fi
 command -v xmllint >/dev/null 2>&1 || missing+=(libxml2-utils)
 command -v systemd-analyze >/dev/null 2>&1 || missing+=(systemd)
 command -v man >/dev/null 2>&1 || missing+=(man-db)
+command -v lintian >/dev/null 2>&1 || missing+=(lintian)
 command -v node >/dev/null 2>&1 || missing+=(nodejs)
 command -v npm >/dev/null 2>&1 || missing+=(npm)
 
@@ -65,6 +68,11 @@ else
   echo "== installing Debian packages for the tests: ${missing[*]}"
   as_root apt-get update -qq
   as_root apt-get install -y -qq "${missing[@]}"
+fi
+
+if ! command -v cargo-deb >/dev/null 2>&1; then
+  echo "== installing cargo-deb 3.8.0 (cargo install), which builds the Debian package"
+  cargo install --quiet --locked cargo-deb --version 3.8.0
 fi
 
 console_web="$(cd "$(dirname "$0")/.." && pwd)/crates/console/web"

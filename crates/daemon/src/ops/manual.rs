@@ -27,8 +27,11 @@ fn write_page(
     let path = dir.join(format!("{name}.1"));
     std::fs::write(&path, bytes)?;
     written.push(path);
-    for sub in command.get_subcommands() {
-        write_page(sub, format!("{name}-{}", sub.get_name()), dir, written)?;
+    // `help` gets its page (the list names it) but not one per command it can explain.
+    if command.get_name() != "help" {
+        for sub in command.get_subcommands() {
+            write_page(sub, format!("{name}-{}", sub.get_name()), dir, written)?;
+        }
     }
     Ok(())
 }
