@@ -162,22 +162,44 @@ fn nd1100_driver_reads_the_manuals_transcripts() {
     run_readout_fixtures("nd1100.toml");
 }
 
+/// A SCPI peer that sees the bytes as sent: each message is a line with its terminator kept,
+/// so a request is answered only when its bytes, `\n` included, are the transcript's.
+fn scpi_peer(mut answer: impl FnMut(&[u8]) -> Option<Vec<u8>> + Send + 'static) -> RawPeer {
+    RawPeer::start(
+        Box::new(|pending: &mut Vec<u8>| {
+            let at = pending.iter().position(|&b| b == b'\n')?;
+            Some(pending.drain(..=at).collect())
+        }),
+        Box::new(move |message: &[u8]| answer(message)),
+    )
+}
+
+/// The lines a SCPI peer received, terminators trimmed.
+fn lines_of(peer: &RawPeer) -> Vec<String> {
+    peer.messages()
+        .iter()
+        .map(|m| String::from_utf8_lossy(m).trim_end().to_string())
+        .collect()
+}
+
 #[test]
 fn dmm34401a_driver_reads_the_manuals_transcripts() {
     let fixtures: ScpiFixtures = load("dmm34401a.toml");
     let mut checked = 0;
     for exchange in &fixtures.exchange {
         let what = format!("dmm34401a.toml: {} ({})", exchange.name, fixtures.manual);
-        let request = exchange.requests.last().unwrap().trim_end().to_string();
+        // Byte for byte, terminators included: a peer that answers only the exact bytes.
+        let request = exchange.requests.last().unwrap().clone().into_bytes();
         let reply = exchange.reply.clone();
-        // The transcript's reply to its request; the rest of a set-up as a meter answers it.
-        let peer = Peer::start(move |line| {
-            if line == request {
+        let answered = request.clone();
+        let peer = scpi_peer(move |message| {
+            // The transcript's reply to its request; the rest of a set-up as a meter answers it.
+            if message == answered.as_slice() {
                 return Some(reply.clone().into_bytes());
             }
-            match line {
-                "*IDN?" => Some(format!("{HP_34401A}\r\n").into_bytes()),
-                "SYST:ERR?" => Some(format!("{NO_ERROR}\r\n").into_bytes()),
+            match message {
+                b"*IDN?\n" => Some(format!("{HP_34401A}\r\n").into_bytes()),
+                b"SYST:ERR?\n" => Some(format!("{NO_ERROR}\r\n").into_bytes()),
                 _ => None,
             }
         });
@@ -199,6 +221,10 @@ fn dmm34401a_driver_reads_the_manuals_transcripts() {
                 }
                 other => panic!("{what}: expected instrument error {code}, got {other:?}"),
             }
+            assert!(
+                peer.messages().contains(&request),
+                "{what}: the request's bytes"
+            );
             checked += 1;
             continue;
         }
@@ -222,6 +248,16 @@ fn dmm34401a_driver_reads_the_manuals_transcripts() {
                 other => panic!("{what}: expected an overload, got {other:?}"),
             }
         }
+        // The transcript's request went out exactly, its terminator included.
+        assert!(
+            peer.messages().contains(&request),
+            "{what}: {:?} was not sent byte for byte; sent {:?}",
+            String::from_utf8_lossy(&request),
+            peer.messages()
+                .iter()
+                .map(|m| String::from_utf8_lossy(m).to_string())
+                .collect::<Vec<_>>()
+        );
         checked += 1;
     }
     assert_eq!(checked, fixtures.exchange.len());
@@ -246,11 +282,11 @@ fn scanner34970a_driver_reads_the_manuals_transcripts() {
             // sends the format's commands, checked here against the transcript's.
             let identity = exchange.identity.clone();
             let reply = exchange.reply.clone();
-            let peer = Peer::start(move |line| match line {
-                "*IDN?" => Some(reply.clone().into_bytes())
+            let peer = scpi_peer(move |message| match message {
+                b"*IDN?\n" => Some(reply.clone().into_bytes())
                     .filter(|_| identity.is_some())
                     .or(Some(b"HEWLETT-PACKARD,34970A,0,13-2-2\r\n".to_vec())),
-                "SYST:ERR?" => Some(format!("{NO_ERROR}\r\n").into_bytes()),
+                b"SYST:ERR?\n" => Some(format!("{NO_ERROR}\r\n").into_bytes()),
                 _ => None,
             });
             let scanner = Scanner34970a::open(
@@ -262,9 +298,25 @@ fn scanner34970a_driver_reads_the_manuals_transcripts() {
             if let Some(identity) = &exchange.identity {
                 assert_eq!(scanner.identity(), Some(identity.as_str()), "{what}");
             }
-            let lines = peer.lines();
+            let lines = lines_of(&peer);
             for command in options.format.commands() {
                 assert!(lines.contains(&command), "{what}: {command} in {lines:?}");
+            }
+            // The transcript's set-up commands that the driver sends too (CONF, FORM; its
+            // queries and *RST describe the instrument's side) went out byte for byte,
+            // terminators included.
+            let raw = peer.messages();
+            let driver_sends = |r: &&String| {
+                (r.starts_with("CONF:") || r.starts_with("FORM:")) && !r.trim_end().ends_with('?')
+            };
+            for command in exchange.requests.iter().filter(driver_sends) {
+                assert!(
+                    raw.contains(&command.clone().into_bytes()),
+                    "{what}: {command:?} was not sent byte for byte; sent {:?}",
+                    raw.iter()
+                        .map(|m| String::from_utf8_lossy(m).to_string())
+                        .collect::<Vec<_>>()
+                );
             }
             let conf = lines.iter().position(|l| l.starts_with("CONF")).unwrap();
             let form = lines.iter().position(|l| l.starts_with("FORM")).unwrap();
@@ -276,11 +328,17 @@ fn scanner34970a_driver_reads_the_manuals_transcripts() {
             continue;
         }
         let reply = exchange.reply.clone();
-        let peer = Peer::start(move |line| match line {
-            "READ?" => Some(reply.clone().into_bytes()),
-            "*IDN?" => Some(b"HEWLETT-PACKARD,34970A,0,13-2-2\r\n".to_vec()),
-            "SYST:ERR?" => Some(format!("{NO_ERROR}\r\n").into_bytes()),
-            _ => None,
+        let request = exchange.requests.last().unwrap().clone().into_bytes();
+        let answered = request.clone();
+        let peer = scpi_peer(move |message| {
+            if message == answered.as_slice() {
+                return Some(reply.clone().into_bytes());
+            }
+            match message {
+                b"*IDN?\n" => Some(b"HEWLETT-PACKARD,34970A,0,13-2-2\r\n".to_vec()),
+                b"SYST:ERR?\n" => Some(format!("{NO_ERROR}\r\n").into_bytes()),
+                _ => None,
+            }
         });
         let mut scanner =
             Scanner34970a::open(&peer.path, fast(Scanner34970a::default_settings()), options)
@@ -309,6 +367,11 @@ fn scanner34970a_driver_reads_the_manuals_transcripts() {
             let shown = exchange.reply.trim_end();
             assert!(text.contains(&shown[..20]), "{what}: {text}");
         }
+        assert!(
+            peer.messages().contains(&request),
+            "{what}: {:?} was not sent byte for byte",
+            String::from_utf8_lossy(&request)
+        );
         checked += 1;
     }
     assert_eq!(checked, fixtures.exchange.len());
