@@ -822,3 +822,120 @@ async fn the_eta_is_within_15_percent_of_the_time_that_really_remained() {
     }
     daemon.shutdown().await;
 }
+
+/// One serpentine sweep (0, 20, 45 C) on `bench` with `thermal` in `[thermal]`: each soak's wall
+/// time (from its "commanded" event to its "soaked at" event, stamped as they arrive) and the
+/// soak events' texts.
+async fn soaks_of_a_sweep(
+    dir: &std::path::Path,
+    bench: Arc<trical_sim::RunningBench>,
+    thermal: &str,
+) -> (Vec<f64>, Vec<String>) {
+    let config = thermal_config_with(dir, 60.0, thermal, "");
+    let daemon = daemon(&config, &bench).await;
+    let mut api = client(&daemon).await;
+    let run = api
+        .start_run(pb::StartRunRequest {
+            order: "serpentine".into(),
+            ..sweep_request("SN-OD-SAVE", &[0.0, 20.0, 45.0])
+        })
+        .await
+        .unwrap()
+        .into_inner();
+    let mut stream = api
+        .watch_run(pb::WatchRunRequest {
+            run_id: run.id.clone(),
+            after_seq: 0,
+        })
+        .await
+        .unwrap()
+        .into_inner();
+    let watcher = tokio::spawn(async move {
+        let (mut soaks, mut texts, mut started) = (Vec::new(), Vec::new(), None);
+        while let Some(event) = stream.message().await.unwrap() {
+            if let Some(pb::run_event::Kind::Soak(text)) = &event.kind {
+                if text.starts_with("set point ") && text.contains(" commanded") {
+                    started = Some(std::time::Instant::now());
+                }
+                if text.starts_with("soaked at ") {
+                    soaks.push(started.take().unwrap().elapsed().as_secs_f64());
+                }
+                texts.push(text.clone());
+            }
+        }
+        (soaks, texts)
+    });
+    operate(api.clone(), Arc::clone(&bench), run.id.clone()).await;
+    let done = wait_for_state(
+        &mut api,
+        &run.id,
+        pb::RunState::Completed,
+        Duration::from_secs(10),
+    )
+    .await;
+    assert_eq!(done.stops_done, 162);
+    daemon.shutdown().await;
+    watcher.await.unwrap()
+}
+
+/// The README's claim for the overdrive, held by a test: on a chamber that follows the
+/// first-order model it shortens the soaks; on a rate-limited, overshooting one (heating
+/// 3 C/min, cooling 1.5 C/min, 10 % overshoot) its model is refused and the soaks are plain.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_overdrive_shortens_the_soaks_and_falls_back_to_plain_ones_on_an_unruly_chamber() {
+    let overdrive =
+        "overdrive = true\nmax_overshoot_c = 10.0\nblock_min_c = -10.0\nblock_max_c = 55.0";
+    let plain_dir = tempfile::tempdir().unwrap();
+    let (plain, _) =
+        soaks_of_a_sweep(plain_dir.path(), thermal_bench(plain_dir.path(), 100.0), "").await;
+    let fast_dir = tempfile::tempdir().unwrap();
+    let (driven, texts) = soaks_of_a_sweep(
+        fast_dir.path(),
+        thermal_bench(fast_dir.path(), 100.0),
+        overdrive,
+    )
+    .await;
+    assert_eq!(
+        plain.len(),
+        driven.len(),
+        "the same soaks: {plain:?} {driven:?}"
+    );
+    assert!(
+        texts
+            .iter()
+            .any(|t| t.starts_with("overdrive: ") && t.contains(" C for ")),
+        "the overdrive drove at least one soak: {texts:?}"
+    );
+    let (plain_s, driven_s): (f64, f64) = (plain.iter().sum(), driven.iter().sum());
+    eprintln!("soaks: plain {plain_s:.2} s {plain:.2?}, overdriven {driven_s:.2} s {driven:.2?}");
+    assert!(
+        driven_s <= 0.85 * plain_s,
+        "the overdrive's soaks take {driven_s:.2} s against plain soaks' {plain_s:.2} s"
+    );
+
+    let unruly_dir = tempfile::tempdir().unwrap();
+    let unruly = common::thermal::thermal_bench_with(
+        unruly_dir.path(),
+        trical_sim::ChamberConfig {
+            tau_air_s: 100.0,
+            tau_block_s: 300.0,
+            max_heating_c_per_min: 3.0,
+            max_cooling_c_per_min: 1.5,
+            overshoot: 0.1,
+            ..trical_sim::ChamberConfig::default()
+        },
+    );
+    let (_, texts) = soaks_of_a_sweep(unruly_dir.path(), unruly, overdrive).await;
+    assert!(
+        texts
+            .iter()
+            .any(|t| t.contains("does not fit a first-order model")),
+        "the unruly chamber's model is refused, and said so: {texts:?}"
+    );
+    assert!(
+        !texts
+            .iter()
+            .any(|t| t.starts_with("overdrive: ") && t.contains(" C for ")),
+        "no overdrive on a chamber its model does not fit: {texts:?}"
+    );
+}
