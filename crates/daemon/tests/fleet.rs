@@ -264,3 +264,94 @@ async fn a_database_stopped_mid_run_never_stops_the_run_and_catches_up() {
     assert_eq!(h.source, "lab database");
     daemon.shutdown().await;
 }
+
+/// The outbox's promise, with a restart: two runs completed while the lab database is down,
+/// the daemon restarted while it is still down, then the database back. Every write to the
+/// shared `runs` table is logged by a trigger (installed while it was up), so the test sees the
+/// order of the writes, not only the rows they leave.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn runs_queued_while_the_database_is_down_reach_it_in_order_once_each_across_a_restart() {
+    let mut cluster = PgCluster::start();
+    let dir = tempfile::tempdir().unwrap();
+    let sim = bench(dir.path(), Stand::Manual);
+    let config = lab_config(dir.path(), "bench-a", &cluster.url());
+    let first = daemon(&config, &sim).await;
+    let fleet = first.daemon.fleet().expect("a lab database is configured");
+    // The shared schema, as any daemon's first connection makes it (a thread of its own: the
+    // PostgreSQL client cannot block inside the test's runtime).
+    let url = cluster.url();
+    std::thread::spawn(move || {
+        trical_store::Index::connect_postgres(&url, None, Duration::from_secs(5), None).unwrap();
+    })
+    .join()
+    .unwrap();
+    cluster.psql(
+        "CREATE TABLE write_log (n BIGSERIAL PRIMARY KEY, run_id TEXT NOT NULL, state TEXT NOT NULL);
+         CREATE FUNCTION log_write() RETURNS trigger AS $$
+           BEGIN INSERT INTO write_log (run_id, state) VALUES (NEW.id, NEW.state); RETURN NEW; END
+         $$ LANGUAGE plpgsql;
+         CREATE TRIGGER runs_written AFTER INSERT OR UPDATE ON runs
+           FOR EACH ROW EXECUTE FUNCTION log_write();",
+    );
+    cluster.stop();
+
+    // Two calibrations, one after the other, while the database is down.
+    let mut api = client(&first).await;
+    let mut ids = Vec::new();
+    for unit in ["SN-Q1", "SN-Q2"] {
+        let run = api
+            .start_run(start(unit, "standard"))
+            .await
+            .unwrap()
+            .into_inner();
+        operate(client(&first).await, sim.clone(), run.id.clone()).await;
+        assert_eq!(
+            get_run(&mut api, &run.id).await.state(),
+            pb::RunState::Completed
+        );
+        ids.push(run.id);
+    }
+    let queued = fleet.pending();
+    assert!(
+        queued >= 2,
+        "both runs wait in the outbox: {queued} entries"
+    );
+    first.shutdown().await;
+
+    // Restarted while the database is still down: the outbox is on disk, nothing is lost.
+    let second = daemon(&config, &sim).await;
+    let fleet = second.daemon.fleet().expect("a lab database is configured");
+    tokio::time::sleep(Duration::from_millis(500)).await;
+    assert_eq!(
+        fleet.pending(),
+        queued,
+        "the restart kept the outbox as it was"
+    );
+
+    cluster.resume();
+    eventually(30, "the outbox is empty", || async {
+        (fleet.pending() == 0).then_some(())
+    })
+    .await;
+    let log = cluster.psql("SELECT run_id, state FROM write_log ORDER BY n");
+    let writes: Vec<(String, String)> = log
+        .lines()
+        .map(|l| {
+            let (id, state) = l.split_once('\t').unwrap();
+            (id.to_string(), state.to_string())
+        })
+        .collect();
+    eprintln!("{queued} queued entries; writes in order: {writes:?}");
+    let of = |id: &str| writes.iter().filter(|(w, _)| w == id).count();
+    assert_eq!(of(&ids[0]), 1, "run 1 written once: {writes:?}");
+    assert_eq!(of(&ids[1]), 1, "run 2 written once: {writes:?}");
+    assert_eq!(
+        writes,
+        [
+            (ids[0].clone(), "completed".to_string()),
+            (ids[1].clone(), "completed".to_string())
+        ],
+        "in the order they ran, each as it ended"
+    );
+    second.shutdown().await;
+}

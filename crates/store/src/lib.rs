@@ -429,6 +429,27 @@ impl Index {
             .map_err(|e| self.err(e))
     }
 
+    /// The newest outbox entry's number (0 when the outbox is empty).
+    pub fn outbox_last_seq(&self) -> Result<i64, StoreError> {
+        let rows = self
+            .conn()
+            .query("SELECT COALESCE(MAX(seq), 0) FROM outbox", &[])
+            .map_err(|e| self.err(e))?;
+        Ok(rows.first().map_or(0, |r| r[0].int()))
+    }
+
+    /// Removes `run_id`'s outbox entries up to `seq`: its row, read after they were queued and
+    /// sent, covers them (a run queued again later stays queued).
+    pub fn outbox_done_for_run(&self, run_id: &str, seq: i64) -> Result<(), StoreError> {
+        self.conn()
+            .execute(
+                "DELETE FROM outbox WHERE run_id = ?1 AND seq <= ?2",
+                &[run_id.into(), Value::Int(seq)],
+            )
+            .map(drop)
+            .map_err(|e| self.err(e))
+    }
+
     /// How many runs wait in the outbox.
     pub fn outbox_len(&self) -> Result<usize, StoreError> {
         let rows = self

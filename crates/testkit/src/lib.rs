@@ -190,6 +190,26 @@ impl PgCluster {
             .expect("a cluster started with start_tls")
     }
 
+    /// Runs `sql` with `psql` in the `postgres` database as `trical` (tab-separated rows,
+    /// no headers); panics with psql's message when it fails.
+    pub fn psql(&self, sql: &str) -> String {
+        let out = Command::new(self.bin.join("psql"))
+            .args(["-X", "-q", "-A", "-t", "-F", "\t", "-v", "ON_ERROR_STOP=1"])
+            .args([
+                "-h",
+                "127.0.0.1",
+                "-p",
+                &self.port.to_string(),
+                "-U",
+                "trical",
+            ])
+            .args(["-d", "postgres", "-c", sql])
+            .output()
+            .unwrap_or_else(|e| panic!("{}: {e}", self.bin.join("psql").display()));
+        assert!(out.status.success(), "psql {sql:?}: {}", text(&out));
+        String::from_utf8_lossy(&out.stdout).to_string()
+    }
+
     /// The directory of the cluster (its data and log).
     pub fn dir(&self) -> &Path {
         self.dir.path()

@@ -6,7 +6,8 @@
 //! Invariants:
 //! - A run never waits for the shared database. Every change is written to the embedded
 //!   index and, in the same transaction, queued in its outbox; a replay thread sends the
-//!   queued runs' current rows, in order, and only then removes them from the outbox. A
+//!   queued runs' current rows, in order, each once, and only then removes them (and the
+//!   entries its row covers) from the outbox. A
 //!   database that is down (or a daemon killed meanwhile) leaves them queued; they go out when
 //!   it is back. Rows are upserted by (bench, run), so a replay sent twice leaves one row.
 //! - Reads of the shared database fail fast (a connect timeout, a dropped connection is
@@ -137,9 +138,13 @@ impl Fleet {
         self.local.store().outbox_len().unwrap_or(0)
     }
 
-    /// Sends one batch of the outbox; how many entries were sent.
+    /// Sends one batch of the outbox; how many entries were sent. Each run of the batch is sent
+    /// once, as it is now, in the order of its first entry; that row covers every entry queued
+    /// for it before it was read, so those leave the outbox with the batch, even beyond it (a
+    /// run changed 300 times while the database was down is written once, not twice).
     fn replay_once(&self) -> Result<usize, String> {
         let local = self.local.store();
+        let covered = local.outbox_last_seq().map_err(|e| e.to_string())?;
         let queued = local.outbox(REPLAY_BATCH).map_err(|e| e.to_string())?;
         let Some(&(last_seq, _)) = queued.last() else {
             return Ok(0);
@@ -152,7 +157,7 @@ impl Fleet {
         }
         let bench = self.local.bench_id();
         let mut rows = Vec::new();
-        for id in ids {
+        for &id in &ids {
             // The run as it is now (a run removed since is simply not sent).
             if let Some(run) = local.run(Some(bench), id).map_err(|e| e.to_string())? {
                 let result = local.result(bench, id).map_err(|e| e.to_string())?;
@@ -161,6 +166,11 @@ impl Fleet {
         }
         self.query(|shared| shared.upsert_many(&rows))?;
         local.outbox_done(last_seq).map_err(|e| e.to_string())?;
+        for id in ids {
+            local
+                .outbox_done_for_run(id, covered)
+                .map_err(|e| e.to_string())?;
+        }
         Ok(queued.len())
     }
 
