@@ -82,12 +82,26 @@ fn honesty_z(
     benches: u64,
     seed: u64,
 ) -> Vec<[(f64, f64); 12]> {
+    honesty_z_stated(plan, solver, tolerances, tolerances, benches, seed)
+}
+
+/// As [`honesty_z`], with the benches drawn from `drawn` and solved with the lab's `stated`
+/// tolerances (a lab that states its bench wrongly).
+fn honesty_z_stated(
+    plan: &TestPlan,
+    solver: SolverKind,
+    drawn: &BenchTolerances,
+    stated: &BenchTolerances,
+    benches: u64,
+    seed: u64,
+) -> Vec<[(f64, f64); 12]> {
     let truth = typical_block();
+    let tolerances = drawn;
     let options = SolveOptions {
-        tolerances: *tolerances,
+        tolerances: *stated,
         ..SolveOptions::default()
     };
-    let estimator = solver.estimator_for(tolerances);
+    let estimator = solver.estimator_for(stated);
     (0..benches)
         .map(|bench| {
             let mut rng = ChaCha8Rng::seed_from_u64(seed);
@@ -134,6 +148,35 @@ fn seed_bench_tolerances() -> BenchTolerances {
         encoder_resolution_arcsec: 0.36,
         ..BenchTolerances::seed()
     }
+}
+
+/// The honesty band can catch a lie: benches whose bracket is three times worse (90") than the
+/// lab states (30"), solved by the closed form (whose cross terms the bracket dominates), leave
+/// the RMS band [0.8, 1.25]; stated truthfully, the same benches stay in it. (The encoder the
+/// issue names cannot be tried here: `sample_from_tolerances` draws no encoder readings, so its
+/// stated noise enters neither the benches nor the budget of this test.)
+#[test]
+fn a_bracket_stated_three_times_better_than_it_is_fails_the_honesty_band() {
+    let drawn = seed_bench_tolerances();
+    let stated = BenchTolerances {
+        bracket_arcsec: drawn.bracket_arcsec / 3.0,
+        ..drawn
+    };
+    let plan = TestPlan::standard();
+    let lied = honesty_z_stated(&plan, SolverKind::ClosedForm, &drawn, &stated, 400, 23);
+    let (lied_rms, _) = z_summary(&lied);
+    let truthful = honesty_z_stated(&plan, SolverKind::ClosedForm, &drawn, &drawn, 400, 23);
+    let (true_rms, _) = z_summary(&truthful);
+    eprintln!("bracket stated 30\", drawn 90\": rms z {lied_rms:.2?}");
+    eprintln!("bracket stated 90\", drawn 90\": rms z {true_rms:.2?}");
+    assert!(
+        lied_rms.iter().any(|r| *r > 1.25),
+        "a 3x understated bracket passes the RMS band: rms z {lied_rms:.2?}"
+    );
+    assert!(
+        true_rms.iter().all(|r| (0.8..=1.25).contains(r)),
+        "stated truthfully, the same benches are in the band: rms z {true_rms:.2?}"
+    );
 }
 
 /// Benches of the honesty test: enough that the binomial spread of a 95.45 % share (0.5 %)
