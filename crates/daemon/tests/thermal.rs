@@ -754,6 +754,19 @@ fn assert_slopes_match_truth(json: &serde_json::Value, bench: &trical_sim::Runni
         let slope = model["terms"][1].as_f64().unwrap();
         let slope_std = model["terms_std"][1].as_f64().unwrap();
         let truth_slope = truth.first_order_per_c[i];
+        // Bounds the estimator does not set: the slope within 1 % of the simulated truth (plus
+        // 2e-8 per C; measured: 0.4 % at worst), and a standard uncertainty under 5e-7 per C
+        // (measured: 1.2e-7 at worst), so that an inflated uncertainty cannot pass the check
+        // below by widening it.
+        let what = &model["name"];
+        assert!(
+            (slope - truth_slope).abs() <= 0.01 * truth_slope.abs() + 2e-8,
+            "{what}: slope {slope:e}, truth {truth_slope:e}"
+        );
+        assert!(
+            slope_std > 0.0 && slope_std < 5e-7,
+            "{what}: the slope's standard uncertainty {slope_std:e} per C"
+        );
         assert!(
             (slope - truth_slope).abs() < 4.0 * slope_std,
             "{}: slope {slope:e} +- {slope_std:e}, truth {truth_slope:e}",
