@@ -320,24 +320,6 @@ async fn the_python_example_runs_a_calibration_through_the_api() {
     assert!(stdout.contains(&format!("certificate {}", result.certificate_id)));
 }
 
-/// The log without terminal colour codes.
-fn plain(text: &str) -> String {
-    let mut out = String::with_capacity(text.len());
-    let mut chars = text.chars();
-    while let Some(c) = chars.next() {
-        if c == '\u{1b}' {
-            for c in chars.by_ref() {
-                if c.is_ascii_alphabetic() {
-                    break;
-                }
-            }
-        } else {
-            out.push(c);
-        }
-    }
-    out
-}
-
 #[test]
 fn a_soft_open_files_limit_below_the_hard_one_is_raised_and_logged() {
     let (_, hard) = rlimit::Resource::NOFILE.get().unwrap();
@@ -368,7 +350,8 @@ fn a_soft_open_files_limit_below_the_hard_one_is_raised_and_logged() {
         .unwrap();
     let deadline = std::time::Instant::now() + std::time::Duration::from_secs(20);
     let line = loop {
-        let text = plain(&std::fs::read_to_string(&log).unwrap_or_default());
+        let text =
+            common::process::without_colours(&std::fs::read_to_string(&log).unwrap_or_default());
         if let Some(line) = text.lines().find(|l| l.contains("open files limit")) {
             break line.to_string();
         }

@@ -204,8 +204,8 @@ async fn kill_and_restart_under_the_page() {
     }
 }
 
-/// One HTTP/1.1 request to the console; the status line and the headers, lower-cased names.
-fn http(addr: &str, request: &str) -> (u16, Vec<(String, String)>, Vec<u8>) {
+/// Sends `request` to `addr` and reads what comes back until the peer closes (5 s at most).
+fn exchange(addr: &str, request: &str) -> Vec<u8> {
     let mut stream = TcpStream::connect(addr).unwrap();
     stream
         .set_read_timeout(Some(Duration::from_secs(5)))
@@ -213,6 +213,12 @@ fn http(addr: &str, request: &str) -> (u16, Vec<(String, String)>, Vec<u8>) {
     stream.write_all(request.as_bytes()).unwrap();
     let mut raw = Vec::new();
     let _ = stream.read_to_end(&mut raw);
+    raw
+}
+
+/// One HTTP/1.1 request to the console; the status line and the headers, lower-cased names.
+fn http(addr: &str, request: &str) -> (u16, Vec<(String, String)>, Vec<u8>) {
+    let raw = exchange(addr, request);
     let split = raw
         .windows(4)
         .position(|w| w == b"\r\n\r\n")
@@ -251,17 +257,14 @@ fn grpc_web_get_bench(host: &str, origin: Option<&str>) -> String {
     )
 }
 
-#[test]
-fn the_console_answers_its_own_origin_only_and_serves_nothing_from_outside() {
-    let dir = tempfile::tempdir().unwrap();
-    let config_path = dir.path().join("tricald.toml");
-    std::fs::write(dir.path().join("sim-bench.toml"), SIM_BENCH_TOML).unwrap();
-    std::fs::write(&config_path, daemon_toml(free_port())).unwrap();
-    let config = tricald::config::Config::load(&config_path).unwrap();
+/// The daemon of `config` in this process, its console on a free loopback port.
+fn start_with_console(
+    config: &tricald::config::Config,
+) -> (tokio::runtime::Runtime, tricald::api::server::RunningDaemon) {
     let runtime = tokio::runtime::Runtime::new().unwrap();
     let daemon = runtime
         .block_on(tricald::api::server::start(
-            &config,
+            config,
             tricald::api::server::StartOptions {
                 listen: Some("127.0.0.1:0".parse().unwrap()),
                 web_listen: Some("127.0.0.1:0".parse().unwrap()),
@@ -269,6 +272,17 @@ fn the_console_answers_its_own_origin_only_and_serves_nothing_from_outside() {
             },
         ))
         .unwrap();
+    (runtime, daemon)
+}
+
+#[test]
+fn the_console_answers_its_own_origin_only_and_serves_nothing_from_outside() {
+    let dir = tempfile::tempdir().unwrap();
+    let config_path = dir.path().join("tricald.toml");
+    std::fs::write(dir.path().join("sim-bench.toml"), SIM_BENCH_TOML).unwrap();
+    std::fs::write(&config_path, daemon_toml(free_port())).unwrap();
+    let config = tricald::config::Config::load(&config_path).unwrap();
+    let (runtime, daemon) = start_with_console(&config);
     let url = daemon.web_url.clone().expect("the console is served");
     let host = url
         .trim_start_matches("http://")
@@ -370,17 +384,7 @@ fn with_tls_configured_the_console_is_served_over_tls_only() {
     )
     .unwrap();
     let config = tricald::config::Config::load(&config_path).unwrap();
-    let runtime = tokio::runtime::Runtime::new().unwrap();
-    let daemon = runtime
-        .block_on(tricald::api::server::start(
-            &config,
-            tricald::api::server::StartOptions {
-                listen: Some("127.0.0.1:0".parse().unwrap()),
-                web_listen: Some("127.0.0.1:0".parse().unwrap()),
-                ..Default::default()
-            },
-        ))
-        .unwrap();
+    let (runtime, daemon) = start_with_console(&config);
     let url = daemon.web_url.clone().expect("the console is served");
     assert!(url.starts_with("https://"), "{url}");
     let shown = trical_testkit::browser::run_script(
@@ -398,17 +402,10 @@ fn with_tls_configured_the_console_is_served_over_tls_only() {
     assert!(shown["problems"].as_array().unwrap().is_empty(), "{shown}");
     // Plain HTTP to the console's port gets no page.
     let host = url.trim_start_matches("https://").trim_end_matches('/');
-    let mut stream = TcpStream::connect(host).unwrap();
-    stream
-        .set_read_timeout(Some(Duration::from_secs(5)))
-        .unwrap();
-    stream
-        .write_all(
-            format!("GET / HTTP/1.1\r\nHost: {host}\r\nConnection: close\r\n\r\n").as_bytes(),
-        )
-        .unwrap();
-    let mut raw = Vec::new();
-    let _ = stream.read_to_end(&mut raw);
+    let raw = exchange(
+        host,
+        &format!("GET / HTTP/1.1\r\nHost: {host}\r\nConnection: close\r\n\r\n"),
+    );
     assert!(
         !String::from_utf8_lossy(&raw).contains("<!doctype html>"),
         "plain HTTP must not serve the page"

@@ -71,6 +71,24 @@ pub fn free_port() -> u16 {
     listener.local_addr().unwrap().port()
 }
 
+/// A log's text without terminal colour codes (CSI: ESC [ parameters final-byte).
+pub fn without_colours(raw: &str) -> String {
+    let mut text = String::with_capacity(raw.len());
+    let mut chars = raw.chars();
+    while let Some(c) = chars.next() {
+        if c == '\u{1b}' {
+            for c in chars.by_ref() {
+                if c.is_ascii_alphabetic() {
+                    break;
+                }
+            }
+        } else {
+            text.push(c);
+        }
+    }
+    text
+}
+
 /// A `tricald` child process; killed (and reaped) when dropped, on every exit path.
 pub struct DaemonProcess {
     child: Option<Child>,
@@ -124,22 +142,7 @@ impl DaemonProcess {
     /// The daemon's log so far (terminal colour codes removed), for checks and failure
     /// messages.
     pub fn log_text(&self) -> String {
-        let raw = std::fs::read_to_string(&self.log).unwrap_or_default();
-        let mut text = String::with_capacity(raw.len());
-        let mut chars = raw.chars();
-        while let Some(c) = chars.next() {
-            if c == '\u{1b}' {
-                // CSI: ESC [ parameters final-byte.
-                for c in chars.by_ref() {
-                    if c.is_ascii_alphabetic() {
-                        break;
-                    }
-                }
-            } else {
-                text.push(c);
-            }
-        }
-        text
+        without_colours(&std::fs::read_to_string(&self.log).unwrap_or_default())
     }
 
     /// Panics (with the log) if the process has exited.
