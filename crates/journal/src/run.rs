@@ -209,6 +209,8 @@ pub struct RunJournal {
     readings: LineFile,
     events: LineFile,
     repairs: Vec<Repair>,
+    /// `readings.csv` has the pre-settling header (learnt on the first append).
+    legacy_readings: Option<bool>,
 }
 
 impl RunJournal {
@@ -221,6 +223,7 @@ impl RunJournal {
             events: LineFile::open(dir.join(EVENTS_JSONL), None)?,
             dir,
             repairs: Vec::new(),
+            legacy_readings: None,
         })
     }
 
@@ -261,8 +264,16 @@ impl RunJournal {
     /// Appends one reading as a `readings.csv` row and fsyncs it: when this returns `Ok`, the
     /// stop is recorded. Refuses a reading whose row would span lines (a newline in `time_utc`)
     /// or hold a NUL (which reads back as a torn tail).
+    ///
+    /// A file begun before the settling columns (its header is
+    /// [`trical_readings::legacy_header_line`], a run resumed after an upgrade) gets rows in its
+    /// own 14 columns; the stop's settling is then in its events only.
     pub fn append_reading(&mut self, reading: &Reading) -> Result<(), JournalError> {
-        let row = trical_readings::format_row(reading);
+        let row = if self.readings_are_legacy()? {
+            trical_readings::format_legacy_row(reading)
+        } else {
+            trical_readings::format_row(reading)
+        };
         if row.contains(['\n', '\r', '\0']) {
             return Err(JournalError::Invalid {
                 path: self.readings.path.clone(),
@@ -271,6 +282,18 @@ impl RunJournal {
         }
         self.readings
             .append(&format!("{row}\n"), true, &mut self.repairs)
+    }
+
+    /// Whether `readings.csv` has the header of files written before the settling columns.
+    fn readings_are_legacy(&mut self) -> Result<bool, JournalError> {
+        if let Some(legacy) = self.legacy_readings {
+            return Ok(legacy);
+        }
+        let bytes = read(&self.readings.path)?;
+        let first = bytes.split(|b| *b == b'\n').next().unwrap_or_default();
+        let legacy = first == trical_readings::legacy_header_line().as_bytes();
+        self.legacy_readings = Some(legacy);
+        Ok(legacy)
     }
 
     /// The recorded readings. A header-only (or empty) file is zero readings; a bad complete
@@ -432,6 +455,7 @@ fn corrupt_readings(path: &Path, e: &ReadingsError) -> JournalError {
         | E::BadCell { line, .. }
         | E::EmptyCell { line, .. }
         | E::PartialStd { line }
+        | E::PartialSettling { line }
         | E::Malformed { line, .. } => *line,
         E::Io(_) | E::NoHeader | E::NoRows => 0,
     };

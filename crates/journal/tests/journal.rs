@@ -124,6 +124,39 @@ fn readings_round_trip_and_header_only_is_empty() {
 }
 
 #[test]
+fn a_run_begun_before_the_settling_columns_gets_rows_in_its_own_columns() {
+    let tmp = tempfile::tempdir().unwrap();
+    let journal = Journal::open(tmp.path()).unwrap();
+    let run = journal.create_run(&meta("old")).unwrap();
+    let path = run.dir().join("readings.csv");
+    let all = readings();
+    // As the daemon before the settling columns wrote it: the 14-column header, one row.
+    fs::write(
+        &path,
+        format!(
+            "{}\n{}\n",
+            trical_readings::legacy_header_line(),
+            trical_readings::format_legacy_row(&all[0])
+        ),
+    )
+    .unwrap();
+    drop(run);
+    let mut run = journal.open_run("old").unwrap();
+    let mut settled = all[1].clone();
+    settled.settling = Some(trical_solver::StopSettling {
+        settle_s: 12.0,
+        residual_v: [0.0; 3],
+        settled: true,
+    });
+    run.append_reading(&settled).unwrap();
+    let back = run.readings().unwrap().items;
+    // The resumed run reads whole; the new row's settling is in its events only.
+    assert_eq!(back, vec![all[0].clone(), all[1].clone()]);
+    let text = fs::read_to_string(&path).unwrap();
+    assert!(text.lines().all(|l| l.split(',').count() == 14), "{text}");
+}
+
+#[test]
 fn torn_reading_is_dropped_then_truncated_and_nothing_is_lost_or_duplicated() {
     let tmp = tempfile::tempdir().unwrap();
     let journal = Journal::open(tmp.path()).unwrap();
@@ -294,7 +327,7 @@ fn corrupt_middle_lines_are_errors_with_line_numbers() {
     let path = run.dir().join("readings.csv");
     let text = fs::read_to_string(&path).unwrap();
     let mut lines: Vec<&str> = text.lines().collect();
-    lines[2] = "M1,1,2,45,,abc,0.1,0.2,,,,1,,";
+    lines[2] = "M1,1,2,45,,abc,0.1,0.2,,,,1,,,,,,,";
     fs::write(&path, lines.join("\n") + "\n").unwrap();
     match run.readings().unwrap_err() {
         JournalError::Corrupt { path: p, line, .. } => assert_eq!((p, line), (path.clone(), 3)),

@@ -3,12 +3,18 @@
 //! The `readings.csv` interchange format (architecture.md): one row per averaged stop,
 //!
 //! ```text
-//! mounting,pass,position,phi_set_deg,phi_read_deg,ux_v,uy_v,uz_v,ux_std_v,uy_std_v,uz_std_v,n_samples,temperature_c,time_utc
+//! mounting,pass,position,phi_set_deg,phi_read_deg,ux_v,uy_v,uz_v,ux_std_v,uy_std_v,uz_std_v,n_samples,temperature_c,time_utc,settle_s,ux_residual_v,uy_residual_v,uz_residual_v,settled
 //! ```
 //!
+//! The last five say how the stop settled when the daemon judged it from the readings
+//! (`trical_solver::settling`): seconds from the end of the move, each channel's fitted
+//! transient left when averaging began, and `true`/`false` (`false`: the settling limit passed
+//! first). They are empty for a fixed settle time; files from before they existed (the first
+//! 14 columns, [`LEGACY_COLUMNS`]) still read.
+//!
 //! [`parse`] reads it with errors that name the line and the column; columns may come in any
-//! order, optional columns (`phi_read_deg`, the stds, `n_samples`, `temperature_c`, `time_utc`)
-//! may be absent or empty, lines starting with `#` are comments. [`write`] writes the columns
+//! order, optional columns (`phi_read_deg`, the stds, `n_samples`, `temperature_c`, `time_utc`,
+//! the settling columns) may be absent or empty, lines starting with `#` are comments. [`write`] writes the columns
 //! in the order above with shortest round-trip number formatting, so `parse(write(x)) == x`.
 //! The daemon's journal and `trical solve` both use this crate.
 
@@ -16,10 +22,10 @@ pub mod examples;
 
 use std::io::{Read, Write};
 
-use trical_solver::{Mounting, Reading};
+use trical_solver::{Mounting, Reading, StopSettling};
 
 /// The columns in the order [`write`] uses.
-pub const COLUMNS: [&str; 14] = [
+pub const COLUMNS: [&str; 19] = [
     "mounting",
     "pass",
     "position",
@@ -34,6 +40,23 @@ pub const COLUMNS: [&str; 14] = [
     "n_samples",
     "temperature_c",
     "time_utc",
+    "settle_s",
+    "ux_residual_v",
+    "uy_residual_v",
+    "uz_residual_v",
+    "settled",
+];
+
+/// How many of [`COLUMNS`] files written before the settling columns have.
+pub const LEGACY_COLUMNS: usize = 14;
+
+/// The settling columns, all filled or all empty in a row.
+const SETTLING_COLUMNS: [&str; 5] = [
+    "settle_s",
+    "ux_residual_v",
+    "uy_residual_v",
+    "uz_residual_v",
+    "settled",
 ];
 
 /// Columns every file must have.
@@ -106,6 +129,12 @@ pub enum ReadingsError {
     /// Some but not all of the three std columns are filled.
     #[error("line {line}: ux_std_v, uy_std_v and uz_std_v must be all filled or all empty")]
     PartialStd {
+        /// 1-based line.
+        line: u64,
+    },
+    /// Some but not all of the settling columns are filled.
+    #[error("line {line}: settle_s, ux_residual_v, uy_residual_v, uz_residual_v and settled must be all filled or all empty")]
+    PartialSettling {
         /// 1-based line.
         line: u64,
     },
@@ -253,7 +282,30 @@ impl Row<'_> {
             n_samples,
             temperature_c: self.optional_f64("temperature_c")?,
             time_utc: self.text("time_utc").map(str::to_string),
+            settling: self.settling()?,
         })
+    }
+
+    fn settling(&self) -> Result<Option<StopSettling>, ReadingsError> {
+        let filled = SETTLING_COLUMNS
+            .iter()
+            .filter(|c| self.text(c).is_some())
+            .count();
+        if filled == 0 {
+            return Ok(None);
+        }
+        if filled < SETTLING_COLUMNS.len() {
+            return Err(ReadingsError::PartialSettling { line: self.line });
+        }
+        Ok(Some(StopSettling {
+            settle_s: self.required_f64("settle_s")?,
+            residual_v: [
+                self.required_f64("ux_residual_v")?,
+                self.required_f64("uy_residual_v")?,
+                self.required_f64("uz_residual_v")?,
+            ],
+            settled: self.number("settled", self.required("settled")?, "true or false")?,
+        }))
     }
 }
 
@@ -318,6 +370,19 @@ fn csv_error(error: csv::Error) -> ReadingsError {
 
 /// Formats one reading as a CSV line (no newline) in the order of [`COLUMNS`].
 pub fn format_row(r: &Reading) -> String {
+    let settling = match &r.settling {
+        Some(s) => format!(
+            "{},{},{},{},{}",
+            s.settle_s, s.residual_v[0], s.residual_v[1], s.residual_v[2], s.settled
+        ),
+        None => ",,,,".to_string(),
+    };
+    format!("{},{settling}", format_legacy_row(r))
+}
+
+/// Formats one reading in the first [`LEGACY_COLUMNS`] columns only, for appending to a file
+/// begun before the settling columns existed (its settling is not written).
+pub fn format_legacy_row(r: &Reading) -> String {
     let opt = |v: Option<f64>| v.map(|x| x.to_string()).unwrap_or_default();
     let std = |c: usize| r.std_v.map(|s| s[c].to_string()).unwrap_or_default();
     let time = r.time_utc.as_deref().unwrap_or("");
@@ -350,6 +415,11 @@ pub fn header_line() -> String {
     COLUMNS.join(",")
 }
 
+/// The header line of files written before the settling columns (no newline).
+pub fn legacy_header_line() -> String {
+    COLUMNS[..LEGACY_COLUMNS].join(",")
+}
+
 /// Writes the header and every reading.
 pub fn write<W: Write>(mut writer: W, readings: &[Reading]) -> std::io::Result<()> {
     writeln!(writer, "{}", header_line())?;
@@ -369,6 +439,38 @@ uz_v,mounting,pass,position,phi_set_deg,ux_v,uy_v
 1.42,M1,1,1,0,0.07,0.19
 0.41,M2,1,3,90.0,1.08,0.2
 ";
+
+    #[test]
+    fn settling_columns_read_back_and_older_files_still_read() {
+        let legacy = format!("{}\nM1,1,1,0,,0.07,0.19,1.42,,,,5,,\n", legacy_header_line());
+        let old = parse(legacy.as_bytes()).unwrap();
+        assert_eq!(old.readings[0].settling, None);
+        let mut r = old.readings[0].clone();
+        r.settling = Some(StopSettling {
+            settle_s: 41.5,
+            residual_v: [1e-9, -2e-9, 0.0],
+            settled: false,
+        });
+        let mut bytes = Vec::new();
+        write(&mut bytes, std::slice::from_ref(&r)).unwrap();
+        let text = String::from_utf8(bytes).unwrap();
+        assert!(text.ends_with(",41.5,0.000000001,-0.000000002,0,false\n"), "{text}");
+        assert_eq!(parse(text.as_bytes()).unwrap().readings, vec![r.clone()]);
+        assert_eq!(
+            format!("{},", format_legacy_row(&r)),
+            format_row(&r).split(",41.5").next().unwrap().to_string() + ","
+        );
+        let partial = format!("{}\nM1,1,1,0,,0.07,0.19,1.42,,,,5,,,41.5,,,,true\n", header_line());
+        assert_eq!(
+            err(&partial),
+            "line 2: settle_s, ux_residual_v, uy_residual_v, uz_residual_v and settled must be all filled or all empty"
+        );
+        let bad = format!("{}\nM1,1,1,0,,0.07,0.19,1.42,,,,5,,,41.5,0,0,0,maybe\n", header_line());
+        assert_eq!(
+            err(&bad),
+            "line 2, column settled: \"maybe\" is not true or false"
+        );
+    }
 
     #[test]
     fn columns_in_any_order_and_comments() {

@@ -1,7 +1,7 @@
 //! Property test: writing readings and parsing them back gives the same readings.
 
 use proptest::prelude::*;
-use trical_solver::{Mounting, Reading};
+use trical_solver::{Mounting, Reading, StopSettling};
 
 fn finite() -> impl Strategy<Value = f64> {
     prop_oneof![-1e3f64..1e3, -1e-3f64..1e-3, Just(0.0)]
@@ -19,6 +19,7 @@ fn reading() -> impl Strategy<Value = Reading> {
         1u32..1000,
         proptest::option::of(-40f64..80.0),
         proptest::option::of("[0-9T:Z, \"-]{0,24}"),
+        proptest::option::of((0f64..1e3, [finite(), finite(), finite()], any::<bool>())),
     )
         .prop_map(
             |(
@@ -32,6 +33,7 @@ fn reading() -> impl Strategy<Value = Reading> {
                 n_samples,
                 temperature_c,
                 time_utc,
+                settling,
             )| Reading {
                 mounting,
                 pass,
@@ -46,6 +48,11 @@ fn reading() -> impl Strategy<Value = Reading> {
                 time_utc: time_utc
                     .map(|t| t.trim().to_string())
                     .filter(|t| !t.is_empty()),
+                settling: settling.map(|(settle_s, residual_v, settled)| StopSettling {
+                    settle_s,
+                    residual_v,
+                    settled,
+                }),
             },
         )
 }

@@ -76,6 +76,7 @@ fn a_standard_test_through_the_real_drivers_recovers_the_sims_block() {
             n_samples: SAMPLES,
             temperature_c: Some(20.0),
             time_utc: None,
+            settling: None,
         });
     }
     // Through the interchange format, as the journal will store it.

@@ -401,6 +401,7 @@ fn perturbed_readings(
                 n_samples: 1,
                 temperature_c: None,
                 time_utc: None,
+                settling: None,
             }
         })
         .collect()

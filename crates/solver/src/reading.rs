@@ -28,6 +28,22 @@ pub struct Reading {
     pub temperature_c: Option<f64>,
     /// UTC time of the stop, RFC 3339 text as recorded.
     pub time_utc: Option<String>,
+    /// How the stop settled, when the daemon judged it from the readings (adaptive
+    /// settling); `None` for a fixed settle time and for older files.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub settling: Option<StopSettling>,
+}
+
+/// How one stop settled ([`crate::settling`]).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct StopSettling {
+    /// Seconds from the end of the move until the stop was judged settled (or the settling
+    /// limit passed).
+    pub settle_s: f64,
+    /// Each channel's fitted transient left when averaging began, volts (signed).
+    pub residual_v: [f64; 3],
+    /// Judged settled; `false`: the limit passed first and the stop is a deviation.
+    pub settled: bool,
 }
 
 impl Reading {

@@ -116,6 +116,7 @@ impl SimulatedTest {
                     n_samples: self.samples,
                     temperature_c: Some(20.0),
                     time_utc: None,
+                    settling: None,
                 }
             })
             .collect()

@@ -955,6 +955,7 @@ mod tests {
                 n_samples: 1,
                 temperature_c: Some(t),
                 time_utc: None,
+                settling: None,
             }
         };
         let readings = vec![

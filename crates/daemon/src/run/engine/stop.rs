@@ -112,6 +112,7 @@ impl Engine {
             n_samples: n,
             temperature_c,
             time_utc: Some(crate::common::clock::now_utc()),
+            settling: None,
         })
     }
 
