@@ -86,6 +86,10 @@ pub(crate) fn build_shared(config: &SimConfig) -> Arc<Shared> {
             .instruments
             .chamber
             .map(|chamber| ChamberModel::new(chamber, config.block.temperature_c)),
+        transients: config.transient.map(|t| {
+            let k = config.block.k_v_per_g;
+            crate::transient::Transients::new(t, [k[0][0], k[1][1], k[2][2]], config.seed)
+        }),
     };
     Arc::new(Shared::new(world, SimClock::new(config.time_scale)))
 }
@@ -281,10 +285,22 @@ impl RunningBench {
         self.shared.now_s()
     }
 
+    /// Every move's transient so far, oldest first (the last 4096 moves; empty without
+    /// `[transient]`), with the transient of each reading served.
+    pub fn transients(&self) -> Vec<crate::TransientRecord> {
+        self.shared
+            .world()
+            .transients
+            .as_ref()
+            .map(|t| t.records())
+            .unwrap_or_default()
+    }
+
     /// The operator mounts the block in `mounting` (the physics follows, unless a
     /// [`Fault::WrongMounting`] is in force).
     pub fn set_mounting(&self, mounting: Mounting) {
-        self.shared.world().set_mounting(mounting);
+        let now = self.shared.now_s();
+        self.shared.world().set_mounting(mounting, now);
     }
 
     /// The operator puts the block in the gravity check's attitude with tilt `beta_deg`.
@@ -297,11 +313,12 @@ impl RunningBench {
     /// The operator turns the manual head to `target_deg` now (with the angle-setting error).
     pub fn turn_head_to(&self, target_deg: f64) -> Result<(), SimError> {
         finite("target_deg", target_deg)?;
+        let now = self.shared.now_s();
         let mut guard = self.shared.world();
         let world = &mut *guard;
         world
             .stand
-            .turn_head_to(target_deg, &mut world.rng)
+            .turn_head_to(target_deg, now, &mut world.rng)
             .map_err(|()| SimError::NoManualHead)
     }
 
@@ -429,6 +446,24 @@ impl RunningBench {
             }
             Fault::Reappear { role } => {
                 self.reappear(*role)?;
+                return Ok(());
+            }
+            Fault::Creep {
+                channel,
+                volts_per_s,
+            } => {
+                if *channel > 2 || !volts_per_s.is_finite() {
+                    return Err(SimError::InvalidValue(format!(
+                        "creep: channel must be 0..=2 and volts_per_s finite, got {channel} and {volts_per_s}"
+                    )));
+                }
+                let mut world = self.shared.world();
+                let transients = world.transients.as_mut().ok_or_else(|| {
+                    SimError::InvalidValue(
+                        "creep needs [transient] in the sim configuration".to_string(),
+                    )
+                })?;
+                transients.creep_next_move(usize::from(*channel), *volts_per_s);
                 return Ok(());
             }
             Fault::StageStall => {

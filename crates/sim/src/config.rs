@@ -49,6 +49,8 @@ pub struct SimConfig {
     pub instruments: InstrumentsConfig,
     /// The simulated operator of the manual dividing head.
     pub operator: OperatorConfig,
+    /// Each channel's settling after a move (`[transient]`; absent: outputs settle at once).
+    pub transient: Option<crate::transient::TransientConfig>,
     /// Where to write the ports file (TOML `[ports]` table); rewritten when a port comes back.
     pub ports_file: Option<PathBuf>,
     /// A directory in which to keep one stable symbolic link per role (`<dir>/dmm_x`, ...) to the
@@ -66,6 +68,7 @@ impl Default for SimConfig {
             bench: BenchConfig::default(),
             instruments: InstrumentsConfig::default(),
             operator: OperatorConfig::default(),
+            transient: None,
             ports_file: None,
             links_dir: None,
         }
@@ -604,6 +607,9 @@ impl SimConfig {
             chamber.validate()?;
         }
         non_negative("operator.delay_s", self.operator.delay_s)?;
+        if let Some(transient) = &self.transient {
+            transient.validate().map_err(SimError::Config)?;
+        }
         Ok(())
     }
 }

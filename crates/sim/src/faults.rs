@@ -69,6 +69,15 @@ pub enum Fault {
         /// How many replies.
         count: u32,
     },
+    /// After the next move, voltmeter channel `channel` (0 = x, 1 = y, 2 = z) creeps at
+    /// `volts_per_s` on top of its transient until the move after: a stop that never settles
+    /// (needs `[transient]`).
+    Creep {
+        /// The channel, 0..=2.
+        channel: u8,
+        /// The creep, volts per simulated second.
+        volts_per_s: f64,
+    },
     /// The readout reports the angle plus a random offset, uniform in `+-amplitude_arcsec`, new
     /// at each reply (0 turns it off).
     EncoderJitter {
@@ -184,7 +193,10 @@ impl FaultState {
             Fault::EncoderError { active } => self.encoder_error = *active,
             Fault::WrongMounting { actual } => self.wrong_mounting = *actual,
             Fault::Clear => *self = FaultState::default(),
-            Fault::Vanish { .. } | Fault::Reappear { .. } | Fault::StageStall => {}
+            Fault::Vanish { .. }
+            | Fault::Reappear { .. }
+            | Fault::StageStall
+            | Fault::Creep { .. } => {}
         }
     }
 

@@ -56,6 +56,7 @@ pub mod stage;
 pub mod stand;
 mod sync;
 pub mod thermal;
+pub mod transient;
 pub mod world;
 
 pub use bench::{RunningBench, SimBench};
@@ -70,6 +71,7 @@ pub use faults::{Fault, RemainingFaults};
 pub use physics::{Attitude, TemperatureModel, TrueBlock};
 pub use ports_file::{ports_from_toml, ports_to_toml, read_ports_file, write_ports_file};
 pub use role::Role;
+pub use transient::{ChannelTransient, TransientConfig, TransientRecord};
 pub use world::Truth;
 
 #[cfg(test)]

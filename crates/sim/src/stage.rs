@@ -81,6 +81,8 @@ pub(crate) struct StageModel {
     positioner_error: u16,
     last_error: ErrorLetter,
     stall_armed: bool,
+    /// When the last motion that changed the angle ends (or ended), simulated seconds.
+    rest_since_s: f64,
 }
 
 impl StageModel {
@@ -96,6 +98,7 @@ impl StageModel {
             positioner_error: 0,
             last_error: '@',
             stall_armed: false,
+            rest_since_s: 0.0,
         }
     }
 
@@ -105,6 +108,7 @@ impl StageModel {
         if let Some(stall_at) = motion.stall_at {
             if motion.fraction(now_s) >= stall_at {
                 let (nominal, truth) = motion.positions(stall_at);
+                self.rest_since_s = motion.start_s + motion.duration_s * stall_at;
                 self.nominal_deg = nominal;
                 self.true_deg = truth;
                 self.motion = None;
@@ -265,6 +269,9 @@ impl StageModel {
         let from_true = self.true_deg(now_s);
         let stall_at =
             (kind == MotionKind::Move && std::mem::take(&mut self.stall_armed)).then_some(0.5);
+        if (to_deg + error_deg - from_true).abs() > 1e-9 {
+            self.rest_since_s = now_s + duration_s.max(0.0);
+        }
         self.motion = Some(Motion {
             kind,
             start_s: now_s,
@@ -277,10 +284,16 @@ impl StageModel {
         });
     }
 
+    /// When the shaft last came (or will come) to rest, simulated seconds.
+    pub(crate) fn rest_since_s(&self) -> f64 {
+        self.rest_since_s
+    }
+
     /// `ST`: stops a move or a home search where the stage is now.
     pub(crate) fn stop(&mut self, now_s: f64) {
         self.update(now_s);
         if let Some(m) = self.motion.take() {
+            self.rest_since_s = now_s;
             let (nominal, truth) = m.positions(m.fraction(now_s));
             self.nominal_deg = nominal;
             self.true_deg = truth;

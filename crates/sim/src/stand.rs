@@ -38,6 +38,8 @@ pub(crate) struct Stand {
     setting_error: Option<Normal<f64>>,
     encoder_resolution_deg: f64,
     operator_delay_s: f64,
+    /// When the manual head last came to rest, simulated seconds.
+    manual_rest_s: f64,
 }
 
 impl Stand {
@@ -56,6 +58,7 @@ impl Stand {
                 .flatten(),
             encoder_resolution_deg: encoder_resolution_arcsec / 3600.0,
             operator_delay_s,
+            manual_rest_s: 0.0,
         }
     }
 
@@ -72,8 +75,19 @@ impl Stand {
                 if now_s >= turn.due_s {
                     *shaft_deg = turn.target_deg + setting_error.map_or(0.0, |n| n.sample(rng));
                     *pending = None;
+                    self.manual_rest_s = turn.due_s;
                 }
             }
+        }
+    }
+
+    /// When the shaft last came (or will come) to rest after a move, simulated seconds: the
+    /// manual head's last turn, or the end of the stage's last motion that changed its angle.
+    pub(crate) fn rest_since_s<R: Rng + ?Sized>(&mut self, now_s: f64, rng: &mut R) -> f64 {
+        self.advance(now_s, rng);
+        match &mut self.head {
+            Head::Manual { .. } => self.manual_rest_s,
+            Head::Stage(stage) => stage.rest_since_s(),
         }
     }
 
@@ -102,6 +116,7 @@ impl Stand {
     pub(crate) fn turn_head_to<R: Rng + ?Sized>(
         &mut self,
         target_deg: f64,
+        now_s: f64,
         rng: &mut R,
     ) -> Result<(), ()> {
         let error = self.draw_setting_error_deg(rng);
@@ -109,6 +124,7 @@ impl Stand {
             Head::Manual { shaft_deg, pending } => {
                 *shaft_deg = target_deg + error;
                 *pending = None;
+                self.manual_rest_s = now_s;
                 Ok(())
             }
             Head::Stage(_) => Err(()),
@@ -123,7 +139,7 @@ impl Stand {
         rng: &mut R,
     ) -> Result<(), ()> {
         if self.operator_delay_s <= 0.0 {
-            return self.turn_head_to(target_deg, rng);
+            return self.turn_head_to(target_deg, now_s, rng);
         }
         match &mut self.head {
             Head::Manual { pending, .. } => {
@@ -182,13 +198,13 @@ mod tests {
     fn setting_error_and_encoder_quantisation() {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(4);
         let mut stand = Stand::new(manual_head(0.0), 10.0, 0.36, 0.0);
-        stand.turn_head_to(45.0, &mut rng).unwrap();
+        stand.turn_head_to(45.0, 0.0, &mut rng).unwrap();
         let shaft = stand.shaft_deg(0.0, &mut rng);
         assert!(shaft != 45.0 && (shaft - 45.0).abs() < 60.0 / 3600.0);
         let read = stand.encoder_deg(0.0, &mut rng);
         assert!((read - shaft).abs() <= 0.18 / 3600.0 + 1e-12);
         assert!(((read / 0.0001) - (read / 0.0001).round()).abs() < 1e-6);
-        stand.turn_head_to(-0.00001, &mut rng).unwrap();
+        stand.turn_head_to(-0.00001, 0.0, &mut rng).unwrap();
         assert!(stand.encoder_deg(0.0, &mut rng) < 360.0);
     }
 }

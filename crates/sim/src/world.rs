@@ -16,6 +16,7 @@ use crate::faults::FaultState;
 use crate::physics::{specific_force, Attitude, TrueBlock};
 use crate::stand::Stand;
 use crate::thermal::ChamberModel;
+use crate::transient::Transients;
 
 /// What is true on the bench at one instant (for tests and diagnosis).
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -42,8 +43,11 @@ pub struct Truth {
     pub pending_target_deg: Option<f64>,
     /// The specific force in block axes, units of g.
     pub specific_force_g: [f64; 3],
-    /// The noise-free voltages (model 1 plus second-order terms), volts.
+    /// The noise-free settled voltages (model 1 plus second-order terms), volts.
     pub voltages_v: [f64; 3],
+    /// The transient on each channel now (`[transient]`; zeros without), volts: a reading is
+    /// `voltages_v + transient_v` plus noise.
+    pub transient_v: [f64; 3],
     /// One-sigma noise of each reading, volts.
     pub noise_v: f64,
     /// The block's temperature, C.
@@ -82,6 +86,8 @@ pub(crate) struct World {
     pub(crate) local_g_mps2: f64,
     /// The thermal chamber around the block, if any.
     pub(crate) chamber: Option<ChamberModel>,
+    /// Each channel's settling after a move (`None`: outputs settle at once).
+    pub(crate) transients: Option<Transients>,
 }
 
 impl World {
@@ -93,9 +99,29 @@ impl World {
         }
     }
 
-    /// Sets the requested mounting.
-    pub(crate) fn set_mounting(&mut self, mounting: Mounting) {
+    /// Sets the requested mounting at `now_s` (a remount starts a transient).
+    pub(crate) fn set_mounting(&mut self, mounting: Mounting, now_s: f64) {
         self.requested = Attitude::Mounted(mounting);
+        if let Some(t) = self.transients.as_mut() {
+            t.moved(now_s);
+        }
+    }
+
+    /// Starts a new transient when the shaft has come to rest since the last one.
+    fn follow_moves(&mut self, now_s: f64) {
+        if self.transients.is_some() {
+            let rest = self.stand.rest_since_s(now_s, &mut self.rng);
+            let manual_remount_later = self
+                .transients
+                .as_ref()
+                .and_then(|t| t.last_start_s())
+                .is_some_and(|start| start > rest);
+            if !manual_remount_later {
+                if let Some(t) = self.transients.as_mut() {
+                    t.moved(rest);
+                }
+            }
+        }
     }
 
     /// The specific force in block axes now, units of g.
@@ -119,8 +145,14 @@ impl World {
     pub(crate) fn sample_channel_v(&mut self, channel: usize, now_s: f64) -> f64 {
         self.advance_thermal(now_s);
         let force = self.specific_force_g(now_s);
+        self.follow_moves(now_s);
+        let transient_v = self
+            .transients
+            .as_mut()
+            .map_or(0.0, |t| t.serve_v(channel, now_s));
         self.block
             .sample_v(channel, &force, now_s, &mut self.noise_rngs[channel])
+            + transient_v
     }
 
     /// The encoder readout's angle now (jitter applied), degrees in [0, 360), and whether it
@@ -145,6 +177,12 @@ impl World {
         let shaft_deg = self.stand.shaft_deg(now_s, &mut self.rng);
         let force = specific_force(&self.errors, self.physical_attitude(), shaft_deg);
         let voltages = self.block.clean_voltages(&force, now_s);
+        self.follow_moves(now_s);
+        let transient_v = [0, 1, 2].map(|c| {
+            self.transients
+                .as_ref()
+                .map_or(0.0, |t| t.value_v(c, now_s))
+        });
         Truth {
             sim_time_s: now_s,
             coefficients: self.block.coefficients_at(now_s),
@@ -157,6 +195,7 @@ impl World {
             pending_target_deg: self.stand.pending_target_deg(),
             specific_force_g: [force[0], force[1], force[2]],
             voltages_v: [voltages[0], voltages[1], voltages[2]],
+            transient_v,
             noise_v: self.block.noise_v(),
             block_temperature_c: self.block.temperature_c(),
             chamber_air_c: self.chamber.as_ref().map(ChamberModel::air_c),
