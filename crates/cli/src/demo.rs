@@ -332,6 +332,8 @@ fn demo_config(args: &Args, seed: u64) -> Result<Config, CliError> {
         sim.bench.time_scale = scale;
         config.stand.stillness_window_s *= factor;
         config.plan.settle_s *= factor;
+        config.plan.settle_limit_s *= factor;
+        config.plan.settle_tau_max_s *= factor;
     }
     Ok(config)
 }

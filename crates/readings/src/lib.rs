@@ -442,7 +442,10 @@ uz_v,mounting,pass,position,phi_set_deg,ux_v,uy_v
 
     #[test]
     fn settling_columns_read_back_and_older_files_still_read() {
-        let legacy = format!("{}\nM1,1,1,0,,0.07,0.19,1.42,,,,5,,\n", legacy_header_line());
+        let legacy = format!(
+            "{}\nM1,1,1,0,,0.07,0.19,1.42,,,,5,,\n",
+            legacy_header_line()
+        );
         let old = parse(legacy.as_bytes()).unwrap();
         assert_eq!(old.readings[0].settling, None);
         let mut r = old.readings[0].clone();
@@ -454,18 +457,27 @@ uz_v,mounting,pass,position,phi_set_deg,ux_v,uy_v
         let mut bytes = Vec::new();
         write(&mut bytes, std::slice::from_ref(&r)).unwrap();
         let text = String::from_utf8(bytes).unwrap();
-        assert!(text.ends_with(",41.5,0.000000001,-0.000000002,0,false\n"), "{text}");
+        assert!(
+            text.ends_with(",41.5,0.000000001,-0.000000002,0,false\n"),
+            "{text}"
+        );
         assert_eq!(parse(text.as_bytes()).unwrap().readings, vec![r.clone()]);
         assert_eq!(
             format!("{},", format_legacy_row(&r)),
             format_row(&r).split(",41.5").next().unwrap().to_string() + ","
         );
-        let partial = format!("{}\nM1,1,1,0,,0.07,0.19,1.42,,,,5,,,41.5,,,,true\n", header_line());
+        let partial = format!(
+            "{}\nM1,1,1,0,,0.07,0.19,1.42,,,,5,,,41.5,,,,true\n",
+            header_line()
+        );
         assert_eq!(
             err(&partial),
             "line 2: settle_s, ux_residual_v, uy_residual_v, uz_residual_v and settled must be all filled or all empty"
         );
-        let bad = format!("{}\nM1,1,1,0,,0.07,0.19,1.42,,,,5,,,41.5,0,0,0,maybe\n", header_line());
+        let bad = format!(
+            "{}\nM1,1,1,0,,0.07,0.19,1.42,,,,5,,,41.5,0,0,0,maybe\n",
+            header_line()
+        );
         assert_eq!(
             err(&bad),
             "line 2, column settled: \"maybe\" is not true or false"

@@ -46,7 +46,9 @@ impl TransientConfig {
     /// Checks the ranges (`[transient] <field>: <why>` on error).
     pub fn validate(&self) -> Result<(), String> {
         let range = |name: &str, r: [f64; 2], positive: bool| {
-            let ok = r.iter().all(|v| v.is_finite() && (*v > 0.0 || !positive && *v >= 0.0))
+            let ok = r
+                .iter()
+                .all(|v| v.is_finite() && (*v > 0.0 || !positive && *v >= 0.0))
                 && r[0] <= r[1];
             if ok {
                 Ok(())
@@ -222,7 +224,9 @@ impl Transients {
 
     /// The transient of `channel` at `now_s` without serving a reading, volts.
     pub(crate) fn value_v(&self, channel: usize, now_s: f64) -> f64 {
-        self.records.back().map_or(0.0, |r| r.value_v(channel, now_s))
+        self.records
+            .back()
+            .map_or(0.0, |r| r.value_v(channel, now_s))
     }
 
     /// When the current transient began, simulated seconds.
@@ -268,7 +272,10 @@ mod tests {
         for r in &records {
             for (channel, c) in r.channels.iter().enumerate() {
                 let scale = [1.0, 2.0, 1.0][channel] * 1e-6;
-                assert!((5.0 * scale..=50.0 * scale).contains(&c.amplitude_v.abs()), "{c:?}");
+                assert!(
+                    (5.0 * scale..=50.0 * scale).contains(&c.amplitude_v.abs()),
+                    "{c:?}"
+                );
                 assert!((3.0..=30.0).contains(&c.tau_s), "{c:?}");
             }
         }
@@ -282,7 +289,10 @@ mod tests {
         assert_eq!(r.value_v(0, 19.0), r.channels[0].amplitude_v);
         let level = 1e-6;
         let below = r.time_below_s(0, level);
-        assert!((r.channels[0].amplitude_v.abs() * (-below / r.channels[0].tau_s).exp() - level).abs() < 1e-15);
+        assert!(
+            (r.channels[0].amplitude_v.abs() * (-below / r.channels[0].tau_s).exp() - level).abs()
+                < 1e-15
+        );
     }
 
     #[test]

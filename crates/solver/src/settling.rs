@@ -16,34 +16,40 @@
 //! about 0.7 s for `m = 500`, `W = tau / 3`: 30 times the bias allowed in a mean of 100
 //! readings. Waiting until the trend is unseen therefore ends most stops too early.
 //!
-//! Fitting the exponential to every reading since the move (variable projection: for each
-//! `tau` the offset and amplitude are linear least squares; `tau` is searched on a log grid
-//! and refined by golden section) uses the approach's early part, where the transient stands
-//! far above the noise, to pin `A` and `tau`; the remainder at time `t`, `A exp(-t / tau)`, is
-//! then known to a few per cent, and its standard uncertainty follows from the fit's
-//! covariance (linearised, inflated by the Birge ratio when the single exponential does not
-//! describe the readings). The stop is settled when, for every channel, either
+//! Fitting the exponential to every reading since the move uses the approach's early part,
+//! where the transient stands far above the noise, to pin `A` and `tau`; the remainder at
+//! time `t`, `A exp(-t / tau)`, is then known to a few per cent. For each `tau` on a log grid
+//! up to `tau_max_s` (the slowest time constant the block is credited with) the offset and
+//! amplitude are linear least squares (variable projection); every `tau` the readings do not
+//! reject (chi-square within [`PLAUSIBLE_CHI2`] of the best, scaled by the Birge ratio when a
+//! single exponential does not describe them) is kept, and the bound on the remainder is the
+//! largest `|A exp(-t/tau)| + COVERAGE u(A) exp(-t/tau)` among them: a profile over `tau`,
+//! not a linearisation, so a time constant the readings cannot yet tell from a drift keeps
+//! the stop waiting. The stop is settled when, for every channel, that bound is below
+//! `allowed_fraction` of the standard error the mean will have (the target, or less when the
+//! noise is lower).
 //!
-//! - the exponential is not supported by the readings at all (it lowers chi-square by less
-//!   than [`NO_TRANSIENT_CHI2`] against a constant, over at least [`MIN_SAMPLES`] readings),
-//!   or
-//! - `|A exp(-t/tau)| + 3 u` is below `allowed_fraction` of the standard error the mean will
-//!   have (the target standard error, or less when the noise is lower).
+//! Without `tau_max_s` nothing could be certified: a transient slower than the readings span
+//! looks like no transient. With it, a channel that shows no transient at all waits until even
+//! an unseen one of time constant `tau_max_s` would have decayed (about `4.5 tau_max_s`), and
+//! a channel with a visible one waits about its own `tau ln(A / allowed)`.
 //!
 //! The noise `s` is estimated from successive differences (von Neumann), which a slow
-//! transient does not inflate. A channel that creeps (a drift, a time constant longer than
-//! the readings span) fits an exponential whose remainder is never bounded small: it does not
-//! settle, which is the answer wanted.
+//! transient does not inflate. A channel that creeps (a drift) keeps a large bound at
+//! `tau_max_s` and does not settle, which is the answer wanted.
 
-use nalgebra::{Matrix3, Vector3};
-
-/// Fewer readings than this are never judged free of a transient.
+/// Fewer readings than this are never judged settled.
 pub const MIN_SAMPLES: usize = 20;
 
-/// How much an exponential must lower chi-square (against a constant) before the readings
-/// are said to hold a transient. With `tau` free, noise alone lowers it by a few units; a
-/// visible transient lowers it by hundreds.
-pub const NO_TRANSIENT_CHI2: f64 = 25.0;
+/// A time constant is kept while its chi-square is within this of the best (3 sigma for one
+/// parameter).
+pub const PLAUSIBLE_CHI2: f64 = 9.0;
+
+/// Time constants tried, log-spaced.
+const TAU_GRID: usize = 48;
+
+/// Time constants tried again, finer, around the best of them.
+const FINE_GRID: usize = 40;
 
 /// Coverage factor on the remainder's standard uncertainty.
 pub const COVERAGE: f64 = 3.0;
@@ -62,6 +68,8 @@ pub struct SettlingCriteria {
     pub min_samples: usize,
     /// Most readings a mean averages.
     pub max_samples: usize,
+    /// The slowest time constant the block's approach is credited with, seconds.
+    pub tau_max_s: f64,
 }
 
 impl SettlingCriteria {
@@ -70,7 +78,10 @@ impl SettlingCriteria {
     /// it, volts.
     pub fn expected_std_of_mean_v(&self, noise_v: f64) -> f64 {
         let needed = (noise_v / self.target_std_v).powi(2).ceil();
-        let n = needed.clamp(self.min_samples.max(1) as f64, self.max_samples.max(1) as f64);
+        let n = needed.clamp(
+            self.min_samples.max(1) as f64,
+            self.max_samples.max(1) as f64,
+        );
         noise_v / n.sqrt()
     }
 
@@ -86,23 +97,24 @@ pub struct Approach {
     points: Vec<(f64, f64)>,
 }
 
-/// An exponential fitted to an approach.
+/// An exponential fitted to an approach, and the bound on what is left of it.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ApproachFit {
     /// The value approached, volts.
     pub settled_v: f64,
     /// The transient's amplitude at `t = 0` (the end of the move), volts.
     pub amplitude_v: f64,
-    /// Its time constant, seconds.
+    /// Its time constant (the best fit), seconds.
     pub tau_s: f64,
-    /// The transient left at the last reading, volts (signed).
+    /// The transient left at the last reading, volts (signed, the best fit).
     pub remaining_v: f64,
-    /// `|remaining_v|` plus [`COVERAGE`] standard uncertainties, volts.
+    /// The largest `|remaining| + COVERAGE u` over every time constant the readings allow,
+    /// volts.
     pub remaining_bound_v: f64,
+    /// The time constant that gives the bound, seconds.
+    pub bounding_tau_s: f64,
     /// The noise of one reading, from successive differences, volts.
     pub noise_v: f64,
-    /// How much the exponential lowers chi-square against a constant.
-    pub chi2_drop: f64,
 }
 
 /// Whether a channel (or a stop) has settled.
@@ -164,8 +176,9 @@ impl Approach {
         (sum / (2.0 * (n - 1) as f64)).sqrt()
     }
 
-    /// Fits `c + A exp(-t / tau)`; `None` with fewer than 4 readings or a degenerate span.
-    pub fn fit(&self) -> Option<ApproachFit> {
+    /// Fits `c + A exp(-t / tau)` with `tau` up to `tau_max_s`; `None` with fewer than 4
+    /// readings or a degenerate span.
+    pub fn fit(&self, tau_max_s: f64) -> Option<ApproachFit> {
         let n = self.points.len();
         if n < 4 {
             return None;
@@ -173,76 +186,81 @@ impl Approach {
         let t_first = self.points[0].0;
         let t_last = self.last_s();
         let span = t_last - t_first;
-        if !(span > 0.0) {
+        if !(span > 0.0 && tau_max_s > 0.0) {
             return None;
         }
         let bins = bin(&self.points, t_first);
         let noise = self.noise_v().max(noise_floor(&self.points));
-        let constant = constant_rss(&bins);
-        let tau_lo = (span / bins.len() as f64).max(span * 1e-3);
-        let tau_hi = span * 20.0;
-        let best = search_tau(&bins, tau_lo, tau_hi)?;
-        let (c, a, rss) = linear_fit(&bins, best)?;
-        let dt_now = t_last - t_first;
-        let e_now = (-dt_now / best).exp();
-        let remaining = a * e_now;
-        // Covariance of (c, A, tau) from the weighted Jacobian, inflated by the Birge ratio.
-        let mut jtj = Matrix3::zeros();
-        for b in &bins {
-            let e = (-b.t / best).exp();
-            let j = Vector3::new(1.0, e, a * e * b.t / (best * best));
-            jtj += b.w * j * j.transpose();
-        }
-        // rss is over bin means weighted by their counts: in units of one reading's variance.
+        let tau_hi = tau_max_s;
+        let tau_lo = (span / bins.len() as f64).min(tau_hi / 10.0);
+        let step = (tau_hi / tau_lo).ln() / (TAU_GRID - 1) as f64;
+        let mut fits: Vec<(f64, LinearFit)> = (0..TAU_GRID)
+            .filter_map(|i| {
+                let tau = tau_lo * (step * i as f64).exp();
+                linear_fit(&bins, tau).map(|f| (tau, f))
+            })
+            .collect();
+        let best_of = |fits: &[(f64, LinearFit)]| {
+            fits.iter()
+                .min_by(|a, b| a.1.rss.total_cmp(&b.1.rss))
+                .copied()
+        };
+        // A fine grid over two coarse steps either side of the best: the kept time constants
+        // are resolved finer than their spread.
+        let (coarse_tau, _) = best_of(&fits)?;
+        fits.extend((0..=FINE_GRID).filter_map(|i| {
+            let x = -2.0 * step + 4.0 * step * i as f64 / FINE_GRID as f64;
+            let tau = (coarse_tau * x.exp()).min(tau_hi);
+            linear_fit(&bins, tau).map(|f| (tau, f))
+        }));
+        let (best_tau, best) = best_of(&fits)?;
         let dof = (bins.len() as f64 - 3.0).max(1.0);
-        let birge2 = (rss / (noise * noise) / dof).max(1.0);
-        let gradient = Vector3::new(0.0, e_now, a * e_now * dt_now / (best * best));
-        let u_remaining = match jtj.try_inverse() {
-            Some(inv) => (noise * noise * birge2 * (gradient.transpose() * inv * gradient)[0])
-                .max(0.0)
-                .sqrt(),
-            // Amplitude and time constant not separable (a pure drift, or nothing): as
-            // uncertain as the amplitude.
-            None => a.abs() + noise,
-        };
-        let u_remaining = if u_remaining.is_finite() {
-            u_remaining
-        } else {
-            f64::INFINITY
-        };
+        // rss is over bin means weighted by their counts: in units of one reading's variance.
+        let birge2 = (best.rss / (noise * noise) / dof).max(1.0);
+        let plausible = best.rss + PLAUSIBLE_CHI2 * noise * noise * birge2;
+        let dt_now = t_last - t_first;
+        let (bound, bounding_tau) = fits
+            .iter()
+            .filter(|(_, f)| f.rss <= plausible)
+            .map(|(tau, f)| {
+                let e_now = (-dt_now / tau).exp();
+                let u_a = noise * (birge2 * f.var_a_per_noise2).sqrt();
+                ((f.a.abs() + COVERAGE * u_a) * e_now, *tau)
+            })
+            .fold((0.0, best_tau), |acc, x| if x.0 > acc.0 { x } else { acc });
         Some(ApproachFit {
-            settled_v: c,
-            amplitude_v: a * (t_first / best).exp(),
-            tau_s: best,
-            remaining_v: remaining,
-            remaining_bound_v: remaining.abs() + COVERAGE * u_remaining,
+            settled_v: best.c,
+            amplitude_v: best.a * (t_first / best_tau).exp(),
+            tau_s: best_tau,
+            remaining_v: best.a * (-dt_now / best_tau).exp(),
+            remaining_bound_v: bound,
+            bounding_tau_s: bounding_tau,
             noise_v: noise,
-            chi2_drop: (constant - rss) / (noise * noise),
         })
     }
 
     /// Judges the approach against `criteria` (see the module's doc).
     pub fn judge(&self, criteria: &SettlingCriteria) -> Verdict {
         let now = self.last_s();
-        let Some(fit) = self.fit() else {
-            return Verdict::NotYet {
-                remaining_v: 0.0,
-                next_check_s: now,
-            };
+        let fit = match self.fit(criteria.tau_max_s) {
+            Some(fit) if self.len() >= MIN_SAMPLES => fit,
+            fit => {
+                return Verdict::NotYet {
+                    remaining_v: fit.map_or(0.0, |f| f.remaining_v),
+                    next_check_s: now,
+                }
+            }
         };
-        if self.len() >= MIN_SAMPLES && fit.chi2_drop < NO_TRANSIENT_CHI2 {
-            return Verdict::Settled { remaining_v: 0.0 };
-        }
         let allowed = criteria.allowed_remainder_v(fit.noise_v);
         if fit.remaining_bound_v < allowed {
             return Verdict::Settled {
                 remaining_v: fit.remaining_v,
             };
         }
-        // The bound falls about as exp(-t / tau): judge again when it should be met, but not
-        // before the readings have grown by a few per cent nor after they have grown by a
-        // quarter (the prediction sharpens as they come).
-        let predicted = now + fit.tau_s * (fit.remaining_bound_v / allowed).ln();
+        // The bound falls about as exp(-t / tau) of its bounding tau: judge again when it
+        // should be met, but not before the readings have grown by a few per cent nor after
+        // they have grown by a quarter (the bound sharpens as they come).
+        let predicted = now + fit.bounding_tau_s * (fit.remaining_bound_v / allowed).ln();
         let next_check_s = if predicted.is_finite() {
             predicted.clamp(now * 1.03, now * 1.25)
         } else {
@@ -284,14 +302,21 @@ fn noise_floor(points: &[(f64, f64)]) -> f64 {
     (scale * 1e-12).max(1e-15)
 }
 
-fn constant_rss(bins: &[Bin]) -> f64 {
-    let w: f64 = bins.iter().map(|b| b.w).sum();
-    let mean = bins.iter().map(|b| b.w * b.v).sum::<f64>() / w;
-    bins.iter().map(|b| b.w * (b.v - mean).powi(2)).sum()
+/// The linear least squares of one time constant.
+#[derive(Debug, Clone, Copy)]
+struct LinearFit {
+    /// Offset, volts.
+    c: f64,
+    /// Amplitude at the first reading, volts.
+    a: f64,
+    /// Weighted residual sum of squares, volts^2.
+    rss: f64,
+    /// The amplitude's variance per unit variance of one reading.
+    var_a_per_noise2: f64,
 }
 
-/// Offset, amplitude (at the first reading) and weighted RSS for a fixed `tau`.
-fn linear_fit(bins: &[Bin], tau: f64) -> Option<(f64, f64, f64)> {
+/// Offset and amplitude (at the first reading) for a fixed `tau`.
+fn linear_fit(bins: &[Bin], tau: f64) -> Option<LinearFit> {
     let (mut sw, mut se, mut see, mut sv, mut sev) = (0.0, 0.0, 0.0, 0.0, 0.0);
     for b in bins {
         let e = (-b.t / tau).exp();
@@ -311,55 +336,11 @@ fn linear_fit(bins: &[Bin], tau: f64) -> Option<(f64, f64, f64)> {
         .iter()
         .map(|b| b.w * (b.v - c - a * (-b.t / tau).exp()).powi(2))
         .sum();
-    Some((c, a, rss))
-}
-
-/// The time constant with the smallest RSS in `[lo, hi]`: a log grid, then golden section
-/// around the best grid point.
-fn search_tau(bins: &[Bin], lo: f64, hi: f64) -> Option<f64> {
-    const GRID: usize = 32;
-    let rss = |tau: f64| linear_fit(bins, tau).map_or(f64::INFINITY, |f| f.2);
-    let (log_lo, log_hi) = (lo.ln(), hi.ln());
-    let step = (log_hi - log_lo) / (GRID - 1) as f64;
-    let grid: Vec<(f64, f64)> = (0..GRID)
-        .map(|i| {
-            let x = log_lo + step * i as f64;
-            (x, rss(x.exp()))
-        })
-        .collect();
-    let (best, _) = grid
-        .iter()
-        .enumerate()
-        .min_by(|a, b| a.1 .1.total_cmp(&b.1 .1))?;
-    if !grid[best].1.is_finite() {
-        return None;
-    }
-    let mut a = grid[best.saturating_sub(1)].0;
-    let mut b = grid[(best + 1).min(GRID - 1)].0;
-    let ratio = (5f64.sqrt() - 1.0) / 2.0;
-    let mut x1 = b - ratio * (b - a);
-    let mut x2 = a + ratio * (b - a);
-    let (mut f1, mut f2) = (rss(x1.exp()), rss(x2.exp()));
-    for _ in 0..30 {
-        if f1 < f2 {
-            b = x2;
-            x2 = x1;
-            f2 = f1;
-            x1 = b - ratio * (b - a);
-            f1 = rss(x1.exp());
-        } else {
-            a = x1;
-            x1 = x2;
-            f1 = f2;
-            x2 = a + ratio * (b - a);
-            f2 = rss(x2.exp());
-        }
-    }
-    let x = if f1 < f2 { x1 } else { x2 };
-    Some(if rss(x.exp()) <= grid[best].1 {
-        x.exp()
-    } else {
-        grid[best].0.exp()
+    Some(LinearFit {
+        c,
+        a,
+        rss,
+        var_a_per_noise2: sw / det,
     })
 }
 
@@ -386,18 +367,20 @@ mod tests {
         allowed_fraction: 0.05,
         min_samples: 5,
         max_samples: 5000,
+        tau_max_s: 60.0,
     };
 
     #[test]
     fn the_fit_recovers_the_transient_it_was_given() {
         let a = approach(50e-6, 20.0, 2e-6, 60.0, 1);
-        let fit = a.fit().unwrap();
+        let fit = a.fit(60.0).unwrap();
         assert!((fit.tau_s / 20.0 - 1.0).abs() < 0.05, "{fit:?}");
         assert!((fit.amplitude_v / 50e-6 - 1.0).abs() < 0.05, "{fit:?}");
         assert!((fit.settled_v - 1.0).abs() < 2e-7, "{fit:?}");
         assert!((fit.noise_v / 2e-6 - 1.0).abs() < 0.05, "{fit:?}");
         let truth = 50e-6 * (-a.last_s() / 20.0f64).exp();
-        assert!((fit.remaining_v - truth).abs() < fit.remaining_bound_v, "{fit:?}");
+        assert!(truth.abs() < fit.remaining_bound_v, "{fit:?}");
+        assert!(fit.remaining_bound_v < 3.0 * truth.abs(), "{fit:?}");
     }
 
     #[test]
@@ -414,11 +397,16 @@ mod tests {
     }
 
     #[test]
-    fn no_transient_settles_at_once_and_a_creep_never() {
-        assert_eq!(
-            approach(0.0, 1.0, 2e-6, 2.0, 3).judge(&CRITERIA),
-            Verdict::Settled { remaining_v: 0.0 }
-        );
+    fn no_visible_transient_waits_for_an_unseen_slow_one_and_a_creep_never_settles() {
+        // Nothing seen: an unseen transient of tau_max 60 s must have decayed first.
+        assert!(matches!(
+            approach(0.0, 1.0, 2e-6, 60.0, 3).judge(&CRITERIA),
+            Verdict::NotYet { .. }
+        ));
+        assert!(matches!(
+            approach(0.0, 1.0, 2e-6, 400.0, 3).judge(&CRITERIA),
+            Verdict::Settled { .. }
+        ));
         let mut creep = Approach::new();
         let mut t = 0.5;
         while t < 400.0 {

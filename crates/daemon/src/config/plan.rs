@@ -16,6 +16,19 @@ pub const EVENT_KINDS: [&str; 8] = [
     "aborted",
 ];
 
+/// How a stop decides it has settled (`[plan] settling`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SettlingMode {
+    /// Wait `settle_s`, then average `samples_per_stop` readings.
+    #[default]
+    Fixed,
+    /// Read from the end of the move until the approach is judged settled
+    /// (`trical_solver::settling`, `settle_s` the minimum, `settle_limit_s` the limit), then
+    /// average until the standard error reaches `target_std_v`.
+    Adaptive,
+}
+
 /// `[plan]`: the defaults of a run's plan and of its stop checks.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -24,8 +37,22 @@ pub struct PlanDefaults {
     pub mountings: Vec<Mounting>,
     /// Passes per mounting. Default 3.
     pub passes: u32,
-    /// Wait after an angle is reached before measuring, seconds. Default 2.
+    /// Wait after an angle is reached before measuring, seconds; with adaptive settling the
+    /// minimum before readings count (the fixture's ringing). Default 2.
     pub settle_s: f64,
+    /// `fixed` or `adaptive`. Default fixed.
+    pub settling: SettlingMode,
+    /// Adaptive: the standard error each channel's mean is to reach, volts. Default 2e-7.
+    pub target_std_v: f64,
+    /// Adaptive: the longest a stop may take to settle before it is measured again (and the
+    /// second time recorded as not settled, a deviation), seconds. Default 300.
+    pub settle_limit_s: f64,
+    /// Adaptive: the most readings a mean averages. Default 5000.
+    pub max_samples_per_stop: u32,
+    /// Adaptive: the slowest time constant the block's approach is credited with, seconds (a
+    /// channel that shows no transient waits until even one this slow would have decayed,
+    /// about 4.5 times it). Default 60.
+    pub settle_tau_max_s: f64,
     /// A stop whose sample standard deviation (any channel) exceeds this is measured again,
     /// volts. Default 5e-5.
     pub max_std_v: f64,
@@ -46,6 +73,11 @@ impl Default for PlanDefaults {
             mountings: vec![Mounting::M1, Mounting::M2],
             passes: 3,
             settle_s: 2.0,
+            settling: SettlingMode::Fixed,
+            target_std_v: 2e-7,
+            settle_limit_s: 300.0,
+            max_samples_per_stop: 5000,
+            settle_tau_max_s: 60.0,
             max_std_v: 5e-5,
             max_remeasure: 3,
             check_beta_deg: 30.0,
@@ -236,6 +268,24 @@ pub(super) fn check_plan(src: &Source<'_>, plan: &PlanDefaults) -> Result<(), Co
         ));
     }
     src.non_negative("plan", "settle_s", plan.settle_s)?;
+    src.positive("plan", "target_std_v", plan.target_std_v)?;
+    src.positive("plan", "settle_limit_s", plan.settle_limit_s)?;
+    src.positive("plan", "settle_tau_max_s", plan.settle_tau_max_s)?;
+    if plan.settle_limit_s <= plan.settle_s {
+        return Err(src.invalid(
+            "plan.settle_limit_s",
+            format!(
+                "[plan] settle_limit_s ({} s) must exceed settle_s ({} s)",
+                plan.settle_limit_s, plan.settle_s
+            ),
+        ));
+    }
+    if plan.max_samples_per_stop == 0 {
+        return Err(src.invalid(
+            "plan.max_samples_per_stop",
+            "[plan] max_samples_per_stop must be at least 1".to_string(),
+        ));
+    }
     src.positive("plan", "max_std_v", plan.max_std_v)?;
     if !(plan.check_beta_deg.is_finite() && plan.check_beta_deg > 0.0 && plan.check_beta_deg < 90.0)
     {

@@ -120,9 +120,12 @@ pub fn deviations_in(events: &[serde_json::Value]) -> Vec<String> {
             } else {
                 format!(" at {stop}")
             };
-            match text.strip_suffix(": measuring the stop again") {
-                Some(why) => found.push(format!("Stop re-measured{at}: {why}.")),
-                None => found.push(format!("Fault{at}, waited out: {text}.")),
+            if let Some(why) = text.strip_suffix(": measuring the stop again") {
+                found.push(format!("Stop re-measured{at}: {why}."));
+            } else if let Some(why) = text.strip_suffix(": recorded as not settled") {
+                found.push(format!("Stop recorded as NOT settled{at}: {why}."));
+            } else {
+                found.push(format!("Fault{at}, waited out: {text}."));
             }
         }
     }

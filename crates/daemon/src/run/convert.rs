@@ -60,6 +60,11 @@ pub fn recorded_to_pb(r: &Reading) -> pb::StopRecorded {
         n_samples: r.n_samples,
         temperature_c: r.temperature_c.unwrap_or(f64::NAN),
         run_eta_s: 0.0,
+        settling: r.settling.map(|s| pb::StopSettling {
+            settle_s: s.settle_s,
+            residual_v: s.residual_v.to_vec(),
+            settled: s.settled,
+        }),
     }
 }
 

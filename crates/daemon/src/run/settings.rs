@@ -26,8 +26,11 @@ pub struct EngineSettings {
     pub arrival_poll: Duration,
     /// Settling time after the shaft is in place.
     pub settle: Duration,
-    /// Samples averaged per stop.
+    /// Samples averaged per stop (fixed settling), and the readings of one block (adaptive).
     pub samples_per_stop: usize,
+    /// Settling judged from the readings (`[plan] settling = "adaptive"`); `None`: a fixed
+    /// settle time.
+    pub adaptive: Option<AdaptiveSettling>,
     /// Largest sample std of a channel before the stop is measured again, volts.
     pub max_std_v: f64,
     /// How many times a stop is measured again before that is a fault.
@@ -56,6 +59,21 @@ pub struct EngineSettings {
     /// low_space_warning_mb`).
     pub low_space_warning_bytes: u64,
 }
+
+/// Adaptive settling: `settle` is the minimum, then readings until the approach is judged
+/// settled (at most `limit` after the move), then averaging to the criteria's target.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AdaptiveSettling {
+    /// What a settled stop must satisfy.
+    pub criteria: trical_solver::settling::SettlingCriteria,
+    /// The longest a stop may take to settle.
+    pub limit: Duration,
+}
+
+/// The transient a recorded mean may carry, as a fraction of its standard error: a little
+/// under the tenth the coefficients' accuracy needs (the bound it is compared with is already
+/// an upper bound, and the mean's transient is less than its value where averaging begins).
+pub const ALLOWED_TRANSIENT_FRACTION: f64 = 0.08;
 
 /// How temperature runs are controlled and modelled.
 #[derive(Debug, Clone, PartialEq)]
@@ -126,6 +144,18 @@ pub fn engine_settings(config: &Config) -> EngineSettings {
         arrival_poll: ARRIVAL_POLL,
         settle: config.plan.settle(),
         samples_per_stop: config.instruments.samples_per_stop as usize,
+        adaptive: (config.plan.settling == crate::config::SettlingMode::Adaptive).then(|| {
+            AdaptiveSettling {
+                criteria: trical_solver::settling::SettlingCriteria {
+                    target_std_v: config.plan.target_std_v,
+                    allowed_fraction: ALLOWED_TRANSIENT_FRACTION,
+                    min_samples: config.instruments.samples_per_stop as usize,
+                    max_samples: config.plan.max_samples_per_stop as usize,
+                    tau_max_s: config.plan.settle_tau_max_s,
+                },
+                limit: Duration::from_secs_f64(config.plan.settle_limit_s),
+            }
+        }),
         max_std_v: config.plan.max_std_v,
         max_remeasure: config.plan.max_remeasure,
         backoff_initial: config.faults.backoff(0),

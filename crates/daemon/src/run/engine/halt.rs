@@ -24,6 +24,8 @@ pub(super) enum StopError {
     Halt(Halt),
     Instrument(InstrumentError),
     Unstable(String),
+    /// Adaptive settling's limit passed with a channel still moving.
+    Unsettled(String),
 }
 
 impl From<Halt> for StopError {

@@ -29,6 +29,7 @@
 //! | `session.rs` | the [`Engine`] of one session: its start, its end, the result it stores |
 //! | `walk.rs` | the plan's walk: stop after stop, the gravity signature, recording |
 //! | `stop.rs` | one stop: the head to its angle, stillness, the three channels measured and checked |
+//! | `settle.rs` | adaptive settling: readings until the approach is settled, then to the target standard error |
 //! | `thermal.rs` | a temperature run's soaks, with the overdrive's drive-and-brake plans |
 //! | `prompts.rs` | the operator's prompts (mount, turn) |
 //! | `waiting.rs` | waiting: faults suspended and retried, sleeps and commands honoured |
@@ -37,6 +38,7 @@
 mod halt;
 mod prompts;
 mod session;
+mod settle;
 mod stop;
 mod thermal;
 mod waiting;

@@ -39,11 +39,19 @@ impl Engine {
     /// Takes one stop, waiting out instrument faults and re-measuring unstable stops.
     pub(super) fn take_stop(&mut self, stop: &Stop) -> Result<Reading, Halt> {
         let mut unstable = 0;
+        let mut accept_unsettled = false;
         loop {
-            match self.try_stop(stop) {
+            match self.try_stop(stop, accept_unsettled) {
                 Ok(reading) => return Ok(reading),
                 Err(StopError::Halt(h)) => return Err(h),
                 Err(StopError::Instrument(e)) => self.suspend(e)?,
+                Err(StopError::Unsettled(why)) => {
+                    // Once more from a fresh approach; the second time it is recorded, flagged.
+                    accept_unsettled = true;
+                    self.run.emit(pb::run_event::Kind::Fault(format!(
+                        "{why}: measuring the stop again"
+                    )));
+                }
                 Err(StopError::Unstable(why)) => {
                     unstable += 1;
                     if unstable > self.settings.max_remeasure {
@@ -60,7 +68,11 @@ impl Engine {
         }
     }
 
-    pub(super) fn try_stop(&mut self, stop: &Stop) -> Result<Reading, StopError> {
+    pub(super) fn try_stop(
+        &mut self,
+        stop: &Stop,
+        accept_unsettled: bool,
+    ) -> Result<Reading, StopError> {
         match self.settings.stand {
             StandKind::Manual => self.await_head(stop.phi_deg)?,
             StandKind::Motorised => {
@@ -75,11 +87,23 @@ impl Engine {
                 }
             }
         }
-        self.sleep(self.settings.settle)?;
-        let before = self.hardware.read_angle_deg()?;
-        // The events so far are committed (fsync, watchers) while the meters integrate.
-        self.run.commit_events();
-        let samples = self.hardware.measure(self.settings.samples_per_stop)?;
+        let rested = Instant::now();
+        let (before, samples, settling) = match self.settings.adaptive {
+            None => {
+                self.sleep(self.settings.settle)?;
+                let before = self.hardware.read_angle_deg()?;
+                // The events so far are committed (fsync, watchers) while the meters integrate.
+                self.run.commit_events();
+                let samples = self.hardware.measure(self.settings.samples_per_stop)?;
+                (before, samples, None)
+            }
+            Some(adaptive) => {
+                let before = self.hardware.read_angle_deg()?;
+                self.run.commit_events();
+                let settled = self.settle_and_average(&adaptive, rested, accept_unsettled)?;
+                (before, settled.samples, Some(settled.settling))
+            }
+        };
         let after = self.hardware.read_angle_deg()?;
         if angle_distance_deg(before, after) > self.settings.stillness_tolerance_deg {
             return Err(StopError::Unstable(format!(
@@ -112,7 +136,7 @@ impl Engine {
             n_samples: n,
             temperature_c,
             time_utc: Some(crate::common::clock::now_utc()),
-            settling: None,
+            settling,
         })
     }
 

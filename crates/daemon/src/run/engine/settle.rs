@@ -1,0 +1,145 @@
+//! Adaptive settling of one stop (`[plan] settling = "adaptive"`): after the minimum settle
+//! time, blocks of readings are taken from the end of the move until every channel's approach
+//! is judged settled ([`trical_solver::settling`]), then the mean is averaged from fresh
+//! readings until its standard error reaches the target.
+//!
+//! Each reading is timed at the middle of its block, between the request and the reply: the
+//! block's readings lie within it, and a constant offset (the link's latency) is absorbed by
+//! the fitted amplitude; only differences of time shape the fit.
+
+use std::time::Instant;
+
+use super::halt::StopError;
+use super::session::Engine;
+use super::stop::mean_and_std;
+use crate::run::settings::AdaptiveSettling;
+use trical_solver::settling::{Approach, Verdict};
+use trical_solver::StopSettling;
+
+/// What a settled (or given-up) stop measured.
+pub(super) struct Settled {
+    /// Each channel's readings averaged into the stop's mean.
+    pub samples: [Vec<f64>; 3],
+    /// How it settled.
+    pub settling: StopSettling,
+}
+
+impl Engine {
+    /// Settles and averages one stop whose move ended at `rested`. Past the limit the stop is
+    /// [`StopError::Unsettled`], unless `accept_unsettled`: then it is averaged and marked not
+    /// settled.
+    pub(super) fn settle_and_average(
+        &mut self,
+        adaptive: &AdaptiveSettling,
+        rested: Instant,
+        accept_unsettled: bool,
+    ) -> Result<Settled, StopError> {
+        let block = self.settings.samples_per_stop.max(1);
+        self.sleep(self.settings.settle)?;
+        let mut approach = [Approach::new(), Approach::new(), Approach::new()];
+        let mut next_check_s = 0.0;
+        let limit_s = adaptive.limit.as_secs_f64();
+        let (residual_v, settled) = loop {
+            self.next_command(Some(std::time::Duration::ZERO))?;
+            let samples = self.timed_block(block, rested)?;
+            for (channel, readings) in approach.iter_mut().zip(samples) {
+                for (t_s, v) in readings {
+                    channel.push(t_s, v);
+                }
+            }
+            let now_s = rested.elapsed().as_secs_f64();
+            if now_s >= next_check_s {
+                let verdicts = approach.each_ref().map(|a| a.judge(&adaptive.criteria));
+                let residual = verdicts.map(|v| match v {
+                    Verdict::Settled { remaining_v } | Verdict::NotYet { remaining_v, .. } => {
+                        remaining_v
+                    }
+                });
+                let waiting: Vec<f64> = verdicts
+                    .iter()
+                    .filter_map(|v| match v {
+                        Verdict::NotYet { next_check_s, .. } => Some(*next_check_s),
+                        Verdict::Settled { .. } => None,
+                    })
+                    .collect();
+                if waiting.is_empty() {
+                    break (residual, true);
+                }
+                if now_s >= limit_s {
+                    let unsettled: Vec<&str> = verdicts
+                        .iter()
+                        .zip(["x", "y", "z"])
+                        .filter(|(v, _)| matches!(v, Verdict::NotYet { .. }))
+                        .map(|(_, name)| name)
+                        .collect();
+                    let why = format!(
+                        "channel {} did not settle within {limit_s:.1} s (transient left {})",
+                        unsettled.join(", "),
+                        residual
+                            .iter()
+                            .map(|r| format!("{:.2e} V", r))
+                            .collect::<Vec<_>>()
+                            .join(", ")
+                    );
+                    if !accept_unsettled {
+                        return Err(StopError::Unsettled(why));
+                    }
+                    self.run
+                        .emit(trical_proto::v1::run_event::Kind::Fault(format!(
+                            "{why}: recorded as not settled"
+                        )));
+                    break (residual, false);
+                }
+                next_check_s = waiting.iter().copied().fold(0.0, f64::max);
+            }
+        };
+        let settle_s = rested.elapsed().as_secs_f64();
+        let criteria = &adaptive.criteria;
+        // A stop that did not settle drifts: its scatter would never reach the target, so it
+        // averages the readings the target needs at the noise its approach showed.
+        let noise_v = approach.iter().map(Approach::noise_v).fold(0.0, f64::max);
+        let needed = ((noise_v / criteria.target_std_v).powi(2).ceil() as usize)
+            .clamp(criteria.min_samples.max(2), criteria.max_samples.max(2));
+        let mut samples: [Vec<f64>; 3] = Default::default();
+        loop {
+            self.next_command(Some(std::time::Duration::ZERO))?;
+            for (all, readings) in samples.iter_mut().zip(self.timed_block(block, rested)?) {
+                all.extend(readings.into_iter().map(|(_, v)| v));
+            }
+            let n = samples.iter().map(Vec::len).min().unwrap_or(0);
+            let reached = samples.iter().all(|s| {
+                let (_, std) = mean_and_std(s);
+                std / (s.len().max(1) as f64).sqrt() <= criteria.target_std_v
+            });
+            let enough = if settled {
+                n >= criteria.max_samples || (n >= criteria.min_samples.max(2) && reached)
+            } else {
+                n >= needed
+            };
+            if enough {
+                break;
+            }
+        }
+        Ok(Settled {
+            samples,
+            settling: StopSettling {
+                settle_s,
+                residual_v,
+                settled,
+            },
+        })
+    }
+
+    /// One block of readings of the three channels, each with its time since `rested`.
+    fn timed_block(
+        &mut self,
+        block: usize,
+        rested: Instant,
+    ) -> Result<[Vec<(f64, f64)>; 3], StopError> {
+        let asked_s = rested.elapsed().as_secs_f64();
+        let samples = self.hardware.measure(block)?;
+        let answered_s = rested.elapsed().as_secs_f64();
+        let t_s = 0.5 * (asked_s + answered_s);
+        Ok(samples.map(|readings| readings.into_iter().map(|v| (t_s, v)).collect()))
+    }
+}
