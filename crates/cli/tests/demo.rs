@@ -149,8 +149,24 @@ fn a_seed_reproduces_the_calibration() {
     let (first, _a) = demo(&["--seed", "21"]);
     let (second, _b) = demo(&["--seed", "21"]);
     let (other, _c) = demo(&["--seed", "22"]);
-    assert_eq!(coefficients(&first), coefficients(&second));
-    assert_ne!(coefficients(&first), coefficients(&other));
+    // The same block and bench errors; the readings themselves depend on how long each stop
+    // took to settle (wall time), so the two agree to the noise of the means, not bit for bit.
+    let spread = |a: &[f64], b: &[f64]| {
+        a.iter()
+            .zip(b)
+            .map(|(x, y)| (x - y).abs())
+            .fold(0.0, f64::max)
+    };
+    let same = spread(&coefficients(&first), &coefficients(&second));
+    let different = spread(&coefficients(&first), &coefficients(&other));
+    assert!(
+        same < 1e-6,
+        "seed 21 twice: coefficients differ by {same:.2e}"
+    );
+    assert!(
+        different > 10.0 * same.max(1e-7),
+        "seeds 21 and 22 (other bench errors): {different:.2e} against {same:.2e}"
+    );
 }
 
 #[test]

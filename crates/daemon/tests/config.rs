@@ -75,7 +75,7 @@ fn the_default_sim_config_loads() {
     assert_eq!(config.instruments.readout.port, PortRef::Sim(Role::Readout));
     assert_eq!(config.instruments.readout.style, NdStyle::Nd28x);
     let sim = config.sim.as_ref().expect("[sim]");
-    assert_eq!(sim.bench.time_scale, 0.01);
+    assert_eq!(sim.bench.time_scale, 0.003);
     assert_eq!(sim.bench.seed, 1, "the rest comes from sim-bench.toml");
     assert!(sim
         .config_path

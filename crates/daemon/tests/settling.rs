@@ -9,118 +9,10 @@
 
 mod common;
 
-use std::sync::Arc;
-
-use common::{client, config, config_text, daemon, operate, Stand};
-use trical_proto::v1 as pb;
-use trical_sim::{Fault, RunningBench, SimBench, SimConfig, StageConfig, TransientConfig};
+use common::settling::{adaptive_plan, calibrate, transient_bench, Finished, TIME_SCALE};
+use common::Stand;
+use trical_sim::Fault;
 use trical_solver::Reading;
-
-/// Simulated seconds per wall second of these tests' bench.
-const TIME_SCALE: f64 = 0.0005;
-
-/// The bench: noise 2 uV, no bench errors, default transients, seed `seed`.
-fn transient_bench(dir: &std::path::Path, stand: Stand, seed: u64) -> Arc<RunningBench> {
-    let mut config = SimConfig::for_tests(TIME_SCALE);
-    config.seed = seed;
-    config.block.noise_v = 2e-6;
-    config.links_dir = Some(dir.join("links"));
-    config.transient = Some(TransientConfig::default());
-    if stand == Stand::Motorised {
-        config.instruments.stage = Some(StageConfig::default());
-    }
-    Arc::new(SimBench::start(config).unwrap())
-}
-
-/// `[plan]` for adaptive settling, its durations the simulated ones at [`TIME_SCALE`]: a
-/// minimum of 1 s, a limit of 500 s, time constants credited up to 60 s.
-fn adaptive_plan() -> String {
-    format!(
-        "[plan]\nsettling = \"adaptive\"\nsettle_s = {}\nsettle_limit_s = {}\nsettle_tau_max_s = {}\ntarget_std_v = 2e-7\n",
-        1.0 * TIME_SCALE,
-        500.0 * TIME_SCALE,
-        60.0 * TIME_SCALE
-    )
-}
-
-struct Finished {
-    readings: Vec<Reading>,
-    run: pb::Run,
-    coefficients: [f64; 12],
-    truth: [f64; 12],
-    transients: Vec<trical_sim::TransientRecord>,
-    deviations: String,
-}
-
-/// A standard run with `plan_toml` on `bench`, to its end.
-async fn standard_run(
-    dir: &std::path::Path,
-    bench: &Arc<RunningBench>,
-    stand: Stand,
-    plan_toml: &str,
-) -> Finished {
-    let text = config_text(stand, "").replace("[plan]\nsettle_s = 0.0\n", plan_toml);
-    let config = config(dir, &text);
-    let daemon = daemon(&config, bench).await;
-    let mut api = client(&daemon).await;
-    let run = api
-        .start_run(pb::StartRunRequest {
-            unit_serial: "SN-SETTLE".into(),
-            operator: "test".into(),
-            plan: "standard".into(),
-            solver: "least-squares".into(),
-            ..Default::default()
-        })
-        .await
-        .unwrap()
-        .into_inner();
-    tokio::time::timeout(
-        std::time::Duration::from_secs(240),
-        operate(client(&daemon).await, bench.clone(), run.id.clone()),
-    )
-    .await
-    .expect("the run ends within four minutes");
-    let run = api
-        .get_run(pb::GetRunRequest {
-            run_id: run.id.clone(),
-        })
-        .await
-        .unwrap()
-        .into_inner();
-    assert_eq!(run.state(), pb::RunState::Completed, "{:?}", run.last_fault);
-    let result = api
-        .get_result(pb::GetResultRequest {
-            run_id: run.id.clone(),
-        })
-        .await
-        .unwrap()
-        .into_inner();
-    let c = result.coefficients.unwrap();
-    let mut coefficients = [0.0; 12];
-    for (slot, v) in coefficients
-        .iter_mut()
-        .zip(c.u0_v.iter().chain(c.k_v_per_g.iter()))
-    {
-        *slot = *v;
-    }
-    let run_dir = config.storage.data_dir.join("runs").join(&run.id);
-    let readings = trical_readings::parse(
-        std::fs::read(run_dir.join("readings.csv"))
-            .unwrap()
-            .as_slice(),
-    )
-    .unwrap()
-    .readings;
-    let deviations = std::fs::read_to_string(run_dir.join("report.html")).unwrap();
-    Finished {
-        readings,
-        run,
-        coefficients,
-        truth: bench.truth().coefficients.to_array(),
-        transients: bench.transients(),
-        deviations,
-    }
-}
 
 /// For each recorded stop that ends its move (in order) and channel: the transient in its mean
 /// and the mean's standard error, volts. The moves that served readings, in order, are the
@@ -186,10 +78,11 @@ async fn a_fixed_settle_shorter_than_the_transients_biases_the_coefficients_and_
     let dir = tempfile::tempdir().unwrap();
     // Fixed: 2 simulated seconds after each move, 5 readings.
     let fixed_bench = transient_bench(dir.path(), Stand::Manual, 21);
-    let fixed = standard_run(
+    let fixed = calibrate(
         dir.path(),
         &fixed_bench,
         Stand::Manual,
+        "standard",
         &format!("[plan]\nsettle_s = {}\n", 2.0 * TIME_SCALE),
     )
     .await;
@@ -207,10 +100,11 @@ async fn a_fixed_settle_shorter_than_the_transients_biases_the_coefficients_and_
 
     let dir2 = tempfile::tempdir().unwrap();
     let adaptive_bench = transient_bench(dir2.path(), Stand::Manual, 21);
-    let adaptive = standard_run(
+    let adaptive = calibrate(
         dir2.path(),
         &adaptive_bench,
         Stand::Manual,
+        "standard",
         &adaptive_plan(),
     )
     .await;
@@ -236,6 +130,15 @@ async fn a_fixed_settle_shorter_than_the_transients_biases_the_coefficients_and_
         !adaptive.deviations.contains("NOT settled"),
         "no stop flagged"
     );
+    assert!(
+        adaptive
+            .deviations
+            .contains("Settling: each stop was read from the end of its move")
+            && adaptive
+                .deviations
+                .contains("over 54 stops; every stop settled."),
+        "the certificate states the settling criterion"
+    );
     // The coefficients: the fixed run's bias is many times the adaptive run's error.
     let (fixed_error, adaptive_error) = (worst_error(&fixed), worst_error(&adaptive));
     assert!(
@@ -252,7 +155,14 @@ async fn a_fixed_settle_shorter_than_the_transients_biases_the_coefficients_and_
 async fn the_motorised_stage_settles_each_stop_by_its_readings_too() {
     let dir = tempfile::tempdir().unwrap();
     let bench = transient_bench(dir.path(), Stand::Motorised, 33);
-    let done = standard_run(dir.path(), &bench, Stand::Motorised, &adaptive_plan()).await;
+    let done = calibrate(
+        dir.path(),
+        &bench,
+        Stand::Motorised,
+        "standard",
+        &adaptive_plan(),
+    )
+    .await;
     let means = transient_in_means(&done, Stand::Motorised);
     let settle: Vec<f64> = done
         .readings
@@ -285,7 +195,14 @@ async fn a_stop_that_never_settles_is_measured_again_then_flagged_and_the_run_co
             volts_per_s: 1e-6,
         })
         .unwrap();
-    let done = standard_run(dir.path(), &bench, Stand::Manual, &adaptive_plan()).await;
+    let done = calibrate(
+        dir.path(),
+        &bench,
+        Stand::Manual,
+        "standard",
+        &adaptive_plan(),
+    )
+    .await;
     let flagged: Vec<(String, u32, u32)> = done
         .readings
         .iter()

@@ -143,6 +143,30 @@ pub(crate) fn administration(h: &mut Html, cert: &Certificate) {
     h.raw("</table>\n</section>\n");
 }
 
+/// How the stops settled, when the daemon judged it from the readings: the criterion, the
+/// settle times, and how many stops did not settle (`None` for a fixed settle time).
+pub(crate) fn settling_statement(readings: &[trical_solver::Reading]) -> Option<String> {
+    let settled: Vec<_> = readings.iter().filter_map(|r| r.settling).collect();
+    if settled.is_empty() {
+        return None;
+    }
+    let times = settled.iter().map(|s| s.settle_s);
+    let (min, max) = times.fold((f64::MAX, 0.0f64), |(lo, hi), t| (lo.min(t), hi.max(t)));
+    let unsettled = settled.iter().filter(|s| !s.settled).count();
+    Some(format!(
+        "Settling: each stop was read from the end of its move until an exponential fitted to \
+         each channel's approach (every time constant the readings allow, up to the configured \
+         slowest) bounded the transient left, at three standard uncertainties, below 8 % of the \
+         standard error of the stop's mean; the mean was then averaged from fresh readings to \
+         its target standard error. Settle times {min:.1} s to {max:.1} s over {} stops; {}.",
+        settled.len(),
+        match unsettled {
+            0 => "every stop settled".to_string(),
+            n => format!("{n} did not settle within the limit (listed below)"),
+        }
+    ))
+}
+
 /// The method, with every deviation from it.
 pub(crate) fn method(h: &mut Html, cert: &Certificate) {
     let report = &cert.report;
@@ -163,6 +187,11 @@ pub(crate) fn method(h: &mut Html, cert: &Certificate) {
         }
     ));
     h.raw("</p>\n");
+    if let Some(text) = settling_statement(&cert.readings) {
+        h.raw("<p id=\"settling\">");
+        h.text(&text);
+        h.raw("</p>\n");
+    }
     let mut deviations: Vec<String> = cert.admin.deviations.clone();
     if !report.excluded.is_empty() {
         let rows: Vec<String> = report.excluded.iter().map(|r| r.to_string()).collect();

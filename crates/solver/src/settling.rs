@@ -186,7 +186,7 @@ impl Approach {
         let t_first = self.points[0].0;
         let t_last = self.last_s();
         let span = t_last - t_first;
-        if !(span > 0.0 && tau_max_s > 0.0) {
+        if span.is_nan() || span <= 0.0 || tau_max_s.is_nan() || tau_max_s <= 0.0 {
             return None;
         }
         let bins = bin(&self.points, t_first);
@@ -327,7 +327,7 @@ fn linear_fit(bins: &[Bin], tau: f64) -> Option<LinearFit> {
         sev += b.w * e * b.v;
     }
     let det = sw * see - se * se;
-    if !(det > 1e-12 * sw * see) {
+    if det.is_nan() || det <= 1e-12 * sw * see {
         return None;
     }
     let a = (sw * sev - se * sv) / det;

@@ -4,6 +4,7 @@
 #![allow(dead_code)]
 
 pub mod process;
+pub mod settling;
 pub mod thermal;
 
 use std::path::Path;

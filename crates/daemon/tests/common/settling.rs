@@ -1,0 +1,154 @@
+//! A simulated bench with transients and a run on it to its end, for the settling tests and
+//! the settling benchmark.
+
+use std::sync::Arc;
+
+use super::{client, config, config_text, daemon, operate, Stand};
+use trical_proto::v1 as pb;
+use trical_sim::{RunningBench, SimBench, SimConfig, StageConfig, TransientConfig};
+use trical_solver::Reading;
+
+/// Simulated seconds per wall second of these tests' bench.
+pub const TIME_SCALE: f64 = 0.0005;
+
+/// The bench: noise 2 uV, no bench errors, default transients, seed `seed`.
+pub fn transient_bench(dir: &std::path::Path, stand: Stand, seed: u64) -> Arc<RunningBench> {
+    let mut config = SimConfig::for_tests(TIME_SCALE);
+    config.seed = seed;
+    config.block.noise_v = 2e-6;
+    config.links_dir = Some(dir.join("links"));
+    config.transient = Some(TransientConfig::default());
+    if stand == Stand::Motorised {
+        config.instruments.stage = Some(StageConfig::default());
+    }
+    Arc::new(SimBench::start(config).unwrap())
+}
+
+/// `[plan]` for adaptive settling, its durations the simulated ones at [`TIME_SCALE`]: a
+/// minimum of 1 s, a limit of 500 s, time constants credited up to 60 s.
+pub fn adaptive_plan() -> String {
+    format!(
+        "[plan]\nsettling = \"adaptive\"\nsettle_s = {}\nsettle_limit_s = {}\nsettle_tau_max_s = {}\ntarget_std_v = 2e-7\n",
+        1.0 * TIME_SCALE,
+        500.0 * TIME_SCALE,
+        60.0 * TIME_SCALE
+    )
+}
+
+/// A finished run and the bench's truth about it.
+pub struct Finished {
+    /// `readings.csv`.
+    pub readings: Vec<Reading>,
+    /// The run at its end.
+    pub run: pb::Run,
+    /// The solved coefficients (U0, then K by rows).
+    pub coefficients: [f64; 12],
+    /// The simulated block's.
+    pub truth: [f64; 12],
+    /// Every move's transient, with the readings served.
+    pub transients: Vec<trical_sim::TransientRecord>,
+    /// The certificate (report.html), whose method section lists the deviations.
+    pub deviations: String,
+    /// The gravity check's worst |g_p - g|, g.
+    pub worst_gravity_g: f64,
+    /// Simulated seconds from the start to the end of the run.
+    pub bench_time_sim_s: f64,
+}
+
+/// A run of `plan` (`standard`, `extended`) with `plan_toml` as `[plan]` on `bench`, to its
+/// end; also the simulated seconds it took (start to completion).
+pub async fn calibrate(
+    dir: &std::path::Path,
+    bench: &Arc<RunningBench>,
+    stand: Stand,
+    plan: &str,
+    plan_toml: &str,
+) -> Finished {
+    calibrate_samples(dir, bench, stand, plan, plan_toml, 5).await
+}
+
+/// [`calibrate`] with `samples_per_stop = samples` (a fixed settle's readings, an adaptive
+/// one's block).
+pub async fn calibrate_samples(
+    dir: &std::path::Path,
+    bench: &Arc<RunningBench>,
+    stand: Stand,
+    plan: &str,
+    plan_toml: &str,
+    samples: u32,
+) -> Finished {
+    let text = config_text(stand, "")
+        .replace("[plan]\nsettle_s = 0.0\n", plan_toml)
+        .replace(
+            "samples_per_stop = 5",
+            &format!("samples_per_stop = {samples}"),
+        );
+    let config = config(dir, &text);
+    let daemon = daemon(&config, bench).await;
+    let mut api = client(&daemon).await;
+    let run = api
+        .start_run(pb::StartRunRequest {
+            unit_serial: "SN-SETTLE".into(),
+            operator: "test".into(),
+            plan: plan.into(),
+            solver: "least-squares".into(),
+            ..Default::default()
+        })
+        .await
+        .unwrap()
+        .into_inner();
+    let started_sim_s = bench.sim_time_s();
+    tokio::time::timeout(
+        std::time::Duration::from_secs(240),
+        operate(client(&daemon).await, bench.clone(), run.id.clone()),
+    )
+    .await
+    .expect("the run ends within four minutes");
+    let bench_time_sim_s = bench.sim_time_s() - started_sim_s;
+    let run = api
+        .get_run(pb::GetRunRequest {
+            run_id: run.id.clone(),
+        })
+        .await
+        .unwrap()
+        .into_inner();
+    assert_eq!(run.state(), pb::RunState::Completed, "{:?}", run.last_fault);
+    let result = api
+        .get_result(pb::GetResultRequest {
+            run_id: run.id.clone(),
+        })
+        .await
+        .unwrap()
+        .into_inner();
+    let worst_gravity_g = result
+        .gravity_check
+        .as_ref()
+        .map_or(f64::NAN, |g| g.worst_deviation_g);
+    let c = result.coefficients.unwrap();
+    let mut coefficients = [0.0; 12];
+    for (slot, v) in coefficients
+        .iter_mut()
+        .zip(c.u0_v.iter().chain(c.k_v_per_g.iter()))
+    {
+        *slot = *v;
+    }
+    let run_dir = config.storage.data_dir.join("runs").join(&run.id);
+    let readings = trical_readings::parse(
+        std::fs::read(run_dir.join("readings.csv"))
+            .unwrap()
+            .as_slice(),
+    )
+    .unwrap()
+    .readings;
+    let deviations = std::fs::read_to_string(run_dir.join("report.html")).unwrap();
+    Finished {
+        readings,
+        run,
+        coefficients,
+        truth: bench.truth().coefficients.to_array(),
+        transients: bench.transients(),
+        deviations,
+        worst_gravity_g,
+        bench_time_sim_s,
+    }
+}
