@@ -198,6 +198,11 @@ fn report(plan: &str, rows: &[Row]) {
         ratio(|r| r.adaptive_s / r.floor_at_noise_s)
     );
     println!(
+        "{plan}: the physical floor / fixed-worst-case = {:.3} (median; best {:.3}): no settling can do better",
+        ratio(|r| r.floor_s / r.fixed_s),
+        rows.iter().map(|r| r.floor_s / r.fixed_s).fold(f64::MAX, f64::min)
+    );
+    println!(
         "{plan}: median worst |g_p - g|: adaptive {:.3} ug, fixed {:.3} ug, ratio {:.3}; median worst coefficient error: adaptive {:.2e}, fixed {:.2e}",
         adaptive_g * 1e6,
         fixed_g * 1e6,

@@ -156,7 +156,7 @@ pub(crate) fn settling_statement(readings: &[trical_solver::Reading]) -> Option<
     Some(format!(
         "Settling: each stop was read from the end of its move until an exponential fitted to \
          each channel's approach (every time constant the readings allow, up to the configured \
-         slowest) bounded the transient left, at three standard uncertainties, below 8 % of the \
+         slowest) bounded the transient left, at three standard uncertainties, below a tenth of the \
          standard error of the stop's mean; the mean was then averaged from fresh readings to \
          its target standard error. Settle times {min:.1} s to {max:.1} s over {} stops; {}.",
         settled.len(),

@@ -439,18 +439,14 @@ fn temperature_models_are_judged_by_the_set_points_own_uncertainties() {
     let section = ThermalSection::fit(results, &ThermalOptions::default()).unwrap();
     assert_eq!(section.model.models.len(), 12);
     for (i, m) in section.model.models.iter().enumerate() {
-        let worst = m
+        let misses: Vec<(f64, f64)> = m
             .residuals
             .iter()
             .zip(&section.model.points)
-            .map(|(e, p)| (e / p.std.unwrap()[i]).abs())
-            .fold(0.0, f64::max);
-        assert!(
-            worst <= 3.0 || !m.warnings.is_empty(),
-            "{}: misses a set point by {worst:.1} u with no warning ({})",
-            m.name,
-            m.choice
-        );
+            .map(|(e, p)| (p.temperature_c, (e / p.std.unwrap()[i]).abs()))
+            .filter(|(_, z)| *z > 3.0)
+            .collect();
+        assert_each_miss_is_warned(m, &misses);
         // The common part (the brackets, the levelling, the voltmeters) is in c0's u.
         let common = section.model.points[0].common_std.unwrap()[i];
         assert!(
@@ -551,18 +547,14 @@ fn second_order_terms_get_temperature_models_too() {
                 p.second_order.as_ref().unwrap().std.unwrap()[i - 12]
             }
         };
-        let worst = m
+        let misses: Vec<(f64, f64)> = m
             .residuals
             .iter()
             .zip(&section.model.points)
-            .map(|(e, p)| (e / own(p)).abs())
-            .fold(0.0, f64::max);
-        assert!(
-            worst <= 3.0 || !m.warnings.is_empty(),
-            "{}: misses a set point by {worst:.1} u with no warning ({})",
-            m.name,
-            m.choice
-        );
+            .map(|(e, p)| (p.temperature_c, (e / own(p)).abs()))
+            .filter(|(_, z)| *z > 3.0)
+            .collect();
+        assert_each_miss_is_warned(m, &misses);
     }
     // Qx.xx's model: its value at 20 C and its slope, within 3 u of the truth.
     let qxx = &section.model.models[12];
@@ -595,4 +587,22 @@ fn second_order_terms_get_temperature_models_too() {
     let (degree, rows) = model_rows(&text, "Qx.xx");
     assert!(degree >= 1, "{degree}");
     assert_eq!(rows[0].3, "V/g²", "{rows:?}");
+}
+
+/// Every set point a model misses by more than 3 u (`misses`: its temperature and the miss in
+/// u) is named in the model's "not explained" warning: a warning about something else (an
+/// unchecked degree, say) does not excuse a miss.
+fn assert_each_miss_is_warned(m: &trical_solver::thermal::CoefficientModel, misses: &[(f64, f64)]) {
+    for (temperature_c, z) in misses {
+        let named = format!("{temperature_c} C by {z:.1} u");
+        assert!(
+            m.warnings
+                .iter()
+                .any(|w| w.starts_with("not explained") && w.contains(&named)),
+            "{}: misses {temperature_c} C by {z:.1} u and no warning names it ({:?}; {})",
+            m.name,
+            m.warnings,
+            m.choice
+        );
+    }
 }

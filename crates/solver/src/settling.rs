@@ -258,13 +258,13 @@ impl Approach {
             };
         }
         // The bound falls about as exp(-t / tau) of its bounding tau: judge again when it
-        // should be met, but not before the readings have grown by a few per cent nor after
-        // they have grown by a quarter (the bound sharpens as they come).
+        // should be met, but not before the readings have grown by 2 % nor after they have
+        // grown by a tenth (the bound sharpens as they come).
         let predicted = now + fit.bounding_tau_s * (fit.remaining_bound_v / allowed).ln();
         let next_check_s = if predicted.is_finite() {
-            predicted.clamp(now * 1.03, now * 1.25)
+            predicted.clamp(now * 1.02, now * 1.1)
         } else {
-            now * 1.25
+            now * 1.1
         };
         Verdict::NotYet {
             remaining_v: fit.remaining_v,

@@ -152,9 +152,7 @@ fn seed_bench_tolerances() -> BenchTolerances {
 
 /// The honesty band can catch a lie: benches whose bracket is three times worse (90") than the
 /// lab states (30"), solved by the closed form (whose cross terms the bracket dominates), leave
-/// the RMS band [0.8, 1.25]; stated truthfully, the same benches stay in it. (The encoder the
-/// issue names cannot be tried here: `sample_from_tolerances` draws no encoder readings, so its
-/// stated noise enters neither the benches nor the budget of this test.)
+/// the RMS band [0.8, 1.25]; stated truthfully, the same benches stay in it.
 #[test]
 fn a_bracket_stated_three_times_better_than_it_is_fails_the_honesty_band() {
     let drawn = seed_bench_tolerances();
@@ -177,6 +175,39 @@ fn a_bracket_stated_three_times_better_than_it_is_fails_the_honesty_band() {
         true_rms.iter().all(|r| (0.8..=1.25).contains(r)),
         "stated truthfully, the same benches are in the band: rms z {true_rms:.2?}"
     );
+}
+
+/// The encoder's statement cannot hide its noise: benches whose encoder reads the shaft with
+/// 3" of noise, stated as 1" (the seed's), solved by least squares and by the mounting-aware
+/// estimator on the encoder's angles, give the same z as when it is stated truthfully (within
+/// 2 % RMS), and both are in the band: the angles' noise shows in the residuals, and the type A
+/// part is taken from them, so this lie has nothing to reach. (The readings carry the
+/// encoder's own draws: `sample_from_tolerances` gives every stop an encoder reading, noisy by
+/// the drawn tolerance and quantised to its resolution.) A budget that trusted the stated
+/// encoder instead would leave the band here; the bracket's lie above is the one that can.
+#[test]
+fn an_encoder_stated_three_times_better_than_it_is_cannot_hide_its_noise() {
+    let drawn = BenchTolerances {
+        encoder_noise_arcsec: 3.0,
+        ..seed_bench_tolerances()
+    };
+    let stated = seed_bench_tolerances();
+    let plan = TestPlan::standard();
+    for solver in [SolverKind::LeastSquares, SolverKind::MountingAware] {
+        let lied = honesty_z_stated(&plan, solver, &drawn, &stated, 400, 29);
+        let (lied_rms, _) = z_summary(&lied);
+        let truthful = honesty_z_stated(&plan, solver, &drawn, &drawn, 400, 29);
+        let (true_rms, _) = z_summary(&truthful);
+        eprintln!("{solver}: encoder stated 1\", drawn 3\": rms z {lied_rms:.2?}");
+        eprintln!("{solver}: encoder stated 3\", drawn 3\": rms z {true_rms:.2?}");
+        for (i, (l, t)) in lied_rms.iter().zip(&true_rms).enumerate() {
+            assert!(
+                (0.8..=1.25).contains(l) && (0.8..=1.25).contains(t) && (l / t - 1.0).abs() < 0.02,
+                "{solver} {}: rms z {l:.3} stated 1\", {t:.3} stated 3\"",
+                COEFFICIENT_NAMES[i]
+            );
+        }
+    }
 }
 
 /// Benches of the honesty test: enough that the binomial spread of a 95.45 % share (0.5 %)

@@ -70,10 +70,11 @@ pub struct AdaptiveSettling {
     pub limit: Duration,
 }
 
-/// The transient a recorded mean may carry, as a fraction of its standard error: a little
-/// under the tenth the coefficients' accuracy needs (the bound it is compared with is already
-/// an upper bound, and the mean's transient is less than its value where averaging begins).
-pub const ALLOWED_TRANSIENT_FRACTION: f64 = 0.08;
+/// The transient a recorded mean may carry, as a fraction of its standard error: the tenth the
+/// coefficients' accuracy needs, compared with an upper bound (three standard uncertainties
+/// over every time constant the readings allow) at the start of the averaging, where the
+/// transient is largest; the benchmark measures what is really left (under 0.05).
+pub const ALLOWED_TRANSIENT_FRACTION: f64 = 0.1;
 
 /// How temperature runs are controlled and modelled.
 #[derive(Debug, Clone, PartialEq)]
