@@ -44,6 +44,7 @@ pub mod console;
 pub mod dmm34401a;
 pub mod error;
 pub mod faults;
+pub mod physical;
 pub mod physics;
 pub mod ports_file;
 pub mod pty;

@@ -11,7 +11,6 @@ use std::time::Instant;
 
 use super::halt::StopError;
 use super::session::Engine;
-use super::stop::mean_and_std;
 use crate::run::settings::AdaptiveSettling;
 use trical_solver::settling::{Approach, Verdict};
 use trical_solver::StopSettling;
@@ -95,8 +94,10 @@ impl Engine {
         };
         let settle_s = rested.elapsed().as_secs_f64();
         let criteria = &adaptive.criteria;
-        // A stop that did not settle drifts: its scatter would never reach the target, so it
-        // averages the readings the target needs at the noise its approach showed.
+        // As many readings as the target needs at the noise the approach showed (from its
+        // successive differences, over hundreds of readings): a count fixed before averaging,
+        // so the mean's standard error is not biased low by stopping when the scatter happens
+        // to be small, and a stop that did not settle (a drift) is not averaged forever.
         let noise_v = approach.iter().map(Approach::noise_v).fold(0.0, f64::max);
         let needed = ((noise_v / criteria.target_std_v).powi(2).ceil() as usize)
             .clamp(criteria.min_samples.max(2), criteria.max_samples.max(2));
@@ -106,17 +107,7 @@ impl Engine {
             for (all, readings) in samples.iter_mut().zip(self.timed_block(block, rested)?) {
                 all.extend(readings.into_iter().map(|(_, v)| v));
             }
-            let n = samples.iter().map(Vec::len).min().unwrap_or(0);
-            let reached = samples.iter().all(|s| {
-                let (_, std) = mean_and_std(s);
-                std / (s.len().max(1) as f64).sqrt() <= criteria.target_std_v
-            });
-            let enough = if settled {
-                n >= criteria.max_samples || (n >= criteria.min_samples.max(2) && reached)
-            } else {
-                n >= needed
-            };
-            if enough {
+            if samples.iter().map(Vec::len).min().unwrap_or(0) >= needed {
                 break;
             }
         }
