@@ -177,35 +177,53 @@ fn a_bracket_stated_three_times_better_than_it_is_fails_the_honesty_band() {
     );
 }
 
-/// The encoder's statement cannot hide its noise: benches whose encoder reads the shaft with
-/// 3" of noise, stated as 1" (the seed's), solved by least squares and by the mounting-aware
-/// estimator on the encoder's angles, give the same z as when it is stated truthfully (within
-/// 2 % RMS), and both are in the band: the angles' noise shows in the residuals, and the type A
-/// part is taken from them, so this lie has nothing to reach. (The readings carry the
-/// encoder's own draws: `sample_from_tolerances` gives every stop an encoder reading, noisy by
-/// the drawn tolerance and quantised to its resolution.) A budget that trusted the stated
-/// encoder instead would leave the band here; the bracket's lie above is the one that can.
+/// The band catches a mis-stated encoder: on a precise bench (bracket 1", tilt and zero 0.5",
+/// ideal voltmeters), whose encoder reads the shaft with 3" of noise but is stated as 1", the
+/// encoder is what the coefficients' errors come from, and the lie leaves the RMS band for
+/// least squares and the mounting-aware estimator (both solve on the encoder's angles); stated
+/// truthfully, the same benches stay in it. On the seed's bench the same lie is invisible: its
+/// 90" bracket and the voltmeters' 35 ppm make the encoder's share of every budget about 1 %,
+/// and z moves by less than 2 % (checked below too).
 #[test]
-fn an_encoder_stated_three_times_better_than_it_is_cannot_hide_its_noise() {
-    let drawn = BenchTolerances {
-        encoder_noise_arcsec: 3.0,
+fn an_encoder_stated_three_times_better_than_it_is_fails_the_honesty_band() {
+    let precise = BenchTolerances {
+        shaft_tilt_arcsec: 0.5,
+        phi_zero_arcsec: 0.5,
+        bracket_arcsec: 1.0,
+        encoder_noise_arcsec: 1.0,
+        voltmeters: [trical_solver::uncertainty::VoltmeterAccuracy::ideal(); 3],
         ..seed_bench_tolerances()
     };
-    let stated = seed_bench_tolerances();
     let plan = TestPlan::standard();
-    for solver in [SolverKind::LeastSquares, SolverKind::MountingAware] {
-        let lied = honesty_z_stated(&plan, solver, &drawn, &stated, 400, 29);
-        let (lied_rms, _) = z_summary(&lied);
-        let truthful = honesty_z_stated(&plan, solver, &drawn, &drawn, 400, 29);
-        let (true_rms, _) = z_summary(&truthful);
-        eprintln!("{solver}: encoder stated 1\", drawn 3\": rms z {lied_rms:.2?}");
-        eprintln!("{solver}: encoder stated 3\", drawn 3\": rms z {true_rms:.2?}");
-        for (i, (l, t)) in lied_rms.iter().zip(&true_rms).enumerate() {
+    for (bench, stated) in [("precise", precise), ("seed", seed_bench_tolerances())] {
+        let drawn = BenchTolerances {
+            encoder_noise_arcsec: 3.0,
+            ..stated
+        };
+        for solver in [SolverKind::LeastSquares, SolverKind::MountingAware] {
+            let lied = honesty_z_stated(&plan, solver, &drawn, &stated, 400, 29);
+            let (lied_rms, _) = z_summary(&lied);
+            let truthful = honesty_z_stated(&plan, solver, &drawn, &drawn, 400, 29);
+            let (true_rms, _) = z_summary(&truthful);
+            eprintln!("{bench} {solver}: encoder stated 1\", drawn 3\": rms z {lied_rms:.2?}");
+            eprintln!("{bench} {solver}: encoder stated 3\", drawn 3\": rms z {true_rms:.2?}");
             assert!(
-                (0.8..=1.25).contains(l) && (0.8..=1.25).contains(t) && (l / t - 1.0).abs() < 0.02,
-                "{solver} {}: rms z {l:.3} stated 1\", {t:.3} stated 3\"",
-                COEFFICIENT_NAMES[i]
+                true_rms.iter().all(|r| (0.8..=1.25).contains(r)),
+                "{bench} {solver}: stated truthfully, the benches are in the band: rms z {true_rms:.2?}"
             );
+            if bench == "precise" {
+                assert!(
+                    lied_rms.iter().any(|r| *r > 1.25),
+                    "{bench} {solver}: a 3x understated encoder passes the RMS band: rms z {lied_rms:.2?}"
+                );
+            } else {
+                for (l, t) in lied_rms.iter().zip(&true_rms) {
+                    assert!(
+                        (l / t - 1.0).abs() < 0.02,
+                        "{bench} {solver}: {l:.3} vs {t:.3}"
+                    );
+                }
+            }
         }
     }
 }
