@@ -589,6 +589,65 @@ fn second_order_terms_get_temperature_models_too() {
     assert_eq!(rows[0].3, "V/g²", "{rows:?}");
 }
 
+/// A set point no polynomial explains (U0z jumps by 200 uV at 30 C alone, of five set points)
+/// is missed, and the model's warning names that set point and by how much: the check above
+/// has a miss to excuse here, and fails if the warning stops naming it.
+#[test]
+fn a_set_point_no_polynomial_explains_is_named_in_its_models_warning() {
+    use rand_chacha::rand_core::SeedableRng;
+    use trical_solver::simulate::{typical_block, BenchErrorMagnitudes};
+    use trical_solver::{solve, Coefficients, SolveOptions, SolverKind, TestPlan};
+    let plan = TestPlan::standard();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(43);
+    let bench = BenchErrorMagnitudes::seed().sample_test(
+        typical_block(),
+        &plan.mountings(),
+        true,
+        &mut rng,
+    );
+    let results: Vec<trical_report::TemperatureResult> = [0.0, 10.0, 20.0, 30.0, 40.0]
+        .into_iter()
+        .map(|t| {
+            let mut test = bench.clone();
+            let mut u0 = typical_block().u0_array();
+            u0[0] += 30e-6 * (t - 20.0);
+            if t == 30.0 {
+                u0[2] += 200e-6;
+            }
+            test.truth = Coefficients::new(u0, typical_block().k_rows());
+            let readings = test.readings(&plan, &mut rng);
+            let solution = solve(
+                SolverKind::ClosedForm.estimator().as_ref(),
+                &readings,
+                &SolveOptions::default(),
+            )
+            .unwrap();
+            trical_report::TemperatureResult {
+                set_point_c: t,
+                temperature_c: t,
+                temperature_std_c: None,
+                report: trical_solver::report::SolutionReport::new(&solution, &readings, 9.80665)
+                    .unwrap(),
+            }
+        })
+        .collect();
+    let section = ThermalSection::fit(results, &ThermalOptions::default()).unwrap();
+    let u0z = &section.model.models[2];
+    let misses: Vec<(f64, f64)> = u0z
+        .residuals
+        .iter()
+        .zip(&section.model.points)
+        .map(|(e, p)| (p.temperature_c, (e / p.std.unwrap()[2]).abs()))
+        .filter(|(_, z)| *z > 3.0)
+        .collect();
+    assert!(
+        misses.iter().any(|(t, _)| *t == 30.0),
+        "the jump at 30 C is missed: {misses:?} ({:?})",
+        u0z.warnings
+    );
+    assert_each_miss_is_warned(u0z, &misses);
+}
+
 /// Every set point a model misses by more than 3 u (`misses`: its temperature and the miss in
 /// u) is named in the model's "not explained" warning: a warning about something else (an
 /// unchecked degree, say) does not excuse a miss.
