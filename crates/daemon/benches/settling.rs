@@ -20,7 +20,9 @@
 #[path = "../tests/common/mod.rs"]
 mod common;
 
-use common::settling::{adaptive_plan, calibrate, transient_bench, Finished, TIME_SCALE};
+use common::settling::{
+    adaptive_plan, calibrate, transient_bench, transient_in_mean, Finished, TIME_SCALE,
+};
 use common::Stand;
 
 /// The readings' noise and the target standard error of a mean, volts.
@@ -87,11 +89,8 @@ async fn compare(plan: &str, seed: u64) -> Row {
         floor_noise_sum += at_noise;
         slowest = slowest.max(own);
         adaptive_settle_sum += reading.settling.expect("adaptive").settle_s / TIME_SCALE;
-        for (c, served) in record.served_v.iter().enumerate() {
-            let last = &served[served.len() - reading.n_samples as usize..];
-            let transient = last.iter().sum::<f64>() / n;
-            worst_transient_in_se =
-                worst_transient_in_se.max(transient.abs() / (std[c] / n.sqrt()));
+        for (transient, se) in transient_in_mean(reading, record) {
+            worst_transient_in_se = worst_transient_in_se.max(transient.abs() / se);
         }
     }
     let floor_s = adaptive.bench_time_sim_s - adaptive_settle_sum + floor_settle_sum;
@@ -118,8 +117,8 @@ async fn compare(plan: &str, seed: u64) -> Row {
         fixed_settle_s: slowest,
         adaptive_gravity_g: adaptive.worst_gravity_g,
         fixed_gravity_g: fixed.worst_gravity_g,
-        adaptive_error: worst_error(&adaptive),
-        fixed_error: worst_error(&fixed),
+        adaptive_error: adaptive.worst_error(),
+        fixed_error: fixed.worst_error(),
         worst_transient_in_se,
     }
 }
@@ -139,21 +138,9 @@ fn time_below(record: &trical_sim::TransientRecord, channel: usize, level_v: f64
 
 /// Each recorded stop with its move (on the stage every stop has its own).
 fn stop_moves(done: &Finished) -> Vec<(&trical_solver::Reading, &trical_sim::TransientRecord)> {
-    let moves: Vec<_> = done
-        .transients
-        .iter()
-        .filter(|t| t.served_v.iter().all(|s| !s.is_empty()))
-        .collect();
+    let moves = done.moves_with_readings();
     assert_eq!(moves.len(), done.readings.len(), "one move per stop");
     done.readings.iter().zip(moves).collect()
-}
-
-fn worst_error(done: &Finished) -> f64 {
-    done.coefficients
-        .iter()
-        .zip(done.truth)
-        .map(|(g, t)| (g - t).abs())
-        .fold(0.0, f64::max)
 }
 
 fn median(mut v: Vec<f64>) -> f64 {

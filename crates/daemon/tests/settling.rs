@@ -9,7 +9,9 @@
 
 mod common;
 
-use common::settling::{adaptive_plan, calibrate, transient_bench, Finished, TIME_SCALE};
+use common::settling::{
+    adaptive_plan, calibrate, transient_bench, transient_in_mean, Finished, TIME_SCALE,
+};
 use common::Stand;
 use trical_sim::Fault;
 use trical_solver::Reading;
@@ -20,11 +22,7 @@ use trical_solver::Reading;
 /// next pass after position 9, on a manual head: no turn) shares that stop's move, and only
 /// the later of the two is judged (the readings of the earlier lie somewhere before it).
 fn transient_in_means(done: &Finished, stand: Stand) -> Vec<[(f64, f64); 3]> {
-    let moves: Vec<_> = done
-        .transients
-        .iter()
-        .filter(|t| t.served_v.iter().all(|s| !s.is_empty()))
-        .collect();
+    let moves = done.moves_with_readings();
     let ends_its_move: Vec<bool> = (0..done.readings.len())
         .map(|i| {
             done.readings.get(i + 1).is_none_or(|next| {
@@ -47,29 +45,8 @@ fn transient_in_means(done: &Finished, stand: Stand) -> Vec<[(f64, f64); 3]> {
     judged
         .into_iter()
         .zip(moves)
-        .map(|(r, t)| {
-            let n = r.n_samples as usize;
-            let std = r.std_v.expect("stds recorded");
-            [0, 1, 2].map(|c| {
-                let served = &t.served_v[c];
-                assert!(served.len() >= n, "the mean's readings were served");
-                let last = &served[served.len() - n..];
-                (
-                    last.iter().sum::<f64>() / n as f64,
-                    std[c] / (n as f64).sqrt(),
-                )
-            })
-        })
+        .map(|(r, t)| transient_in_mean(r, t))
         .collect()
-}
-
-/// The largest |coefficient - truth| over the 12, in the coefficients' own units.
-fn worst_error(done: &Finished) -> f64 {
-    done.coefficients
-        .iter()
-        .zip(done.truth)
-        .map(|(g, t)| (g - t).abs())
-        .fold(0.0, f64::max)
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -140,7 +117,7 @@ async fn a_fixed_settle_shorter_than_the_transients_biases_the_coefficients_and_
         "the certificate states the settling criterion"
     );
     // The coefficients: the fixed run's bias is many times the adaptive run's error.
-    let (fixed_error, adaptive_error) = (worst_error(&fixed), worst_error(&adaptive));
+    let (fixed_error, adaptive_error) = (fixed.worst_error(), adaptive.worst_error());
     assert!(
         fixed_error > 5.0 * adaptive_error,
         "worst coefficient error: fixed {fixed_error:.3e}, adaptive {adaptive_error:.3e}"

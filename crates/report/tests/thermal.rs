@@ -392,7 +392,7 @@ fn thermal_section_fit_sorts_and_fits_every_coefficient() {
 fn temperature_models_are_judged_by_the_set_points_own_uncertainties() {
     use rand_chacha::rand_core::SeedableRng;
     use trical_solver::simulate::{typical_block, BenchErrorMagnitudes};
-    use trical_solver::{solve, Coefficients, SolveOptions, SolverKind, TestPlan};
+    use trical_solver::{Coefficients, SolveOptions, SolverKind, TestPlan};
     let plan = TestPlan::standard();
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(41);
     // One stand for the whole run: its errors are drawn once.
@@ -421,19 +421,12 @@ fn temperature_models_are_judged_by_the_set_points_own_uncertainties() {
             let mut test = bench.clone();
             test.truth = block_at(t);
             let readings = test.readings(&plan, &mut rng);
-            let solution = solve(
-                SolverKind::ClosedForm.estimator().as_ref(),
+            set_point_result(
+                t,
                 &readings,
+                SolverKind::ClosedForm,
                 &SolveOptions::default(),
             )
-            .unwrap();
-            trical_report::TemperatureResult {
-                set_point_c: t,
-                temperature_c: t,
-                temperature_std_c: None,
-                report: trical_solver::report::SolutionReport::new(&solution, &readings, 9.80665)
-                    .unwrap(),
-            }
         })
         .collect();
     let section = ThermalSection::fit(results, &ThermalOptions::default()).unwrap();
@@ -480,9 +473,7 @@ fn temperature_models_are_judged_by_the_set_points_own_uncertainties() {
 fn second_order_terms_get_temperature_models_too() {
     use rand_chacha::rand_core::SeedableRng;
     use trical_solver::simulate::{typical_block, BenchErrorMagnitudes};
-    use trical_solver::{
-        solve, Coefficients, ModelKind, SecondOrder, SolveOptions, SolverKind, TestPlan,
-    };
+    use trical_solver::{Coefficients, ModelKind, SecondOrder, SolveOptions, SolverKind, TestPlan};
     let plan = TestPlan::extended();
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(43);
     let bench = BenchErrorMagnitudes::seed().sample_test(
@@ -512,19 +503,7 @@ fn second_order_terms_get_temperature_models_too() {
             let mut test = bench.clone();
             test.truth = block_at(t);
             let readings = test.readings(&plan, &mut rng);
-            let solution = solve(
-                SolverKind::MountingAware.estimator().as_ref(),
-                &readings,
-                &options,
-            )
-            .unwrap();
-            trical_report::TemperatureResult {
-                set_point_c: t,
-                temperature_c: t,
-                temperature_std_c: None,
-                report: trical_solver::report::SolutionReport::new(&solution, &readings, 9.80665)
-                    .unwrap(),
-            }
+            set_point_result(t, &readings, SolverKind::MountingAware, &options)
         })
         .collect();
     let section = ThermalSection::fit(results, &ThermalOptions::default()).unwrap();
@@ -596,7 +575,7 @@ fn second_order_terms_get_temperature_models_too() {
 fn a_set_point_no_polynomial_explains_is_named_in_its_models_warning() {
     use rand_chacha::rand_core::SeedableRng;
     use trical_solver::simulate::{typical_block, BenchErrorMagnitudes};
-    use trical_solver::{solve, Coefficients, SolveOptions, SolverKind, TestPlan};
+    use trical_solver::{Coefficients, SolveOptions, SolverKind, TestPlan};
     let plan = TestPlan::standard();
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(43);
     let bench = BenchErrorMagnitudes::seed().sample_test(
@@ -616,19 +595,12 @@ fn a_set_point_no_polynomial_explains_is_named_in_its_models_warning() {
             }
             test.truth = Coefficients::new(u0, typical_block().k_rows());
             let readings = test.readings(&plan, &mut rng);
-            let solution = solve(
-                SolverKind::ClosedForm.estimator().as_ref(),
+            set_point_result(
+                t,
                 &readings,
+                SolverKind::ClosedForm,
                 &SolveOptions::default(),
             )
-            .unwrap();
-            trical_report::TemperatureResult {
-                set_point_c: t,
-                temperature_c: t,
-                temperature_std_c: None,
-                report: trical_solver::report::SolutionReport::new(&solution, &readings, 9.80665)
-                    .unwrap(),
-            }
         })
         .collect();
     let section = ThermalSection::fit(results, &ThermalOptions::default()).unwrap();
@@ -663,5 +635,21 @@ fn assert_each_miss_is_warned(m: &trical_solver::thermal::CoefficientModel, miss
             m.warnings,
             m.choice
         );
+    }
+}
+
+/// One set point's readings at `t` C solved by `solver` into the sweep's result at that point.
+fn set_point_result(
+    t: f64,
+    readings: &[trical_solver::Reading],
+    solver: trical_solver::SolverKind,
+    options: &trical_solver::SolveOptions,
+) -> trical_report::TemperatureResult {
+    let solution = trical_solver::solve(solver.estimator().as_ref(), readings, options).unwrap();
+    trical_report::TemperatureResult {
+        set_point_c: t,
+        temperature_c: t,
+        temperature_std_c: None,
+        report: trical_solver::report::SolutionReport::new(&solution, readings, 9.80665).unwrap(),
     }
 }

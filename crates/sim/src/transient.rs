@@ -173,9 +173,10 @@ impl Transients {
         self.pending_creep = Some((channel.min(2), volts_per_s));
     }
 
-    /// Starts a new transient for a move that ends at `end_s`, unless it is the current one.
+    /// Starts a new transient for a move that ends at `end_s`, unless the current one began
+    /// then or later (the same move seen again, or a remount after the shaft came to rest).
     pub(crate) fn moved(&mut self, end_s: f64) {
-        if self.records.back().is_some_and(|r| r.start_s == end_s) {
+        if self.records.back().is_some_and(|r| r.start_s >= end_s) {
             return;
         }
         let c = self.config;
@@ -227,11 +228,6 @@ impl Transients {
         self.records
             .back()
             .map_or(0.0, |r| r.value_v(channel, now_s))
-    }
-
-    /// When the current transient began, simulated seconds.
-    pub(crate) fn last_start_s(&self) -> Option<f64> {
-        self.records.back().map(|r| r.start_s)
     }
 
     /// Every move's transient kept, oldest first.

@@ -111,15 +111,8 @@ impl World {
     fn follow_moves(&mut self, now_s: f64) {
         if self.transients.is_some() {
             let rest = self.stand.rest_since_s(now_s, &mut self.rng);
-            let manual_remount_later = self
-                .transients
-                .as_ref()
-                .and_then(|t| t.last_start_s())
-                .is_some_and(|start| start > rest);
-            if !manual_remount_later {
-                if let Some(t) = self.transients.as_mut() {
-                    t.moved(rest);
-                }
+            if let Some(t) = self.transients.as_mut() {
+                t.moved(rest);
             }
         }
     }

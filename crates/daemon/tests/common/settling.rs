@@ -152,3 +152,42 @@ pub async fn calibrate_samples(
         bench_time_sim_s,
     }
 }
+
+impl Finished {
+    /// The moves that served readings to all three channels, in order: one per stop that
+    /// ends its move.
+    pub fn moves_with_readings(&self) -> Vec<&trical_sim::TransientRecord> {
+        self.transients
+            .iter()
+            .filter(|t| t.served_v.iter().all(|s| !s.is_empty()))
+            .collect()
+    }
+
+    /// The largest |coefficient - truth| over the 12, in the coefficients' own units.
+    pub fn worst_error(&self) -> f64 {
+        self.coefficients
+            .iter()
+            .zip(self.truth)
+            .map(|(g, t)| (g - t).abs())
+            .fold(0.0, f64::max)
+    }
+}
+
+/// Per channel of `reading`, whose mean averaged the last `n_samples` readings `record`
+/// served: the transient in that mean and the mean's standard error, volts.
+pub fn transient_in_mean(
+    reading: &Reading,
+    record: &trical_sim::TransientRecord,
+) -> [(f64, f64); 3] {
+    let n = reading.n_samples as usize;
+    let std = reading.std_v.expect("stds recorded");
+    [0, 1, 2].map(|c| {
+        let served = &record.served_v[c];
+        assert!(served.len() >= n, "the mean's readings were served");
+        let last = &served[served.len() - n..];
+        (
+            last.iter().sum::<f64>() / n as f64,
+            std[c] / (n as f64).sqrt(),
+        )
+    })
+}
