@@ -206,16 +206,27 @@ fn print_budget(u: &trical_solver::uncertainty::Uncertainty) {
     }
     let t = &u.tolerances;
     println!(
-        "  type B from: alpha1 {}\", alpha2 {}\", alpha3 {}\" (bounds), alpha4 {}\" (3 sigma), encoder noise {}\" and resolution {}\", voltmeters {}",
+        "  type B from: alpha1 {}\" ({}), alpha2 {}\" ({}), alpha3 {}\" ({}), alpha4 {}\" (3 sigma), encoder noise {}\" and resolution {}\", voltmeters {}",
         t.shaft_tilt_arcsec,
+        t.shaft_tilt_distribution.describe(),
         t.phi_zero_arcsec,
+        t.phi_zero_distribution.describe(),
         t.bracket_arcsec,
+        t.bracket_distribution.describe(),
         t.angle_setting_arcsec,
         t.encoder_noise_arcsec,
         t.encoder_resolution_arcsec,
         t.voltmeters
             .iter()
-            .map(|m| format!("{} ppm of reading + {} ppm of {} V", m.reading_ppm, m.range_ppm, m.range_v))
+            .map(|m| {
+                format!(
+                    "{} ppm of reading + {} ppm of {} V ({})",
+                    m.reading_ppm,
+                    m.range_ppm,
+                    m.range_v,
+                    m.distribution.describe()
+                )
+            })
             .collect::<Vec<_>>()
             .join(" / ")
     );

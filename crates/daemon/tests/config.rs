@@ -1003,6 +1003,27 @@ fn uncertainty_and_model_load_and_bad_values_are_named_with_file_and_line() {
     );
     let message = parse_err(&format!("{MINIMAL}[uncertainty]\nbraket_arcsec = 60\n"));
     assert!(message.contains("braket_arcsec"), "{message}");
+    // A bound can be stated as k sigma of a normal; a k below one is refused by name.
+    let normal = format!(
+        "{MINIMAL}[uncertainty]\nbracket_distribution = {{ normal_k = 2.0 }}\n\
+         voltmeter_distribution = {{ normal_k = 1.96 }}\n"
+    );
+    let t = parse(&normal).unwrap().uncertainty.tolerances(false);
+    use trical_solver::uncertainty::BoundDistribution;
+    assert_eq!(t.bracket_distribution, BoundDistribution::NormalK(2.0));
+    assert_eq!(t.shaft_tilt_distribution, BoundDistribution::Rectangular);
+    assert_eq!(
+        t.voltmeters[1].distribution,
+        BoundDistribution::NormalK(1.96)
+    );
+    let message = parse_err(&normal.replace("normal_k = 2.0", "normal_k = 0.5"));
+    assert!(
+        message.contains("[uncertainty] bracket_distribution = { normal_k = 0.5 }: the bound must be at least one standard deviation"),
+        "{message}"
+    );
+    assert!(message.starts_with("cfg/lab.toml:"), "{message}");
+    let message = parse_err(&normal.replace("{ normal_k = 2.0 }", "\"triangular\""));
+    assert!(message.contains("triangular"), "{message}");
     let message =
         parse_err(&text.replace("[uncertainty]", "[plan]\nmodel = \"cubic\"\n[uncertainty]"));
     assert!(message.contains("cubic"), "{message}");

@@ -184,11 +184,24 @@ pub(crate) fn expanded_statement(report: &SolutionReport) -> Option<String> {
 pub(crate) fn tolerances_statement(report: &SolutionReport) -> Option<String> {
     let t = &report.uncertainty.as_ref()?.tolerances;
     let m = &t.voltmeters[0];
+    let of = |d: trical_solver::uncertainty::BoundDistribution| format!(" ({})", d.describe());
+    // One note after the three angles when they share a distribution, else one each.
+    let (tilt, zero, bracket) = if t.shaft_tilt_distribution == t.bracket_distribution
+        && t.phi_zero_distribution == t.bracket_distribution
+    {
+        (String::new(), String::new(), of(t.bracket_distribution))
+    } else {
+        (
+            of(t.shaft_tilt_distribution),
+            of(t.phi_zero_distribution),
+            of(t.bracket_distribution),
+        )
+    };
     Some(format!(
-        "Type B from the bench's tolerances: shaft tilt alpha1 +-{}\", zero of the angle alpha2 \
-         +-{}\", bracket alpha3 +-{}\" per axis (rectangular); angle setting alpha4 {}\" (3 sigma); \
-         encoder noise {}\" (1 sigma) and resolution {}\"; voltmeters +-({} ppm of reading + {} \
-         ppm of the {} V range) (rectangular{}).",
+        "Type B from the bench's tolerances: shaft tilt alpha1 +-{}\"{tilt}, zero of the angle \
+         alpha2 +-{}\"{zero}, bracket alpha3 +-{}\" per axis{bracket}; angle setting alpha4 {}\" \
+         (3 sigma); encoder noise {}\" (1 sigma) and resolution {}\"; voltmeters +-({} ppm of \
+         reading + {} ppm of the {} V range) ({}{}).",
         t.shaft_tilt_arcsec,
         t.phi_zero_arcsec,
         t.bracket_arcsec,
@@ -198,6 +211,7 @@ pub(crate) fn tolerances_statement(report: &SolutionReport) -> Option<String> {
         m.reading_ppm,
         m.range_ppm,
         m.range_v,
+        m.distribution.describe(),
         if t.shared_voltmeter {
             ", one voltmeter for every channel"
         } else {

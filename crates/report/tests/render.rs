@@ -632,3 +632,59 @@ fn passport_and_certificate_summarise_the_angle_corrections_and_name_a_suspect_s
     let html = certificate_html(&cert).unwrap();
     assert!(html.contains("<ul id=\"suspect-angles\">\n<li>row 6: -26.00 arcsec (28.1 sigma)</li>"));
 }
+
+/// The tolerances' statement says how each bound was taken: rectangular by default (the
+/// seed's), and as a lab states it otherwise; passport and certificate alike.
+#[test]
+fn the_tolerances_statement_names_each_bounds_distribution() {
+    use trical_solver::uncertainty::{BenchTolerances, BoundDistribution};
+    // The passport wraps its paragraphs: compare with whitespace collapsed.
+    let flat = |s: &str| s.split_whitespace().collect::<Vec<_>>().join(" ");
+    let cert = common::standard_least_squares();
+    let text = flat(&passport_text(&cert));
+    assert!(
+        text.contains("alpha3 +-90\" per axis (rectangular);")
+            && text.contains("V range) (rectangular, one per channel)."),
+        "{text}"
+    );
+    let plan = trical_solver::TestPlan::standard();
+    let (_, readings) = trical_solver::simulate::example_test(&plan, common::SEED);
+    let mut tolerances = BenchTolerances {
+        bracket_distribution: BoundDistribution::NormalK(2.0),
+        ..BenchTolerances::default()
+    };
+    for m in &mut tolerances.voltmeters {
+        m.distribution = BoundDistribution::NormalK(1.96);
+    }
+    let options = trical_solver::SolveOptions {
+        tolerances,
+        ..trical_solver::SolveOptions::default()
+    };
+    let solution = trical_solver::solve(
+        trical_solver::SolverKind::LeastSquares
+            .estimator_for(&tolerances)
+            .as_ref(),
+        &readings,
+        &options,
+    )
+    .unwrap();
+    let report = SolutionReport::new(
+        &solution,
+        &readings,
+        trical_solver::units::STANDARD_GRAVITY_MPS2,
+    )
+    .unwrap();
+    let cert = common::certificate(&plan, report, readings);
+    let html = flat(&certificate_html(&cert).unwrap()).replace("&quot;", "\"");
+    let text = flat(&passport_text(&cert));
+    for doc in [&html, &text] {
+        assert!(
+            doc.contains(
+                "alpha1 +-5\" (rectangular), zero of the angle alpha2 +-5\" (rectangular)"
+            ) && doc.contains("alpha3 +-90\" per axis (normal, the bound 2 sigma);")
+                && doc.contains("V range) (normal, the bound 1.96 sigma, one per channel)."),
+            "{}",
+            &doc[doc.find("Type B from").unwrap_or(0)..][..600]
+        );
+    }
+}

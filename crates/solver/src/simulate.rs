@@ -11,6 +11,7 @@ use crate::geometry::{BenchErrors, Mounting};
 use crate::model::Coefficients;
 use crate::plan::TestPlan;
 use crate::reading::Reading;
+use crate::tolerances::{BoundDistribution, VoltmeterAccuracy};
 use crate::units::normalize_deg;
 
 /// A typical navigation-grade block: offsets of a few hundred mV, scale factors near 1 V/g and
@@ -218,9 +219,25 @@ impl BenchErrorMagnitudes {
     }
 }
 
+/// The error a uniform draw `uniform` in `[-bound, bound]` stands for under `distribution`:
+/// itself when rectangular, else the normal quantile of the same probability (so a seed draws
+/// the same stream of numbers whatever the distributions stated).
+fn as_distributed(uniform: f64, bound: f64, distribution: BoundDistribution) -> f64 {
+    match distribution {
+        BoundDistribution::Rectangular => uniform,
+        BoundDistribution::NormalK(_) if bound <= 0.0 => 0.0,
+        BoundDistribution::NormalK(k) => {
+            use statrs::distribution::ContinuousCDF;
+            let p = ((uniform / bound + 1.0) / 2.0).clamp(1e-12, 1.0 - 1e-12);
+            statrs::distribution::Normal::new(0.0, bound / k).map_or(0.0, |n| n.inverse_cdf(p))
+        }
+    }
+}
+
 /// A simulated test of `truth` on one random stand drawn from the tolerances a lab states for
 /// it (the distributions of [`crate::uncertainty`]): alpha1..alpha3 and each voltmeter's gain
-/// and offset uniform within their bounds, alpha4 normal with its three-sigma bound, the
+/// and offset as their bounds are stated (uniform within them unless stated normal, see
+/// [`BoundDistribution`]), alpha4 normal with its three-sigma bound, the
 /// encoder's noise normal and its reading quantised to its resolution, the readings' noise
 /// `noise_v` (one sigma of an averaged reading). The ground truth of the honesty tests.
 pub fn sample_from_tolerances<R: Rng + ?Sized>(
@@ -238,6 +255,26 @@ pub fn sample_from_tolerances<R: Rng + ?Sized>(
         noise_v,
     };
     let mut test = magnitudes.sample_test(truth, mountings, true, rng);
+    let errors = &mut test.errors;
+    errors.shaft_tilt_arcsec = as_distributed(
+        errors.shaft_tilt_arcsec,
+        tolerances.shaft_tilt_arcsec,
+        tolerances.shaft_tilt_distribution,
+    );
+    errors.phi_zero_arcsec = as_distributed(
+        errors.phi_zero_arcsec,
+        tolerances.phi_zero_arcsec,
+        tolerances.phi_zero_distribution,
+    );
+    for axes in errors.bracket_arcsec.values_mut() {
+        for e in axes.iter_mut() {
+            *e = as_distributed(
+                *e,
+                tolerances.bracket_arcsec,
+                tolerances.bracket_distribution,
+            );
+        }
+    }
     test.encoder_noise_arcsec = tolerances.encoder_noise_arcsec;
     test.encoder_resolution_arcsec = tolerances.encoder_resolution_arcsec;
     let mut uniform = |bound: f64| -> f64 {
@@ -249,16 +286,22 @@ pub fn sample_from_tolerances<R: Rng + ?Sized>(
             0.0
         }
     };
+    let mut meter_errors = |meter: VoltmeterAccuracy| {
+        let (gain, offset) = (meter.gain_bound(), meter.offset_bound_v());
+        (
+            as_distributed(uniform(gain), gain, meter.distribution),
+            as_distributed(uniform(offset), offset, meter.distribution),
+        )
+    };
     if tolerances.shared_voltmeter {
-        let meter = tolerances.voltmeters[0];
-        let (gain, offset) = (uniform(meter.gain_bound()), uniform(meter.offset_bound_v()));
+        let (gain, offset) = meter_errors(tolerances.voltmeters[0]);
         test.voltmeter_gain = [gain; 3];
         test.voltmeter_offset_v = [offset; 3];
     } else {
         for c in 0..3 {
-            let meter = tolerances.voltmeters[c];
-            test.voltmeter_gain[c] = uniform(meter.gain_bound());
-            test.voltmeter_offset_v[c] = uniform(meter.offset_bound_v());
+            let (gain, offset) = meter_errors(tolerances.voltmeters[c]);
+            test.voltmeter_gain[c] = gain;
+            test.voltmeter_offset_v[c] = offset;
         }
     }
     test
@@ -284,6 +327,31 @@ pub fn example_test(plan: &TestPlan, seed: u64) -> (SimulatedTest, Vec<Reading>)
 mod tests {
     use super::*;
     use rand::SeedableRng;
+
+    #[test]
+    fn a_bound_stated_normal_is_drawn_normal_with_its_sigma() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(2);
+        let uniform = Uniform::new_inclusive(-90.0, 90.0).unwrap();
+        let draws: Vec<f64> = (0..20_000)
+            .map(|_| {
+                as_distributed(
+                    uniform.sample(&mut rng),
+                    90.0,
+                    BoundDistribution::NormalK(2.0),
+                )
+            })
+            .collect();
+        let n = draws.len() as f64;
+        let std = (draws.iter().map(|d| d * d).sum::<f64>() / n).sqrt();
+        assert!((std / 45.0 - 1.0).abs() < 0.02, "{std}");
+        // A normal's 4.55 % beyond two sigma (a rectangle has none beyond its bound).
+        let beyond = draws.iter().filter(|d| d.abs() > 90.0).count() as f64 / n;
+        assert!((beyond - 0.0455).abs() < 0.005, "{beyond}");
+        assert_eq!(
+            as_distributed(12.5, 90.0, BoundDistribution::Rectangular),
+            12.5
+        );
+    }
 
     #[test]
     fn perfect_readings_follow_the_model() {

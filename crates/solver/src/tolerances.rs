@@ -4,6 +4,65 @@
 
 use serde::{Deserialize, Serialize};
 
+/// What a lab knows of an error within its stated bound, and so the standard uncertainty the
+/// bound gives (GUM 4.3). A configuration file writes `"rectangular"` or `{ normal_k = 2.0 }`.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum BoundDistribution {
+    /// Only the bound is known: the error is as likely anywhere within it (GUM 4.3.7),
+    /// `u = bound / sqrt 3`. The default, and the right statement for a bare tolerance or a
+    /// manufacturer's specification that states no confidence level (EA-4/02 M:2022, 3.3.3).
+    #[default]
+    Rectangular,
+    /// The bound is `k` standard deviations of a normal distribution (GUM 4.3.3-4.3.4): a
+    /// calibration certificate's `U` at its `k`, a specification stated at a confidence level
+    /// (95 %: `k = 1.96`), or the spread an inspection measured. `u = bound / k`.
+    NormalK(f64),
+}
+
+impl BoundDistribution {
+    /// The standard uncertainty of an error stated by `bound` with this distribution.
+    pub fn standard_uncertainty(self, bound: f64) -> f64 {
+        match self {
+            BoundDistribution::Rectangular => bound / 3f64.sqrt(),
+            BoundDistribution::NormalK(k) => bound / k,
+        }
+    }
+
+    /// Whether the error is rectangular (else normal).
+    pub fn is_rectangular(self) -> bool {
+        self == BoundDistribution::Rectangular
+    }
+
+    /// The distribution's name in a budget table: `rectangular` or `normal`.
+    pub fn name(self) -> &'static str {
+        match self {
+            BoundDistribution::Rectangular => "rectangular",
+            BoundDistribution::NormalK(_) => "normal",
+        }
+    }
+
+    /// How a statement of the tolerances describes a bound: `rectangular` or
+    /// `normal, the bound 2 sigma`.
+    pub fn describe(self) -> String {
+        match self {
+            BoundDistribution::Rectangular => "rectangular".to_string(),
+            BoundDistribution::NormalK(k) => format!("normal, the bound {k} sigma"),
+        }
+    }
+
+    /// Checks a stated distribution; the error names `field` and says what is wrong.
+    pub fn validate(self, field: &str) -> Result<(), String> {
+        match self {
+            BoundDistribution::NormalK(k) if !(k.is_finite() && k >= 1.0) => Err(format!(
+                "{field} = {{ normal_k = {k} }}: the bound must be at least one standard \
+                 deviation (normal_k >= 1; 2 for a certificate's U at k = 2, 1.96 for 95 %)"
+            )),
+            _ => Ok(()),
+        }
+    }
+}
+
 /// A voltmeter's accuracy specification for its calibration interval, as the manufacturer
 /// states it: `+-(reading_ppm of the reading + range_ppm of the range)`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -14,6 +73,10 @@ pub struct VoltmeterAccuracy {
     pub range_ppm: f64,
     /// The range the channel is measured on, volts.
     pub range_v: f64,
+    /// How the specification's bound is distributed (rectangular unless the manufacturer states
+    /// a confidence level).
+    #[serde(default)]
+    pub distribution: BoundDistribution,
 }
 
 impl VoltmeterAccuracy {
@@ -26,6 +89,7 @@ impl VoltmeterAccuracy {
             reading_ppm: 35.0,
             range_ppm: 5.0,
             range_v: 10.0,
+            distribution: BoundDistribution::Rectangular,
         }
     }
 
@@ -35,6 +99,7 @@ impl VoltmeterAccuracy {
             reading_ppm: 0.0,
             range_ppm: 0.0,
             range_v: 10.0,
+            distribution: BoundDistribution::Rectangular,
         }
     }
 
@@ -54,12 +119,21 @@ impl VoltmeterAccuracy {
 /// [`crate::simulate::BenchErrorMagnitudes`].
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct BenchTolerances {
-    /// alpha1: bound of the shaft's tilt (rectangular), arc-seconds.
+    /// alpha1: bound of the shaft's tilt, arc-seconds.
     pub shaft_tilt_arcsec: f64,
-    /// alpha2: bound of the error of the zero of the angle (rectangular), arc-seconds.
+    /// How alpha1's bound is distributed.
+    #[serde(default)]
+    pub shaft_tilt_distribution: BoundDistribution,
+    /// alpha2: bound of the error of the zero of the angle, arc-seconds.
     pub phi_zero_arcsec: f64,
-    /// alpha3: bound of the bracket's rotation per axis and mounting (rectangular), arc-seconds.
+    /// How alpha2's bound is distributed.
+    #[serde(default)]
+    pub phi_zero_distribution: BoundDistribution,
+    /// alpha3: bound of the bracket's rotation per axis and mounting, arc-seconds.
     pub bracket_arcsec: f64,
+    /// How alpha3's bound is distributed.
+    #[serde(default)]
+    pub bracket_distribution: BoundDistribution,
     /// alpha4: three-sigma bound of the dividing head's setting error (normal), arc-seconds;
     /// used for estimators or rows without an encoder reading.
     pub angle_setting_arcsec: f64,
@@ -80,8 +154,11 @@ impl BenchTolerances {
     pub fn seed() -> Self {
         BenchTolerances {
             shaft_tilt_arcsec: 5.0,
+            shaft_tilt_distribution: BoundDistribution::Rectangular,
             phi_zero_arcsec: 5.0,
+            phi_zero_distribution: BoundDistribution::Rectangular,
             bracket_arcsec: 90.0,
+            bracket_distribution: BoundDistribution::Rectangular,
             angle_setting_arcsec: 10.0,
             encoder_noise_arcsec: 0.0,
             encoder_resolution_arcsec: 0.0,
@@ -94,8 +171,11 @@ impl BenchTolerances {
     pub fn none() -> Self {
         BenchTolerances {
             shaft_tilt_arcsec: 0.0,
+            shaft_tilt_distribution: BoundDistribution::Rectangular,
             phi_zero_arcsec: 0.0,
+            phi_zero_distribution: BoundDistribution::Rectangular,
             bracket_arcsec: 0.0,
+            bracket_distribution: BoundDistribution::Rectangular,
             angle_setting_arcsec: 0.0,
             encoder_noise_arcsec: 0.0,
             encoder_resolution_arcsec: 0.0,
@@ -120,13 +200,18 @@ impl Default for BenchTolerances {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct TolerancesConfig {
-    /// alpha1: bound of the shaft's tilt (rectangular), arc-seconds. Default 5.
+    /// alpha1: bound of the shaft's tilt, arc-seconds. Default 5.
     pub shaft_tilt_arcsec: f64,
-    /// alpha2: bound of the error of the angle's zero (rectangular), arc-seconds. Default 5.
+    /// How alpha1's bound is distributed. Default rectangular.
+    pub shaft_tilt_distribution: BoundDistribution,
+    /// alpha2: bound of the error of the angle's zero, arc-seconds. Default 5.
     pub phi_zero_arcsec: f64,
-    /// alpha3: bound of the bracket's rotation per axis and mounting (rectangular),
-    /// arc-seconds. Default 90.
+    /// How alpha2's bound is distributed. Default rectangular.
+    pub phi_zero_distribution: BoundDistribution,
+    /// alpha3: bound of the bracket's rotation per axis and mounting, arc-seconds. Default 90.
     pub bracket_arcsec: f64,
+    /// How alpha3's bound is distributed. Default rectangular.
+    pub bracket_distribution: BoundDistribution,
     /// alpha4: three-sigma bound of the head's setting error (normal), arc-seconds; used where
     /// an estimator does not use the encoder. Default 10.
     pub angle_setting_arcsec: f64,
@@ -141,6 +226,9 @@ pub struct TolerancesConfig {
     pub voltmeter_range_ppm: f64,
     /// ... the range the channels are measured on, volts. Default 10.
     pub voltmeter_range_v: f64,
+    /// How the voltmeters' specification is distributed. Default rectangular (a specification
+    /// without a stated confidence level, as the 34401A's).
+    pub voltmeter_distribution: BoundDistribution,
 }
 
 impl Default for TolerancesConfig {
@@ -148,14 +236,18 @@ impl Default for TolerancesConfig {
         let meter = VoltmeterAccuracy::hp34401a_one_year_10v();
         TolerancesConfig {
             shaft_tilt_arcsec: 5.0,
+            shaft_tilt_distribution: BoundDistribution::Rectangular,
             phi_zero_arcsec: 5.0,
+            phi_zero_distribution: BoundDistribution::Rectangular,
             bracket_arcsec: 90.0,
+            bracket_distribution: BoundDistribution::Rectangular,
             angle_setting_arcsec: 10.0,
             encoder_noise_arcsec: 1.0,
             encoder_resolution_arcsec: 0.36,
             voltmeter_reading_ppm: meter.reading_ppm,
             voltmeter_range_ppm: meter.range_ppm,
             voltmeter_range_v: meter.range_v,
+            voltmeter_distribution: meter.distribution,
         }
     }
 }
@@ -167,11 +259,15 @@ impl TolerancesConfig {
             reading_ppm: self.voltmeter_reading_ppm,
             range_ppm: self.voltmeter_range_ppm,
             range_v: self.voltmeter_range_v,
+            distribution: self.voltmeter_distribution,
         };
         BenchTolerances {
             shaft_tilt_arcsec: self.shaft_tilt_arcsec,
+            shaft_tilt_distribution: self.shaft_tilt_distribution,
             phi_zero_arcsec: self.phi_zero_arcsec,
+            phi_zero_distribution: self.phi_zero_distribution,
             bracket_arcsec: self.bracket_arcsec,
+            bracket_distribution: self.bracket_distribution,
             angle_setting_arcsec: self.angle_setting_arcsec,
             encoder_noise_arcsec: self.encoder_noise_arcsec,
             encoder_resolution_arcsec: self.encoder_resolution_arcsec,
@@ -210,6 +306,14 @@ impl TolerancesConfig {
                     self.voltmeter_range_v
                 ),
             ));
+        }
+        for (name, distribution) in [
+            ("shaft_tilt_distribution", self.shaft_tilt_distribution),
+            ("phi_zero_distribution", self.phi_zero_distribution),
+            ("bracket_distribution", self.bracket_distribution),
+            ("voltmeter_distribution", self.voltmeter_distribution),
+        ] {
+            distribution.validate(name).map_err(|e| (name, e))?;
         }
         Ok(())
     }

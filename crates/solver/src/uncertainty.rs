@@ -21,9 +21,10 @@
 //!
 //! Type A: each row's standard error of the mean (its sample std over `sqrt(n)`, `n - 1`
 //! degrees of freedom), or, when the rows carry no stds, each channel's residual scatter with
-//! the fit's residual degrees of freedom. Type B errors are bounds of rectangular distributions
-//! (GUM 4.3.7: alpha1, alpha2, alpha3, the voltmeters' specifications, the encoder's
-//! quantisation) or normal ones (alpha4 as a three-sigma bound, the encoder's noise as one
+//! the fit's residual degrees of freedom. Type B errors are bounds: of rectangular distributions
+//! by default (GUM 4.3.7: alpha1, alpha2, alpha3, the voltmeters' specifications, the
+//! encoder's quantisation), or of normal ones where the lab states so (a [`BoundDistribution`]
+//! of `k` sigma, GUM 4.3.3; alpha4 is always a three-sigma bound, the encoder's noise one
 //! sigma), with infinite degrees of freedom (GUM G.4.2).
 //!
 //! The effective degrees of freedom follow Welch-Satterthwaite (GUM G.4.1). The coverage
@@ -42,7 +43,9 @@ use crate::geometry::{BenchErrors, Mounting};
 use crate::model::Coefficients;
 use crate::reading::Reading;
 
-pub use crate::tolerances::{BenchTolerances, TolerancesConfig, VoltmeterAccuracy};
+pub use crate::tolerances::{
+    BenchTolerances, BoundDistribution, TolerancesConfig, VoltmeterAccuracy,
+};
 
 /// The coverage probability of every expanded uncertainty: 95.45 %, the probability of
 /// `|z| <= 2` for a normal distribution (GUM table G.1).
@@ -251,6 +254,8 @@ struct Elementary {
     sigma: f64,
     /// Whether the error is rectangular (else normal).
     rectangular: bool,
+    /// Its distribution as the budget table names it.
+    distribution: &'static str,
     dy: DVector<f64>,
 }
 
@@ -307,7 +312,6 @@ fn elementary_errors(
     tolerances: &BenchTolerances,
 ) -> Vec<Elementary> {
     let n = readings.len();
-    let rectangular = |bound: f64| bound / 3f64.sqrt();
     let angles_deg: Vec<f64> = readings
         .iter()
         .map(|r| {
@@ -323,8 +327,11 @@ fn elementary_errors(
     if tolerances.shaft_tilt_arcsec > 0.0 {
         out.push(Elementary {
             source: UncertaintySource::ShaftTilt,
-            sigma: rectangular(tolerances.shaft_tilt_arcsec),
-            rectangular: true,
+            sigma: tolerances
+                .shaft_tilt_distribution
+                .standard_uncertainty(tolerances.shaft_tilt_arcsec),
+            rectangular: tolerances.shaft_tilt_distribution.is_rectangular(),
+            distribution: tolerances.shaft_tilt_distribution.name(),
             dy: derivative(coefficients, readings, &angles_deg, &|e, h| {
                 e.shaft_tilt_arcsec = h;
                 none()
@@ -334,8 +341,11 @@ fn elementary_errors(
     if tolerances.phi_zero_arcsec > 0.0 {
         out.push(Elementary {
             source: UncertaintySource::AngleZero,
-            sigma: rectangular(tolerances.phi_zero_arcsec),
-            rectangular: true,
+            sigma: tolerances
+                .phi_zero_distribution
+                .standard_uncertainty(tolerances.phi_zero_arcsec),
+            rectangular: tolerances.phi_zero_distribution.is_rectangular(),
+            distribution: tolerances.phi_zero_distribution.name(),
             dy: derivative(coefficients, readings, &angles_deg, &|e, h| {
                 e.phi_zero_arcsec = h;
                 none()
@@ -350,8 +360,11 @@ fn elementary_errors(
             for axis in 0..3 {
                 out.push(Elementary {
                     source: UncertaintySource::Bracket,
-                    sigma: rectangular(tolerances.bracket_arcsec),
-                    rectangular: true,
+                    sigma: tolerances
+                        .bracket_distribution
+                        .standard_uncertainty(tolerances.bracket_arcsec),
+                    rectangular: tolerances.bracket_distribution.is_rectangular(),
+                    distribution: tolerances.bracket_distribution.name(),
                     dy: derivative(coefficients, readings, &angles_deg, &|e, h| {
                         let mut rotation = [0.0; 3];
                         rotation[axis] = h;
@@ -378,6 +391,11 @@ fn elementary_errors(
                 sigma,
                 // Noise, or noise and quantisation: normal enough per stop, and one of many.
                 rectangular: false,
+                distribution: if !encoder_used || tolerances.encoder_resolution_arcsec == 0.0 {
+                    "normal"
+                } else {
+                    "normal and rectangular"
+                },
                 dy,
             });
         }
@@ -399,8 +417,9 @@ fn elementary_errors(
             }
             out.push(Elementary {
                 source,
-                sigma: rectangular(meter.gain_bound()),
-                rectangular: true,
+                sigma: meter.distribution.standard_uncertainty(meter.gain_bound()),
+                rectangular: meter.distribution.is_rectangular(),
+                distribution: meter.distribution.name(),
                 dy,
             });
         }
@@ -413,8 +432,11 @@ fn elementary_errors(
             }
             out.push(Elementary {
                 source,
-                sigma: rectangular(meter.offset_bound_v()),
-                rectangular: true,
+                sigma: meter
+                    .distribution
+                    .standard_uncertainty(meter.offset_bound_v()),
+                rectangular: meter.distribution.is_rectangular(),
+                distribution: meter.distribution.name(),
                 dy,
             });
         }
@@ -501,6 +523,8 @@ pub fn evaluate(
     let mut cov_b = DMatrix::zeros(count, count);
     let mut per_source: std::collections::BTreeMap<UncertaintySource, Vec<f64>> =
         Default::default();
+    let mut distribution_of: std::collections::BTreeMap<UncertaintySource, &'static str> =
+        Default::default();
     // Per coefficient: the rectangular errors' half-widths and the normal ones' variance.
     let mut rectangular_half_widths: Vec<Vec<f64>> = vec![Vec::new(); count];
     let mut normal_b_variance = vec![0.0; count];
@@ -515,6 +539,7 @@ pub fn evaluate(
                 normal_b_variance[i] += effect[i].powi(2);
             }
         }
+        distribution_of.insert(e.source, e.distribution);
         let slot = per_source
             .entry(e.source)
             .or_insert_with(|| vec![0.0; count]);
@@ -548,17 +573,7 @@ pub fn evaluate(
                 contributions.push(Contribution {
                     source: *source,
                     evaluation: EvaluationType::B,
-                    distribution: match source {
-                        UncertaintySource::AngleReading if !encoder_used => "normal",
-                        UncertaintySource::AngleReading
-                            if tolerances.encoder_resolution_arcsec == 0.0 =>
-                        {
-                            "normal"
-                        }
-                        UncertaintySource::AngleReading => "normal and rectangular",
-                        _ => "rectangular",
-                    }
-                    .to_string(),
+                    distribution: distribution_of[source].to_string(),
                     standard_uncertainty: var[i].sqrt(),
                     degrees_of_freedom: None,
                 });
@@ -667,6 +682,51 @@ mod tests {
         assert_eq!(degrees_of_freedom_text(None), "inf");
         assert_eq!(degrees_of_freedom_text(Some(2e6)), "inf");
         assert_eq!(degrees_of_freedom_text(Some(19.4)), "19");
+    }
+
+    /// A bound stated as `k` sigma of a normal gives `u = bound / k`, is named normal in the
+    /// budget, and leaves the coverage factor to Student's t; stated rectangular, the same
+    /// bound gives `bound / sqrt 3` and (dominant on Kxx) a convolved `k` near 1.65.
+    #[test]
+    fn a_bound_stated_normal_gives_its_sigma_and_a_normal_coverage_factor() {
+        use crate::plan::TestPlan;
+        use crate::{solve, SolveOptions, SolverKind};
+        let (_, readings) = crate::simulate::example_test(&TestPlan::standard(), 5);
+        let budget_of = |distribution: BoundDistribution| {
+            let meter = VoltmeterAccuracy {
+                distribution,
+                ..VoltmeterAccuracy::hp34401a_one_year_10v()
+            };
+            let tolerances = BenchTolerances {
+                voltmeters: [meter; 3],
+                ..BenchTolerances::none()
+            };
+            let options = SolveOptions {
+                tolerances,
+                ..SolveOptions::default()
+            };
+            let estimator = SolverKind::ClosedForm.estimator_for(&tolerances);
+            let solution = solve(estimator.as_ref(), &readings, &options).unwrap();
+            let u = solution.uncertainty.unwrap();
+            u.budget[3].clone() // Kxx
+        };
+        let rectangular = budget_of(BoundDistribution::Rectangular);
+        let normal = budget_of(BoundDistribution::NormalK(2.0));
+        let meter = |b: &CoefficientBudget| {
+            b.contributions
+                .iter()
+                .find(|c| c.source == UncertaintySource::VoltmeterX)
+                .cloned()
+                .unwrap()
+        };
+        let ratio = meter(&normal).standard_uncertainty / meter(&rectangular).standard_uncertainty;
+        assert!((ratio - 3f64.sqrt() / 2.0).abs() < 1e-9, "{ratio}");
+        assert_eq!(meter(&rectangular).distribution, "rectangular");
+        assert_eq!(meter(&normal).distribution, "normal");
+        assert_eq!(rectangular.coverage_method, CoverageMethod::Convolution);
+        assert!(rectangular.coverage_factor < 1.8, "{rectangular:?}");
+        assert_eq!(normal.coverage_method, CoverageMethod::StudentT);
+        assert!(normal.coverage_factor >= 2.0, "{normal:?}");
     }
 
     #[test]
