@@ -271,3 +271,85 @@ fn every_view_of_a_temperature_run_is_free_of_console_errors_on_a_laptop_and_a_t
         );
     }
 }
+
+/// A run settled adaptively on a bench with transients, one stop creeping so that it never
+/// settles: the run view shows every stop's settle time and verdict exactly as readings.csv
+/// records them, and its settling fact names the stop that did not settle.
+#[test]
+fn the_run_view_shows_each_stops_settling_as_readings_csv_records_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let lab = Lab::start_adaptive(dir.path());
+    // The run's first move is the mount of M1: its first stop creeps on channel y.
+    lab.sim()
+        .inject(trical_sim::Fault::Creep {
+            channel: 1,
+            volts_per_s: 1e-6,
+        })
+        .unwrap();
+    let id = lab.calibrate("SETTLE-1", SOLVER);
+    let csv = std::fs::read(dir.path().join("data/runs").join(&id).join("readings.csv")).unwrap();
+    let recorded = trical_readings::parse(csv.as_slice()).unwrap().readings;
+    assert_eq!(recorded.len(), 54);
+    let shown = run_script(
+        "settling.mjs",
+        &[("CONSOLE_URL", &lab.web_url), ("RUN_ID", &id)],
+    );
+    assert_no_console_problems(&shown);
+    let stops = shown["stops"].as_array().unwrap();
+    assert_eq!(stops.len(), 54, "{shown}");
+    for (reading, stop) in recorded.iter().zip(stops) {
+        let settling = reading
+            .settling
+            .as_ref()
+            .expect("an adaptive stop's settling");
+        let at = format!(
+            "{} pass {} pos {}",
+            reading.mounting, reading.pass, reading.position
+        );
+        assert_eq!(
+            stop["settleS"].as_f64(),
+            Some(settling.settle_s),
+            "{at}: {stop}"
+        );
+        assert_eq!(
+            stop["settled"].as_bool(),
+            Some(settling.settled),
+            "{at}: {stop}"
+        );
+        let text = stop["text"].as_str().unwrap();
+        let verdict = if settling.settled {
+            " · settled in "
+        } else {
+            " · NOT settled in "
+        };
+        assert!(
+            text.starts_with(&at) && text.contains(verdict),
+            "{at}: {text}"
+        );
+    }
+    let unsettled: Vec<String> = recorded
+        .iter()
+        .filter(|r| r.settling.as_ref().is_some_and(|s| !s.settled))
+        .map(|r| format!("{} pass {} pos {}", r.mounting, r.pass, r.position))
+        .collect();
+    assert_eq!(unsettled, ["M1 pass 1 pos 1"], "only the creeping stop");
+    let fact = shown["settling"].as_str().unwrap();
+    let longest = recorded
+        .iter()
+        .map(|r| r.settling.as_ref().unwrap().settle_s)
+        .fold(0.0, f64::max);
+    let shown_longest: f64 = fact
+        .strip_prefix("54 stops, longest ")
+        .and_then(|rest| rest.split(" s,").next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("no longest settle time in {fact:?}"));
+    assert!(
+        (shown_longest / longest - 1.0).abs() < 5e-3,
+        "{fact}: the longest recorded is {longest} s"
+    );
+    assert!(
+        fact.ends_with(", 1 NOT settled: M1 pass 1 pos 1 phi 0°"),
+        "{fact}"
+    );
+    assert_eq!(shown["settlingWarns"], true);
+}

@@ -101,10 +101,46 @@ impl Lab {
         Self::start_with_bench(dir, extra, &bench)
     }
 
+    /// Starts a daemon in `dir` whose bench has the simulator's transients after every move
+    /// (`[transient]`'s defaults) and settles each stop adaptively; its durations are the
+    /// simulated ones at the time scale 0.0005: a minimum of 1 s, a limit of 500 s, time
+    /// constants credited up to 60 s.
+    pub fn start_adaptive(dir: &Path) -> Lab {
+        let bench = format!("{}[transient]\n", bench_config_text(U0_V));
+        let plan = format!(
+            "settling = \"adaptive\"\nsettle_limit_s = {}\nsettle_tau_max_s = {}\n\
+             target_std_v = 2e-7\n",
+            500.0 * 0.0005,
+            60.0 * 0.0005
+        );
+        Self::start_with_bench_and_plan(dir, "", &bench, &plan, 1.0 * 0.0005)
+    }
+
+    /// The simulated bench the daemon runs on (to inject faults).
+    pub fn sim(&self) -> std::sync::Arc<trical_sim::RunningBench> {
+        let daemon = self.daemon.as_ref().expect("the daemon runs");
+        daemon.sim.clone().expect("[sim] started a bench")
+    }
+
     fn start_with_bench(dir: &Path, extra: &str, bench_config: &str) -> Lab {
+        Self::start_with_bench_and_plan(dir, extra, bench_config, "", 0.0)
+    }
+
+    /// As [`Lab::start_with_bench`], with `plan` added to `[plan]` and its `settle_s`.
+    fn start_with_bench_and_plan(
+        dir: &Path,
+        extra: &str,
+        bench_config: &str,
+        plan: &str,
+        settle_s: f64,
+    ) -> Lab {
         std::fs::write(dir.join("sim-bench.toml"), bench_config).unwrap();
         let path = dir.join("tricald.toml");
-        std::fs::write(&path, daemon_config_text(extra)).unwrap();
+        let text = daemon_config_text(extra).replace(
+            "[plan]\nsettle_s = 0.0\n",
+            &format!("[plan]\nsettle_s = {settle_s}\n{plan}"),
+        );
+        std::fs::write(&path, text).unwrap();
         let config = Config::load(&path).unwrap();
         let runtime = tokio::runtime::Builder::new_multi_thread()
             .worker_threads(2)

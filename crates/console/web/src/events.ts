@@ -1,6 +1,6 @@
 // One run event as a readable line: its kind and details.
 import type { RunEvent } from "../gen/trical/v1/bench_pb";
-import { fixed, stateName, stopText, trimNum } from "./format";
+import { fixed, settlingText, stateName, stopText, trimNum } from "./format";
 
 export function eventKind(ev: RunEvent): string {
   switch (ev.kind.case) {
@@ -31,6 +31,7 @@ export function eventDetails(ev: RunEvent): string {
       const u = r.uV.map((v) => `${fixed(v, 6)} V`).join(", ");
       let t = `${stopText(r.stop)} · phi read ${fixed(r.phiReadDeg, 4)}° · u_v ${u} · n ${r.nSamples}`;
       if (Number.isFinite(r.temperatureC) && r.temperatureC !== 0) t += ` · ${fixed(r.temperatureC, 2)} °C`;
+      if (r.settling) t += ` · ${settlingText(r.settling)}`;
       return t;
     }
     case "prompt": {

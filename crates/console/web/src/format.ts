@@ -1,5 +1,5 @@
 // Text formatting of the API's values: states, durations, numbers with units, stops, times.
-import { RunState, type StopRef } from "../gen/trical/v1/bench_pb";
+import { RunState, type StopRef, type StopSettling } from "../gen/trical/v1/bench_pb";
 
 export const DASH = "–";
 
@@ -63,4 +63,15 @@ export function dateTime(utc: string): string {
 
 export function megabytes(bytes: bigint): string {
   return bytes === 0n ? DASH : `${(Number(bytes) / 1e6).toFixed(0)} MB`;
+}
+
+/** Seconds to three significant digits ("0.0912 s", "41.5 s", "182 s"); "–" when not finite. */
+export function seconds(sec: number): string {
+  if (!Number.isFinite(sec)) return DASH;
+  return `${sec >= 100 ? Math.round(sec) : Number(sec.toPrecision(3))} s`;
+}
+
+/** A stop's adaptive settling: "settled in 41.5 s", or "NOT settled in 300 s". */
+export function settlingText(s: StopSettling): string {
+  return `${s.settled ? "settled" : "NOT settled"} in ${seconds(s.settleS)}`;
 }

@@ -4,7 +4,7 @@ import { actionButton } from "../access";
 import { client, errorText, isAbort } from "../api";
 import { fill, h, perFrame, setText, throttled } from "../dom";
 import { eventDetails, eventKind } from "../events";
-import { DASH, dateTime, duration, isTerminal, stateName, stopText, timeOfDay, trimNum } from "../format";
+import { DASH, dateTime, duration, isTerminal, seconds, stateName, stopText, timeOfDay, trimNum } from "../format";
 import { mountingDrawing, turnDial } from "../mounting";
 import { drawPlot, plotElement, type Series } from "../plot";
 import type { Route } from "../router";
@@ -29,6 +29,7 @@ export function runView(root: HTMLElement, route: Route, signal: AbortSignal): v
   const mountingEl = cell("run-mounting");
   const passEl = cell("run-pass");
   const positionEl = cell("run-position");
+  const settlingEl = cell("run-settling");
   const meta = h("p", { class: "meta", testid: "run-meta" });
   const banner = h("div", { testid: "run-banner", class: "banner", role: "status", hidden: true });
   const resultLink = h("a", { testid: "run-result-link", href: `#/result/${encodeURIComponent(runId)}`, class: "button-link", hidden: true }, "Result");
@@ -134,6 +135,7 @@ export function runView(root: HTMLElement, route: Route, signal: AbortSignal): v
       h("dt", null, "mounting"), h("dd", null, mountingEl),
       h("dt", null, "pass"), h("dd", null, passEl),
       h("dt", null, "position"), h("dd", null, positionEl),
+      h("dt", null, "settling"), h("dd", null, settlingEl),
     ),
     banner,
     error,
@@ -153,6 +155,9 @@ export function runView(root: HTMLElement, route: Route, signal: AbortSignal): v
   let stopsDoneRun = 0;
   const points: number[][] = [];
   let resultFetched = false;
+  // Adaptive settling, per recorded stop (a stop measured again counts once: its last record).
+  const settleS = new Map<string, number>();
+  const unsettled = new Set<string>();
 
   const setBanner = (kind: string, text: string) => {
     banner.hidden = false;
@@ -170,6 +175,17 @@ export function runView(root: HTMLElement, route: Route, signal: AbortSignal): v
     resumeBtn.enable(state === RunState.PAUSED || state === RunState.SUSPENDED);
     abortBtn.enable(!terminal && state !== RunState.UNSPECIFIED);
     controls.classList.toggle("ended", terminal);
+  };
+  // "54 stops, longest 182 s, all settled" or "..., 1 NOT settled: M1 pass 1 pos 1 phi 0°".
+  const renderSettling = () => {
+    if (settleS.size === 0) return;
+    const longest = Math.max(...settleS.values());
+    const notSettled = [...unsettled];
+    setText(
+      settlingEl,
+      `${settleS.size} stops, longest ${seconds(longest)}, ${notSettled.length ? `${notSettled.length} NOT settled: ${notSettled.join("; ")}` : "all settled"}`,
+    );
+    settlingEl.classList.toggle("warn", notSettled.length > 0);
   };
   const showCurrent = (st: StopRef | undefined) => {
     if (!st || !st.mounting) return;
@@ -258,7 +274,15 @@ export function runView(root: HTMLElement, route: Route, signal: AbortSignal): v
     log.appendChild(
       h(
         "li",
-        { "data-seq": String(ev.seq), "data-time-utc": ev.timeUtc, "data-kind": ev.kind.case ?? "", class: `ev ev-${ev.kind.case ?? "none"}` },
+        {
+          "data-seq": String(ev.seq),
+          "data-time-utc": ev.timeUtc,
+          "data-kind": ev.kind.case ?? "",
+          class: `ev ev-${ev.kind.case ?? "none"}`,
+          ...(ev.kind.case === "stopRecorded" && ev.kind.value.settling
+            ? { "data-settle-s": String(ev.kind.value.settling.settleS), "data-settled": String(ev.kind.value.settling.settled) }
+            : {}),
+        },
         h("span", { class: "ev-time mono" }, timeOfDay(ev.timeUtc)),
         " ",
         h("span", { class: "ev-kind" }, kind),
@@ -285,6 +309,13 @@ export function runView(root: HTMLElement, route: Route, signal: AbortSignal): v
         break;
       case "stopRecorded":
         recorded.add(stopKey(k.value.stop));
+        if (k.value.settling) {
+          const label = stopText(k.value.stop);
+          settleS.set(stopKey(k.value.stop), k.value.settling.settleS);
+          if (k.value.settling.settled) unsettled.delete(label);
+          else unsettled.add(label);
+          renderSettling();
+        }
         points.push(k.value.uV.slice());
         if (k.value.runEtaS > 0) etaS = k.value.runEtaS;
         showCurrent(k.value.stop);
