@@ -2,15 +2,15 @@
 // accepted by clicking, 54 stops to COMPLETED, the certificate opened and approved. Prints the
 // coefficients shown, the events seen and every console problem. Env: CONSOLE_URL, UNIT,
 // SOLVER, APPROVER (and SCREENSHOTS to keep the views' pictures).
-import { launch, main, need, report, shot, shownCoefficients, shownSeqs, watchedPage } from "./lib.mjs";
+import { main, need, openWatchedPage, report, shot, shownCoefficients, shownSeqs } from "./lib.mjs";
 
 main(async () => {
   const url = need("CONSOLE_URL");
   const problems = [];
-  const browser = await launch();
-  const context = await browser.newContext({ viewport: { width: 1366, height: 900 } });
-  const page = await watchedPage(context, problems);
-  page.setDefaultTimeout(120_000);
+  const { browser, page } = await openWatchedPage(problems, {
+    contextOptions: { viewport: { width: 1366, height: 900 } },
+    timeoutMs: 120_000,
+  });
 
   await page.goto(`${url}#/bench`);
   await page.locator('[data-testid="bench-instruments"] tr[data-role]').first().waitFor();

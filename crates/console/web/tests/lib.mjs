@@ -23,6 +23,15 @@ export async function watchedPage(context, problems, label = "page") {
   return page;
 }
 
+/** Headless Chromium and one watched page in a new context of `contextOptions` (a viewport, TLS
+ * errors ignored, ...), its actions timing out after `timeoutMs`. */
+export async function openWatchedPage(problems, { contextOptions = {}, timeoutMs = 60_000 } = {}) {
+  const browser = await launch();
+  const page = await watchedPage(await browser.newContext(contextOptions), problems);
+  page.setDefaultTimeout(timeoutMs);
+  return { browser, page };
+}
+
 /** The environment variable `name`, or a failure saying it is needed. */
 export function need(name) {
   const v = process.env[name];

@@ -3,15 +3,13 @@
 // for COMPLETED (the test kills and restarts the daemon meanwhile). Env: CONSOLE_URL, RUN_ID,
 // READY_FILE (written once the page shows events live, so the test may kill the daemon).
 import { writeFileSync } from "node:fs";
-import { launch, main, need, report, shownSeqs, watchedPage } from "./lib.mjs";
+import { main, need, openWatchedPage, report, shownSeqs } from "./lib.mjs";
 
 main(async () => {
   const url = need("CONSOLE_URL");
   const runId = need("RUN_ID");
   const problems = [];
-  const browser = await launch();
-  const page = await watchedPage(await browser.newContext(), problems);
-  page.setDefaultTimeout(180_000);
+  const { browser, page } = await openWatchedPage(problems, { timeoutMs: 180_000 });
   await page.goto(`${url}#/run/${encodeURIComponent(runId)}`);
   await page.locator('[data-testid="event-log"] > li').first().waitFor();
   writeFileSync(need("READY_FILE"), "ready\n");

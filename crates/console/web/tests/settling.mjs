@@ -1,15 +1,12 @@
 // The run view of a completed run settled adaptively: each recorded stop's settle time and
 // verdict as the page holds them (the log line's data and text), and the run's settling fact.
 // Env: CONSOLE_URL, RUN_ID.
-import { launch, main, need, report, watchedPage } from "./lib.mjs";
+import { main, need, openWatchedPage, report } from "./lib.mjs";
 
 main(async () => {
   const url = need("CONSOLE_URL");
   const problems = [];
-  const browser = await launch();
-  const context = await browser.newContext({ viewport: { width: 1366, height: 900 } });
-  const page = await watchedPage(context, problems);
-  page.setDefaultTimeout(60_000);
+  const { browser, page } = await openWatchedPage(problems, { contextOptions: { viewport: { width: 1366, height: 900 } } });
   await page.goto(`${url}#/run/${encodeURIComponent(need("RUN_ID"))}`);
   // The run's end is the last event: wait for the log to reach it.
   await page.waitForFunction(() => document.querySelector('[data-testid="run-state"]')?.textContent?.trim() === "COMPLETED");

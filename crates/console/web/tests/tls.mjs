@@ -2,14 +2,11 @@
 // (the protocol the browser used is reported: HTTP/2 over TLS). The daemon's certificate is
 // self-signed for the test, so certificate errors are ignored; nothing else is. Env:
 // CONSOLE_URL (https://...), TOKEN.
-import { launch, main, need, report, watchedPage } from "./lib.mjs";
+import { main, need, openWatchedPage, report } from "./lib.mjs";
 
 main(async () => {
   const problems = [];
-  const browser = await launch();
-  const context = await browser.newContext({ ignoreHTTPSErrors: true });
-  const page = await watchedPage(context, problems);
-  page.setDefaultTimeout(60_000);
+  const { browser, page } = await openWatchedPage(problems, { contextOptions: { ignoreHTTPSErrors: true } });
   await page.goto(`${need("CONSOLE_URL")}#/bench`);
   await page.locator('[data-testid="token-input"]').waitFor();
   await page.fill('[data-testid="token-input"]', need("TOKEN"));

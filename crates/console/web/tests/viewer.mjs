@@ -2,7 +2,7 @@
 // the run shown live; every control that acts disabled with its reason; each forced anyway
 // (#...?force=1) refused by the daemon with PERMISSION_DENIED on the page. Env: CONSOLE_URL,
 // TOKEN (the viewer's), RUN_ID (a run waiting at its mounting prompt), DONE_ID (a completed run).
-import { launch, main, need, report, shownSeqs, watchedPage } from "./lib.mjs";
+import { main, need, openWatchedPage, report, shownSeqs } from "./lib.mjs";
 
 const ACTIONS = {
   start: ["start-submit"],
@@ -24,9 +24,7 @@ main(async () => {
   const runId = need("RUN_ID");
   const doneId = need("DONE_ID");
   const problems = [];
-  const browser = await launch();
-  const page = await watchedPage(await browser.newContext(), problems);
-  page.setDefaultTimeout(60_000);
+  const { browser, page } = await openWatchedPage(problems);
   const urls = [];
   page.on("request", (r) => urls.push(r.url()));
 
