@@ -366,3 +366,67 @@ fn solve_fits_temperature_models_to_a_sweep() {
         "{text}"
     );
 }
+
+/// `--tolerances FILE` (an `[uncertainty]` table) sets the type B budget: a bracket bound
+/// stated as two sigma of a normal gives `u = bound / 2` (against the default's
+/// `bound / sqrt 3`) and is named normal; a bad distribution is refused with the file and field.
+#[test]
+fn solve_takes_the_bench_tolerances_and_their_distributions_from_a_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let bracket_of = |tolerances: Option<&std::path::Path>| -> (f64, serde_json::Value) {
+        let mut command = trical();
+        command.args(["solve", "--json", "--solver", "least-squares", "--input"]);
+        command.arg(repo().join("tests/vectors/standard-seed-bench.csv"));
+        if let Some(path) = tolerances {
+            command.arg("--tolerances").arg(path);
+        }
+        let out = command.output().unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let json: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        let kxy = &json["uncertainty"]["budget"][4];
+        let bracket = kxy["contributions"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|c| c["source"] == "bracket")
+            .cloned()
+            .unwrap();
+        (bracket["standard_uncertainty"].as_f64().unwrap(), bracket)
+    };
+    let (default_u, default) = bracket_of(None);
+    assert_eq!(default["distribution"], "rectangular");
+    let path = dir.path().join("lab.toml");
+    std::fs::write(
+        &path,
+        "[uncertainty]\nbracket_arcsec = 60.0\nbracket_distribution = { normal_k = 2.0 }\n",
+    )
+    .unwrap();
+    let (normal_u, normal) = bracket_of(Some(&path));
+    assert_eq!(normal["distribution"], "normal");
+    // Kxy's bracket part scales with the bound's u: (60 / 2) / (90 / sqrt 3).
+    let expected = 30.0 / (90.0 / 3f64.sqrt());
+    assert!(
+        (normal_u / default_u / expected - 1.0).abs() < 1e-6,
+        "{normal_u:e} / {default_u:e}, expected ratio {expected}"
+    );
+    std::fs::write(
+        &path,
+        "[uncertainty]\nbracket_distribution = { normal_k = 0.5 }\n",
+    )
+    .unwrap();
+    trical()
+        .args(["solve", "--input"])
+        .arg(repo().join("tests/vectors/standard-seed-bench.csv"))
+        .arg("--tolerances")
+        .arg(&path)
+        .assert()
+        .code(3)
+        .stderr(predicate::str::contains(format!(
+            "{}: [uncertainty] bracket_distribution = {{ normal_k = 0.5 }}: the bound must be at least one standard deviation",
+            path.display()
+        )));
+}
