@@ -120,8 +120,13 @@ impl LiveView {
                 }
                 // The bar shows the progress itself; only plain lines list each stop.
                 if let (Some(stop), ViewMode::Plain) = (&recorded.stop, self.mode) {
+                    let settling = recorded
+                        .settling
+                        .as_ref()
+                        .map(|s| format!("; {}", settling_text(s)))
+                        .unwrap_or_default();
                     self.line(&format!(
-                        "recorded {} ({}/{}): phi {:.4} deg, U = {} V; ETA {}",
+                        "recorded {} ({}/{}): phi {:.4} deg, U = {} V{settling}; ETA {}",
                         stop_text(stop),
                         self.status.stops_done,
                         self.status.stops_total,
@@ -256,6 +261,25 @@ pub fn stop_text(stop: &pb::StopRef) -> String {
 /// `3 h 25 min`, `12 min`, `40 s`: the daemon's own wording of durations.
 pub use tricald::run::eta::duration_text;
 
+/// A stop's adaptive settling: `settled in 41.5 s`, or `NOT settled in 300 s`.
+pub fn settling_text(settling: &pb::StopSettling) -> String {
+    let verdict = if settling.settled {
+        "settled"
+    } else {
+        "NOT settled"
+    };
+    format!("{verdict} in {}", seconds_text(settling.settle_s))
+}
+
+/// Seconds to three significant digits (`0.0912 s`, `41.5 s`), whole from 100 s (`182 s`).
+pub fn seconds_text(s: f64) -> String {
+    if !s.is_finite() || s <= 0.0 {
+        return format!("{s} s");
+    }
+    let decimals = (2.0 - s.log10().floor()).max(0.0) as usize;
+    format!("{s:.decimals$} s")
+}
+
 /// `+0.071469 +1.239550 +0.411790`.
 pub fn volts_text(u_v: &[f64]) -> String {
     u_v.iter()
@@ -281,5 +305,24 @@ pub fn print_json_line<T: serde::Serialize>(value: &T) {
     if let Ok(text) = serde_json::to_string(value) {
         let _ = writeln!(out, "{text}");
         let _ = out.flush();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn settle_times_read_to_three_significant_digits() {
+        assert_eq!(seconds_text(0.0912), "0.0912 s");
+        assert_eq!(seconds_text(41.54), "41.5 s");
+        assert_eq!(seconds_text(182.4), "182 s");
+        assert_eq!(seconds_text(1500.0), "1500 s");
+        let not = pb::StopSettling {
+            settle_s: 300.2,
+            residual_v: vec![0.0; 3],
+            settled: false,
+        };
+        assert_eq!(settling_text(&not), "NOT settled in 300 s");
     }
 }

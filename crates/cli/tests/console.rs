@@ -273,10 +273,11 @@ fn every_view_of_a_temperature_run_is_free_of_console_errors_on_a_laptop_and_a_t
 }
 
 /// A run settled adaptively on a bench with transients, one stop creeping so that it never
-/// settles: the run view shows every stop's settle time and verdict exactly as readings.csv
-/// records them, and its settling fact names the stop that did not settle.
+/// settles: `trical watch --plain` ends each stop's line with its settling, and the run view
+/// shows every stop's settle time and verdict exactly as readings.csv records them, its
+/// settling fact naming the stop that did not settle.
 #[test]
-fn the_run_view_shows_each_stops_settling_as_readings_csv_records_it() {
+fn the_run_view_and_the_terminal_show_each_stops_settling_as_readings_csv_records_it() {
     let dir = tempfile::tempdir().unwrap();
     let lab = Lab::start_adaptive(dir.path());
     // The run's first move is the mount of M1: its first stop creeps on channel y.
@@ -286,7 +287,29 @@ fn the_run_view_shows_each_stops_settling_as_readings_csv_records_it() {
             volts_per_s: 1e-6,
         })
         .unwrap();
-    let id = lab.calibrate("SETTLE-1", SOLVER);
+    let started = lab.json(&["run", "start", "--unit", "SETTLE-1", "--solver", SOLVER]);
+    let id = started["id"].as_str().unwrap().to_string();
+    // The terminal's view of the same: each stop's line ends with its settling.
+    let watched = lab.ok(&["watch", &id, "--yes", "--plain"]);
+    assert!(
+        watched.contains(&format!("run {id} is completed")),
+        "{watched}"
+    );
+    let lines: Vec<&str> = watched
+        .lines()
+        .filter(|l| l.contains("recorded M"))
+        .collect();
+    assert_eq!(lines.len(), 54, "{watched}");
+    assert!(
+        lines[0].contains("recorded M1 pass 1 pos 1 ") && lines[0].contains("; NOT settled in "),
+        "{}",
+        lines[0]
+    );
+    assert!(
+        lines[1..].iter().all(|l| l.contains("; settled in ")),
+        "{watched}"
+    );
+    assert!(watched.contains("recorded as not settled"), "{watched}");
     let csv = std::fs::read(dir.path().join("data/runs").join(&id).join("readings.csv")).unwrap();
     let recorded = trical_readings::parse(csv.as_slice()).unwrap().readings;
     assert_eq!(recorded.len(), 54);
