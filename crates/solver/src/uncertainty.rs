@@ -259,6 +259,24 @@ struct Elementary {
     dy: DVector<f64>,
 }
 
+impl Elementary {
+    /// An error the lab states by its `bound` and how that bound is distributed.
+    fn stated(
+        source: UncertaintySource,
+        bound: f64,
+        distribution: BoundDistribution,
+        dy: DVector<f64>,
+    ) -> Self {
+        Elementary {
+            source,
+            sigma: distribution.standard_uncertainty(bound),
+            rectangular: distribution.is_rectangular(),
+            distribution: distribution.name(),
+            dy,
+        }
+    }
+}
+
 /// The true voltages of every row for the given bench errors and per-row angle offsets
 /// (arc-seconds), from `coefficients`.
 fn forward(
@@ -325,32 +343,26 @@ fn elementary_errors(
     let none = || -> Box<dyn Fn(usize) -> f64> { Box::new(|_| 0.0) };
     let mut out = Vec::new();
     if tolerances.shaft_tilt_arcsec > 0.0 {
-        out.push(Elementary {
-            source: UncertaintySource::ShaftTilt,
-            sigma: tolerances
-                .shaft_tilt_distribution
-                .standard_uncertainty(tolerances.shaft_tilt_arcsec),
-            rectangular: tolerances.shaft_tilt_distribution.is_rectangular(),
-            distribution: tolerances.shaft_tilt_distribution.name(),
-            dy: derivative(coefficients, readings, &angles_deg, &|e, h| {
+        out.push(Elementary::stated(
+            UncertaintySource::ShaftTilt,
+            tolerances.shaft_tilt_arcsec,
+            tolerances.shaft_tilt_distribution,
+            derivative(coefficients, readings, &angles_deg, &|e, h| {
                 e.shaft_tilt_arcsec = h;
                 none()
             }),
-        });
+        ));
     }
     if tolerances.phi_zero_arcsec > 0.0 {
-        out.push(Elementary {
-            source: UncertaintySource::AngleZero,
-            sigma: tolerances
-                .phi_zero_distribution
-                .standard_uncertainty(tolerances.phi_zero_arcsec),
-            rectangular: tolerances.phi_zero_distribution.is_rectangular(),
-            distribution: tolerances.phi_zero_distribution.name(),
-            dy: derivative(coefficients, readings, &angles_deg, &|e, h| {
+        out.push(Elementary::stated(
+            UncertaintySource::AngleZero,
+            tolerances.phi_zero_arcsec,
+            tolerances.phi_zero_distribution,
+            derivative(coefficients, readings, &angles_deg, &|e, h| {
                 e.phi_zero_arcsec = h;
                 none()
             }),
-        });
+        ));
     }
     if tolerances.bracket_arcsec > 0.0 {
         let mut mountings: Vec<Mounting> = readings.iter().map(|r| r.mounting).collect();
@@ -358,20 +370,17 @@ fn elementary_errors(
         mountings.dedup();
         for m in mountings {
             for axis in 0..3 {
-                out.push(Elementary {
-                    source: UncertaintySource::Bracket,
-                    sigma: tolerances
-                        .bracket_distribution
-                        .standard_uncertainty(tolerances.bracket_arcsec),
-                    rectangular: tolerances.bracket_distribution.is_rectangular(),
-                    distribution: tolerances.bracket_distribution.name(),
-                    dy: derivative(coefficients, readings, &angles_deg, &|e, h| {
+                out.push(Elementary::stated(
+                    UncertaintySource::Bracket,
+                    tolerances.bracket_arcsec,
+                    tolerances.bracket_distribution,
+                    derivative(coefficients, readings, &angles_deg, &|e, h| {
                         let mut rotation = [0.0; 3];
                         rotation[axis] = h;
                         e.bracket_arcsec.insert(m, rotation);
                         none()
                     }),
-                });
+                ));
             }
         }
     }
@@ -415,13 +424,12 @@ fn elementary_errors(
                     dy[3 * k + c] = r.u_v[c];
                 }
             }
-            out.push(Elementary {
+            out.push(Elementary::stated(
                 source,
-                sigma: meter.distribution.standard_uncertainty(meter.gain_bound()),
-                rectangular: meter.distribution.is_rectangular(),
-                distribution: meter.distribution.name(),
+                meter.gain_bound(),
+                meter.distribution,
                 dy,
-            });
+            ));
         }
         if meter.offset_bound_v() > 0.0 {
             let mut dy = DVector::zeros(3 * n);
@@ -430,15 +438,12 @@ fn elementary_errors(
                     dy[3 * k + c] = 1.0;
                 }
             }
-            out.push(Elementary {
+            out.push(Elementary::stated(
                 source,
-                sigma: meter
-                    .distribution
-                    .standard_uncertainty(meter.offset_bound_v()),
-                rectangular: meter.distribution.is_rectangular(),
-                distribution: meter.distribution.name(),
+                meter.offset_bound_v(),
+                meter.distribution,
                 dy,
-            });
+            ));
         }
     }
     out
