@@ -455,16 +455,7 @@ async fn a_deferred_pause_ends_the_stop_then_resume_finishes_the_run() {
         run.id.clone(),
     ));
     let deadline = tokio::time::Instant::now() + Duration::from_secs(60);
-    while api
-        .get_run(pb::GetRunRequest {
-            run_id: run.id.clone(),
-        })
-        .await
-        .unwrap()
-        .into_inner()
-        .stops_done
-        < 10
-    {
+    while common::get_run(&mut api, run.id.clone()).await.stops_done < 10 {
         assert!(tokio::time::Instant::now() < deadline);
         tokio::time::sleep(Duration::from_millis(5)).await;
     }
@@ -540,13 +531,7 @@ async fn a_deferred_pause_ends_the_stop_then_resume_finishes_the_run() {
             Some(pb::run_event::Kind::StopRecorded(r)) if r.stop.as_ref() == Some(stop))),
         "the stop under way ({stop:?}) was dropped by the pause"
     );
-    let done = api
-        .get_run(pb::GetRunRequest {
-            run_id: run.id.clone(),
-        })
-        .await
-        .unwrap()
-        .into_inner();
+    let done = common::get_run(&mut api, run.id.clone()).await;
     assert_eq!(done.stops_done, 54);
     daemon.shutdown().await;
 }

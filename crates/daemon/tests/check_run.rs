@@ -66,13 +66,7 @@ async fn a_check_run_uses_the_units_latest_calibration() {
     .await
     .unwrap();
     assert!(events.iter().any(|e| matches!(&e.kind, Some(pb::run_event::Kind::Prompt(p)) if p.kind == "mount_check" && p.target_deg == 30.0)));
-    let result = api
-        .get_result(pb::GetResultRequest {
-            run_id: check.id.clone(),
-        })
-        .await
-        .unwrap()
-        .into_inner();
+    let result = common::get_result(&mut api, check.id.clone()).await;
     assert_eq!(result.coefficients_from_run, calibration.id);
     let gravity = result.gravity_check.unwrap();
     assert_eq!(gravity.magnitude_g.len(), 4);

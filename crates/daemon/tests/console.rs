@@ -97,13 +97,7 @@ async fn kill_and_restart_under_the_page() {
     let operator_a = tokio::spawn(operate(api.clone(), run_id.clone(), 0, Arc::clone(&seen_a)));
     timeout(Duration::from_secs(30), async {
         loop {
-            let run = api
-                .get_run(pb::GetRunRequest {
-                    run_id: run_id.clone(),
-                })
-                .await
-                .unwrap()
-                .into_inner();
+            let run = common::get_run(&mut api, run_id.clone()).await;
             assert!(run.stops_done < 54, "the run ended before the kill");
             if run.stops_done >= KILL_AFTER_STOPS {
                 return;

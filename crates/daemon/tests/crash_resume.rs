@@ -13,6 +13,7 @@ use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
+use common::get_run;
 use common::process::{all_events, daemon_toml, operate, DaemonProcess, SIM_BENCH_TOML};
 
 use tokio::time::timeout;
@@ -25,16 +26,6 @@ use trical_solver::{Reading, TestPlan};
 
 /// Stops recorded before the daemon is killed (at least).
 const KILL_AFTER_STOPS: u32 = 20;
-
-async fn get_run(client: &mut BenchClient<Channel>, run_id: &str) -> pb::Run {
-    client
-        .get_run(pb::GetRunRequest {
-            run_id: run_id.to_string(),
-        })
-        .await
-        .unwrap()
-        .into_inner()
-}
 
 async fn start_standard_run(client: &mut BenchClient<Channel>) -> pb::Run {
     let run = client
@@ -55,13 +46,7 @@ async fn start_standard_run(client: &mut BenchClient<Channel>) -> pb::Run {
 
 /// The 12 coefficients of a run's result: U0x, U0y, U0z, then K row by row.
 async fn coefficients(client: &mut BenchClient<Channel>, run_id: &str) -> Vec<f64> {
-    let result = client
-        .get_result(pb::GetResultRequest {
-            run_id: run_id.to_string(),
-        })
-        .await
-        .unwrap()
-        .into_inner();
+    let result = common::get_result(client, run_id.to_string()).await;
     let c = result.coefficients.expect("the result has coefficients");
     let values: Vec<f64> = c.u0_v.iter().chain(c.k_v_per_g.iter()).copied().collect();
     assert_eq!(values.len(), 12, "{c:?}");

@@ -32,11 +32,7 @@ async fn wait_for_stops(
 ) {
     let deadline = tokio::time::Instant::now() + Duration::from_secs(60);
     loop {
-        let run = api
-            .get_run(pb::GetRunRequest { run_id: id.into() })
-            .await
-            .unwrap()
-            .into_inner();
+        let run = common::get_run(api, id).await;
         if run.stops_done >= stops {
             return;
         }
@@ -87,13 +83,7 @@ async fn a_vanished_voltmeter_suspends_the_run_which_resumes_by_itself() {
     );
     tokio::time::sleep(Duration::from_millis(300)).await;
     // Still suspended while the port is gone, and no stop recorded meanwhile.
-    let still = api
-        .get_run(pb::GetRunRequest {
-            run_id: run.id.clone(),
-        })
-        .await
-        .unwrap()
-        .into_inner();
+    let still = common::get_run(&mut api, run.id.clone()).await;
     assert_eq!(still.state(), pb::RunState::Suspended);
     assert_eq!(still.stops_done, suspended.stops_done);
     bench.reappear(Role::DmmY).unwrap();
@@ -102,13 +92,7 @@ async fn a_vanished_voltmeter_suspends_the_run_which_resumes_by_itself() {
         .await
         .unwrap()
         .unwrap();
-    let done = api
-        .get_run(pb::GetRunRequest {
-            run_id: run.id.clone(),
-        })
-        .await
-        .unwrap()
-        .into_inner();
+    let done = common::get_run(&mut api, run.id.clone()).await;
     assert_eq!(done.state(), pb::RunState::Completed, "{}", done.last_fault);
     assert_eq!(done.stops_done, 54);
     assert!(events
@@ -242,13 +226,7 @@ async fn a_wrongly_mounted_block_is_caught_by_the_gravity_signature() {
                 "turn" => bench.turn_head_to(prompt.target_deg).unwrap(),
                 kind => {
                     if kind == "wrong_mounting" {
-                        let done = api
-                            .get_run(pb::GetRunRequest {
-                                run_id: run.id.clone(),
-                            })
-                            .await
-                            .unwrap()
-                            .into_inner();
+                        let done = common::get_run(&mut api, run.id.clone()).await;
                         caught = Some((prompt.text.clone(), done.stops_done));
                         bench.inject(Fault::WrongMounting { actual: None }).unwrap();
                     }
@@ -273,21 +251,9 @@ async fn a_wrongly_mounted_block_is_caught_by_the_gravity_signature() {
         stops_when_caught, 0,
         "nothing of the wrong mounting was recorded"
     );
-    let done = api
-        .get_run(pb::GetRunRequest {
-            run_id: run.id.clone(),
-        })
-        .await
-        .unwrap()
-        .into_inner();
+    let done = common::get_run(&mut api, run.id.clone()).await;
     assert_eq!(done.state(), pb::RunState::Completed, "{}", done.last_fault);
-    let result = api
-        .get_result(pb::GetResultRequest {
-            run_id: run.id.clone(),
-        })
-        .await
-        .unwrap()
-        .into_inner();
+    let result = common::get_result(&mut api, run.id.clone()).await;
     let truth = bench.truth().coefficients.to_array();
     let k = result.coefficients.unwrap().k_v_per_g;
     assert!(

@@ -10,7 +10,7 @@ mod common;
 use std::path::Path;
 use std::time::Duration;
 
-use common::{bench, client, config, config_text, daemon, operate, Stand};
+use common::{bench, client, config, config_text, daemon, get_run, operate, Stand};
 use tonic::transport::Channel;
 use trical_proto::v1 as pb;
 use trical_proto::v1::bench_client::BenchClient;
@@ -28,13 +28,6 @@ fn start(unit: &str, plan: &str) -> pb::StartRunRequest {
         plan: plan.into(),
         ..Default::default()
     }
-}
-
-async fn get_run(api: &mut BenchClient<Channel>, id: &str) -> pb::Run {
-    api.get_run(pb::GetRunRequest { run_id: id.into() })
-        .await
-        .unwrap()
-        .into_inner()
 }
 
 /// Polls `probe` every 50 ms until it gives `Some`, for at most `seconds`.
@@ -132,13 +125,7 @@ async fn two_benches_share_one_history_and_a_check_uses_the_other_benchs_calibra
     operate(client(&daemon_b).await, sim_b.clone(), check.id.clone()).await;
     let done = get_run(&mut api_b, &check.id).await;
     assert_eq!(done.state(), pb::RunState::Completed, "{}", done.last_fault);
-    let result = api_b
-        .get_result(pb::GetResultRequest {
-            run_id: check.id.clone(),
-        })
-        .await
-        .unwrap()
-        .into_inner();
+    let result = common::get_result(&mut api_b, check.id.clone()).await;
     assert_eq!(result.coefficients_from_run, calibration.id);
 
     // Both show in the unit's history, asked on either bench.

@@ -33,13 +33,7 @@ async fn full_standard_run(stand: Stand) {
     .await
     .expect("the run ends within two minutes");
 
-    let done = api
-        .get_run(pb::GetRunRequest {
-            run_id: run.id.clone(),
-        })
-        .await
-        .unwrap()
-        .into_inner();
+    let done = common::get_run(&mut api, run.id.clone()).await;
     assert_eq!(
         done.state(),
         pb::RunState::Completed,
@@ -74,13 +68,7 @@ async fn full_standard_run(stand: Stand) {
         assert_eq!(e.seq, i as u64 + 1);
     }
 
-    let result = api
-        .get_result(pb::GetResultRequest {
-            run_id: run.id.clone(),
-        })
-        .await
-        .unwrap()
-        .into_inner();
+    let result = common::get_result(&mut api, run.id.clone()).await;
     assert_eq!(result.solver, "closed-form");
     let truth = bench.truth().coefficients.to_array();
     let got = result.coefficients.unwrap();
@@ -283,13 +271,7 @@ async fn a_certificate_is_a_draft_until_approved_and_a_resolve_replaces_it() {
 
     let run_dir = config.storage.data_dir.join("runs").join(&run.id);
     let draft_id = format!("ISL-{}", run.id);
-    let result = api
-        .get_result(pb::GetResultRequest {
-            run_id: run.id.clone(),
-        })
-        .await
-        .unwrap()
-        .into_inner();
+    let result = common::get_result(&mut api, run.id.clone()).await;
     assert_eq!(result.certificate_id, draft_id);
     assert!(result.approved_by.is_empty());
     let cert: trical_report::Certificate = serde_json::from_str(&result.certificate_json).unwrap();

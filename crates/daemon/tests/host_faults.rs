@@ -154,13 +154,7 @@ async fn a_data_disk_that_fills_mid_run_suspends_it_and_it_resumes_once_space_is
     // While full, the run stays suspended and records nothing.
     let stops = suspended.stops_done;
     tokio::time::sleep(Duration::from_millis(800)).await;
-    let still = api
-        .get_run(pb::GetRunRequest {
-            run_id: run.id.clone(),
-        })
-        .await
-        .unwrap()
-        .into_inner();
+    let still = common::get_run(&mut api, run.id.clone()).await;
     assert_eq!(still.state(), pb::RunState::Suspended, "{still:?}");
     assert_eq!(still.stops_done, stops);
     // Resume asks for a retry now (a run suspended for its disk has its engine): still full,
@@ -174,13 +168,7 @@ async fn a_data_disk_that_fills_mid_run_suspends_it_and_it_resumes_once_space_is
         .into_inner();
     assert_eq!(resumed.state(), pb::RunState::Suspended, "{resumed:?}");
     tokio::time::sleep(Duration::from_millis(100)).await;
-    let after = api
-        .get_run(pb::GetRunRequest {
-            run_id: run.id.clone(),
-        })
-        .await
-        .unwrap()
-        .into_inner();
+    let after = common::get_run(&mut api, run.id.clone()).await;
     assert_eq!(after.state(), pb::RunState::Suspended);
     assert_eq!(after.stops_done, stops);
 

@@ -217,13 +217,7 @@ async fn every_input_has_a_limit_and_runs_at_the_limits_are_listed() {
         serde_json::from_slice(&std::fs::read(&meta_path).unwrap()).unwrap();
     meta["notes"] = "x".repeat(1_000_000).into();
     std::fs::write(&meta_path, serde_json::to_vec(&meta).unwrap()).unwrap();
-    let run = api
-        .get_run(pb::GetRunRequest {
-            run_id: old_id.clone(),
-        })
-        .await
-        .unwrap()
-        .into_inner();
+    let run = common::get_run(&mut api, old_id.clone()).await;
     // Served from the index, which holds the run as it was indexed: within the limit.
     assert!(run.notes.chars().count() <= 4096);
 
@@ -235,11 +229,7 @@ async fn every_input_has_a_limit_and_runs_at_the_limits_are_listed() {
         .into_inner();
     let events = operate(client(&daemon).await, bench.clone(), run.id.clone()).await;
     assert!(!events.is_empty());
-    let done = api
-        .get_run(pb::GetRunRequest { run_id: run.id })
-        .await
-        .unwrap()
-        .into_inner();
+    let done = common::get_run(&mut api, run.id).await;
     assert_eq!(done.state(), pb::RunState::Completed, "{}", done.last_fault);
     daemon.shutdown().await;
 

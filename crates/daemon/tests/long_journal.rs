@@ -43,13 +43,7 @@ async fn calibrate(api: &mut BenchClient<Channel>, unit: &str) -> pb::Run {
     .await
     .expect("the run ends within 60 s")
     .expect("the operator follows the run");
-    let done = api
-        .get_run(pb::GetRunRequest {
-            run_id: run.id.clone(),
-        })
-        .await
-        .unwrap()
-        .into_inner();
+    let done = common::get_run(api, run.id.clone()).await;
     assert_eq!(done.state(), pb::RunState::Completed, "{done:?}");
     done
 }
@@ -204,11 +198,7 @@ async fn scenario() {
         let id = format!("copy-{i:04}");
         let events = all_events(&mut api, &id).await;
         assert!(events.len() > 54, "{id}: {} events", events.len());
-        let result = api
-            .get_result(pb::GetResultRequest { run_id: id.clone() })
-            .await
-            .unwrap()
-            .into_inner();
+        let result = common::get_result(&mut api, id.clone()).await;
         assert_eq!(
             result.run_id, source.id,
             "the copy's result.json names its source"

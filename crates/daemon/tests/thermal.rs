@@ -141,13 +141,7 @@ async fn a_serpentine_sweep_fits_the_blocks_temperature_coefficients() {
     }
 
     // The models against the simulated block's truth.
-    let result = api
-        .get_result(pb::GetResultRequest {
-            run_id: run.id.clone(),
-        })
-        .await
-        .unwrap()
-        .into_inner();
+    let result = common::get_result(&mut api, run.id.clone()).await;
     let json: serde_json::Value = serde_json::from_str(&result.report_json).unwrap();
     assert_eq!(json["kind"], "thermal");
     let models = json["thermal"]["model"]["models"].as_array().unwrap();
@@ -231,13 +225,7 @@ async fn a_restart_mid_sweep_resumes_at_the_right_set_point_after_a_new_soak() {
 
     let second = daemon(&config, &bench).await;
     let mut api = client(&second).await;
-    let paused = api
-        .get_run(pb::GetRunRequest {
-            run_id: run.id.clone(),
-        })
-        .await
-        .unwrap()
-        .into_inner();
+    let paused = common::get_run(&mut api, run.id.clone()).await;
     assert_eq!(paused.state(), pb::RunState::Paused);
     let done_before = paused.stops_done;
     assert!(
@@ -493,21 +481,9 @@ async fn metrics_in_the_prometheus_text_format_follow_a_sweep() {
 
     // Mid-run: into M1's second set point.
     wait_for_stops(&mut api, &run.id, 32, Duration::from_secs(30)).await;
-    let before = api
-        .get_run(pb::GetRunRequest {
-            run_id: run.id.clone(),
-        })
-        .await
-        .unwrap()
-        .into_inner();
+    let before = common::get_run(&mut api, run.id.clone()).await;
     let mid = scrape(addr);
-    let after = api
-        .get_run(pb::GetRunRequest {
-            run_id: run.id.clone(),
-        })
-        .await
-        .unwrap()
-        .into_inner();
+    let after = common::get_run(&mut api, run.id.clone()).await;
     let active: Vec<String> = samples(&mid, "trical_run_state")
         .into_iter()
         .filter(|(_, v, _)| *v == 1.0)
@@ -733,13 +709,7 @@ async fn the_overdrive_never_commands_beyond_its_limits_and_the_models_still_fit
     );
 
     // The data are as good: the models against the block's truth, as in a plain sweep.
-    let result = api
-        .get_result(pb::GetResultRequest {
-            run_id: run.id.clone(),
-        })
-        .await
-        .unwrap()
-        .into_inner();
+    let result = common::get_result(&mut api, run.id.clone()).await;
     let json: serde_json::Value = serde_json::from_str(&result.report_json).unwrap();
     assert_slopes_match_truth(&json, &bench);
     daemon.shutdown().await;

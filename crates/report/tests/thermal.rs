@@ -390,18 +390,9 @@ fn thermal_section_fit_sorts_and_fits_every_coefficient() {
 /// unchecked and what it needs; a curved coefficient is never fitted by a line silently.
 #[test]
 fn temperature_models_are_judged_by_the_set_points_own_uncertainties() {
-    use rand_chacha::rand_core::SeedableRng;
-    use trical_solver::simulate::{typical_block, BenchErrorMagnitudes};
+    use trical_solver::simulate::typical_block;
     use trical_solver::{Coefficients, SolveOptions, SolverKind, TestPlan};
     let plan = TestPlan::standard();
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(41);
-    // One stand for the whole run: its errors are drawn once.
-    let bench = BenchErrorMagnitudes::seed().sample_test(
-        typical_block(),
-        &plan.mountings(),
-        true,
-        &mut rng,
-    );
     let block_at = |t: f64| {
         let base = typical_block();
         let dt = t - 20.0;
@@ -415,20 +406,15 @@ fn temperature_models_are_judged_by_the_set_points_own_uncertainties() {
         k[2][2] += 1.2e-4 * dt + 3e-7 * dt * dt;
         Coefficients::new(u0, k)
     };
-    let results: Vec<trical_report::TemperatureResult> = [0.0, 20.0, 40.0]
-        .into_iter()
-        .map(|t| {
-            let mut test = bench.clone();
-            test.truth = block_at(t);
-            let readings = test.readings(&plan, &mut rng);
-            set_point_result(
-                t,
-                &readings,
-                SolverKind::ClosedForm,
-                &SolveOptions::default(),
-            )
-        })
-        .collect();
+    // One stand for the whole run: its errors are drawn once.
+    let results = sweep_on_one_stand(
+        &plan,
+        41,
+        &[0.0, 20.0, 40.0],
+        block_at,
+        SolverKind::ClosedForm,
+        &SolveOptions::default(),
+    );
     let section = ThermalSection::fit(results, &ThermalOptions::default()).unwrap();
     assert_eq!(section.model.models.len(), 12);
     for (i, m) in section.model.models.iter().enumerate() {
@@ -471,17 +457,9 @@ fn temperature_models_are_judged_by_the_set_points_own_uncertainties() {
 /// every set point's own solution, or warned), and the passport and the certificate show them.
 #[test]
 fn second_order_terms_get_temperature_models_too() {
-    use rand_chacha::rand_core::SeedableRng;
-    use trical_solver::simulate::{typical_block, BenchErrorMagnitudes};
+    use trical_solver::simulate::typical_block;
     use trical_solver::{Coefficients, ModelKind, SecondOrder, SolveOptions, SolverKind, TestPlan};
     let plan = TestPlan::extended();
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(43);
-    let bench = BenchErrorMagnitudes::seed().sample_test(
-        typical_block(),
-        &plan.mountings(),
-        true,
-        &mut rng,
-    );
     // K2 of the x channel 20 ug/g^2 at 20 C, growing by 0.5 ug/g^2 per degree.
     let k2_at = |t: f64| (20e-6 + 0.5e-6 * (t - 20.0)) * typical_block().k_rows()[0][0];
     let block_at = |t: f64| -> Coefficients {
@@ -497,15 +475,14 @@ fn second_order_terms_get_temperature_models_too() {
         model: ModelKind::SecondOrder,
         ..SolveOptions::default()
     };
-    let results: Vec<trical_report::TemperatureResult> = [0.0, 20.0, 40.0, 60.0]
-        .into_iter()
-        .map(|t| {
-            let mut test = bench.clone();
-            test.truth = block_at(t);
-            let readings = test.readings(&plan, &mut rng);
-            set_point_result(t, &readings, SolverKind::MountingAware, &options)
-        })
-        .collect();
+    let results = sweep_on_one_stand(
+        &plan,
+        43,
+        &[0.0, 20.0, 40.0, 60.0],
+        block_at,
+        SolverKind::MountingAware,
+        &options,
+    );
     let section = ThermalSection::fit(results, &ThermalOptions::default()).unwrap();
     let names: Vec<&str> = section
         .model
@@ -573,36 +550,25 @@ fn second_order_terms_get_temperature_models_too() {
 /// has a miss to excuse here, and fails if the warning stops naming it.
 #[test]
 fn a_set_point_no_polynomial_explains_is_named_in_its_models_warning() {
-    use rand_chacha::rand_core::SeedableRng;
-    use trical_solver::simulate::{typical_block, BenchErrorMagnitudes};
+    use trical_solver::simulate::typical_block;
     use trical_solver::{Coefficients, SolveOptions, SolverKind, TestPlan};
     let plan = TestPlan::standard();
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(43);
-    let bench = BenchErrorMagnitudes::seed().sample_test(
-        typical_block(),
-        &plan.mountings(),
-        true,
-        &mut rng,
+    let block_at = |t: f64| {
+        let mut u0 = typical_block().u0_array();
+        u0[0] += 30e-6 * (t - 20.0);
+        if t == 30.0 {
+            u0[2] += 200e-6;
+        }
+        Coefficients::new(u0, typical_block().k_rows())
+    };
+    let results = sweep_on_one_stand(
+        &plan,
+        43,
+        &[0.0, 10.0, 20.0, 30.0, 40.0],
+        block_at,
+        SolverKind::ClosedForm,
+        &SolveOptions::default(),
     );
-    let results: Vec<trical_report::TemperatureResult> = [0.0, 10.0, 20.0, 30.0, 40.0]
-        .into_iter()
-        .map(|t| {
-            let mut test = bench.clone();
-            let mut u0 = typical_block().u0_array();
-            u0[0] += 30e-6 * (t - 20.0);
-            if t == 30.0 {
-                u0[2] += 200e-6;
-            }
-            test.truth = Coefficients::new(u0, typical_block().k_rows());
-            let readings = test.readings(&plan, &mut rng);
-            set_point_result(
-                t,
-                &readings,
-                SolverKind::ClosedForm,
-                &SolveOptions::default(),
-            )
-        })
-        .collect();
     let section = ThermalSection::fit(results, &ThermalOptions::default()).unwrap();
     let u0z = &section.model.models[2];
     let misses: Vec<(f64, f64)> = u0z
@@ -652,4 +618,34 @@ fn set_point_result(
         temperature_std_c: None,
         report: trical_solver::report::SolutionReport::new(&solution, readings, 9.80665).unwrap(),
     }
+}
+
+/// A temperature sweep on one stand, its errors drawn once from `seed`: at each set point the
+/// block `block_at(t)` measured on `plan` (the same generator, on from the stand's draw) and
+/// solved by `solver` into that point's result.
+fn sweep_on_one_stand(
+    plan: &trical_solver::TestPlan,
+    seed: u64,
+    set_points_c: &[f64],
+    block_at: impl Fn(f64) -> trical_solver::Coefficients,
+    solver: trical_solver::SolverKind,
+    options: &trical_solver::SolveOptions,
+) -> Vec<trical_report::TemperatureResult> {
+    use rand_chacha::rand_core::SeedableRng;
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let stand = trical_solver::simulate::BenchErrorMagnitudes::seed().sample_test(
+        trical_solver::simulate::typical_block(),
+        &plan.mountings(),
+        true,
+        &mut rng,
+    );
+    set_points_c
+        .iter()
+        .map(|&t| {
+            let mut test = stand.clone();
+            test.truth = block_at(t);
+            let readings = test.readings(plan, &mut rng);
+            set_point_result(t, &readings, solver, options)
+        })
+        .collect()
 }

@@ -139,6 +139,29 @@ pub async fn daemon(config: &Config, bench: &Arc<RunningBench>) -> RunningDaemon
     .unwrap()
 }
 
+/// `GetRun` of `run_id`, which must answer.
+pub async fn get_run(api: &mut BenchClient<Channel>, run_id: impl Into<String>) -> pb::Run {
+    api.get_run(pb::GetRunRequest {
+        run_id: run_id.into(),
+    })
+    .await
+    .unwrap()
+    .into_inner()
+}
+
+/// `GetResult` of `run_id`, which must answer.
+pub async fn get_result(
+    api: &mut BenchClient<Channel>,
+    run_id: impl Into<String>,
+) -> pb::RunResult {
+    api.get_result(pb::GetResultRequest {
+        run_id: run_id.into(),
+    })
+    .await
+    .unwrap()
+    .into_inner()
+}
+
 /// A client of the daemon.
 pub async fn client(daemon: &RunningDaemon) -> BenchClient<Channel> {
     BenchClient::connect(format!("http://{}", daemon.addr))

@@ -105,21 +105,9 @@ pub async fn calibrate_samples(
     .await
     .expect("the run ends within four minutes");
     let bench_time_sim_s = bench.sim_time_s() - started_sim_s;
-    let run = api
-        .get_run(pb::GetRunRequest {
-            run_id: run.id.clone(),
-        })
-        .await
-        .unwrap()
-        .into_inner();
+    let run = super::get_run(&mut api, run.id.clone()).await;
     assert_eq!(run.state(), pb::RunState::Completed, "{:?}", run.last_fault);
-    let result = api
-        .get_result(pb::GetResultRequest {
-            run_id: run.id.clone(),
-        })
-        .await
-        .unwrap()
-        .into_inner();
+    let result = super::get_result(&mut api, run.id.clone()).await;
     let worst_gravity_g = result
         .gravity_check
         .as_ref()
