@@ -1,14 +1,13 @@
-//! `trical solve` on the readings of a temperature sweep: each temperature solved on its own,
-//! then every coefficient's temperature model (`trical_solver::thermal`).
+//! `trical solve` on the readings of a temperature sweep: each temperature solved on its own
+//! (shown), then every coefficient's temperature model by the joint fit, each stop at its own
+//! temperature (`trical_report::ThermalSection::fit_sweep`, as the daemon fits a sweep).
 
 use std::path::Path;
 
-use trical_report::{TemperatureResult, ThermalSection};
+use trical_report::ThermalSection;
 use trical_solver::model::COEFFICIENT_NAMES;
 use trical_solver::report::SolutionReport;
-use trical_solver::thermal::{
-    group_by_temperature, point_temperature, ThermalModel, ThermalOptions,
-};
+use trical_solver::thermal::{group_by_temperature, ThermalModel, ThermalOptions};
 use trical_solver::{Coefficients, Reading, Solution};
 
 use crate::exit::CliError;
@@ -58,24 +57,13 @@ impl Sweep<'_> {
             max_degree: usize::from(self.max_degree),
             ..ThermalOptions::default()
         };
-        let temperatures = reports
-            .iter()
-            .zip(&groups)
-            .map(|((t, report), (_, readings))| {
-                let measured: Vec<f64> = readings.iter().filter_map(|r| r.temperature_c).collect();
-                TemperatureResult {
-                    set_point_c: *t,
-                    temperature_c: *t,
-                    temperature_std_c: point_temperature(
-                        &measured,
-                        options.temperature_resolution_c,
-                    )
-                    .map(|(_, std)| std),
-                    report: report.clone(),
-                }
-            })
-            .collect();
-        let model = ThermalSection::fit(temperatures, &options)
+        // The joint fit: every stop at its own temperature (the table above the models shows
+        // each temperature's own solution, the diagnostic).
+        let solve_report = |rows: &[Reading]| -> Result<SolutionReport, String> {
+            let solution = solve(rows).map_err(|e| e.to_string())?;
+            SolutionReport::new(&solution, rows, self.g_mps2).map_err(|e| e.to_string())
+        };
+        let model = ThermalSection::fit_sweep(&groups, solve_report, &options)
             .map_err(|e| CliError::Solve(format!("{}: {e}", self.input.display())))?
             .model;
         if self.json {

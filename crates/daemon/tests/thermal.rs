@@ -922,3 +922,161 @@ async fn the_overdrive_shortens_the_soaks_and_falls_back_to_plain_ones_on_an_unr
         "no overdrive on a chamber its model does not fit: {texts:?}"
     );
 }
+
+/// A block held away from equilibrium (issue 35): a slow block (tau 3,600 s) and a loose block
+/// band (2 C), so that each set point's stops are taken while the block still moves toward the
+/// chamber. One temperature per set point (the mean of its stops) is biased there: a drift
+/// within a pass projects onto the harmonics of the cross terms, which its budget does not know
+/// (max |z| of the 12 slopes beyond 4 against the simulator's truth). The joint fit, every stop
+/// at its own temperature, is not (RMS z <= 1.3, max |z| <= 4) on the same readings.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_block_away_from_equilibrium_biases_one_temperature_per_set_point_not_the_joint_fit() {
+    let dir = tempfile::tempdir().unwrap();
+    let bench = common::thermal::thermal_bench_with(
+        dir.path(),
+        trical_sim::config::ChamberConfig {
+            tau_air_s: 100.0,
+            tau_block_s: 3600.0,
+            ..trical_sim::config::ChamberConfig::default()
+        },
+    );
+    let loose = thermal_config_with(dir.path(), 60.0, "", "");
+    let path = dir.path().join("tricald.toml");
+    let text = std::fs::read_to_string(&path)
+        .unwrap()
+        .replace("block_band_c = 0.1", "block_band_c = 2.0")
+        .replace("samples_per_stop = 5", "samples_per_stop = 40");
+    std::fs::write(&path, text).unwrap();
+    let config = tricald::config::Config::load(&path).unwrap();
+    assert_eq!(loose.thermal.fit, trical_solver::thermal::SweepFit::Joint);
+    let daemon = daemon(&config, &bench).await;
+    let mut api = client(&daemon).await;
+    let set_points = [0.0, 20.0, 40.0];
+    let run = api
+        .start_run(pb::StartRunRequest {
+            order: String::new(),
+            ..sweep_request("SN-DRIFT", &set_points)
+        })
+        .await
+        .unwrap()
+        .into_inner();
+    operate(api.clone(), Arc::clone(&bench), run.id.clone()).await;
+    wait_for_state(
+        &mut api,
+        &run.id,
+        pb::RunState::Completed,
+        Duration::from_secs(10),
+    )
+    .await;
+    let readings = trical_readings::parse(
+        std::fs::File::open(
+            config
+                .storage
+                .data_dir
+                .join("runs")
+                .join(&run.id)
+                .join("readings.csv"),
+        )
+        .unwrap(),
+    )
+    .unwrap()
+    .readings;
+    assert_eq!(readings.len(), 162);
+    // The set points' stops in the order taken (serpentine: M1 up, M2 down).
+    let mut groups: Vec<(f64, Vec<trical_solver::Reading>)> =
+        set_points.iter().map(|&t| (t, Vec::new())).collect();
+    for (i, r) in readings.iter().enumerate() {
+        let k = (i % 81) / 27;
+        groups[if i < 81 { k } else { 2 - k }].1.push(r.clone());
+    }
+    // The block did move within each set point.
+    for (t, rows) in &groups {
+        let temps: Vec<f64> = rows.iter().filter_map(|r| r.temperature_c).collect();
+        let spread = temps.iter().copied().fold(f64::NEG_INFINITY, f64::max)
+            - temps.iter().copied().fold(f64::INFINITY, f64::min);
+        eprintln!("set point {t} C: the block's readings span {spread:.2} C");
+        assert!(
+            spread >= 0.4,
+            "set point {t} C: the block moved only {spread} C"
+        );
+    }
+    let z_of = |json: &serde_json::Value| -> Vec<f64> {
+        let truth = bench.temperature_model();
+        let model = &json["thermal"]["model"];
+        let temperatures: Vec<f64> = model["points"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|p| p["temperature_c"].as_f64().unwrap())
+            .collect();
+        model["models"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .take(12)
+            .enumerate()
+            .map(|(i, m)| {
+                let t = common::overnight::true_slope(
+                    &truth,
+                    i,
+                    m["degree"].as_u64().unwrap(),
+                    &temperatures,
+                );
+                (m["terms"][1].as_f64().unwrap() - t) / m["terms_std"][1].as_f64().unwrap()
+            })
+            .collect()
+    };
+    let summary = |z: &[f64]| {
+        let rms = (z.iter().map(|z| z * z).sum::<f64>() / z.len() as f64).sqrt();
+        (rms, z.iter().map(|z| z.abs()).fold(0.0, f64::max))
+    };
+    let solve = |fit: trical_solver::thermal::SweepFit| {
+        tricald::run::results::solve_thermal_run(
+            &run.id,
+            &groups,
+            "least-squares",
+            config.g_mps2(),
+            &trical_solver::thermal::ThermalOptions {
+                fit,
+                ..trical_solver::thermal::ThermalOptions::default()
+            },
+            &tricald::run::results::solve_options(
+                &config.uncertainty.tolerances(false),
+                trical_solver::ModelKind::Linear,
+            ),
+        )
+        .unwrap()
+    };
+    // The daemon's own result is the joint fit.
+    let stored: serde_json::Value = serde_json::from_str(
+        &common::get_result(&mut api, run.id.clone())
+            .await
+            .report_json,
+    )
+    .unwrap();
+    assert!(
+        stored["thermal"]["joint"].is_object(),
+        "{}",
+        stored["thermal"]
+    );
+    let (joint_rms, joint_max) = summary(&z_of(&stored));
+    let (one_rms, one_max) = summary(&z_of(&solve(trical_solver::thermal::SweepFit::PerSetPoint)));
+    let (again_rms, _) = summary(&z_of(&solve(trical_solver::thermal::SweepFit::Joint)));
+    eprintln!(
+        "slopes against the truth: one temperature per set point RMS z {one_rms:.2}, max \
+         {one_max:.2}; joint RMS z {joint_rms:.2}, max {joint_max:.2}"
+    );
+    assert!(
+        (again_rms - joint_rms).abs() < 1e-9,
+        "the stored result is the joint fit"
+    );
+    assert!(
+        one_max > 4.0,
+        "one temperature per set point was expected biased here: max |z| {one_max:.2}"
+    );
+    assert!(
+        joint_rms <= 1.3 && joint_max <= 4.0,
+        "the joint fit: RMS z {joint_rms:.2}, max |z| {joint_max:.2}"
+    );
+    daemon.shutdown().await;
+}

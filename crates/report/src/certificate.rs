@@ -181,6 +181,44 @@ pub struct ThermalSection {
     pub temperatures: Vec<TemperatureResult>,
     /// The fitted models.
     pub model: ThermalModel,
+    /// How the temperatures were taken into the fit (absent in results made before the joint
+    /// fit: one temperature per set point).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub joint: Option<JointFit>,
+}
+
+/// How a sweep's fit treated each stop's own temperature ([`ThermalSection::fit_sweep`]).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct JointFit {
+    /// Referral rounds until the slopes moved by less than a hundredth of their uncertainty
+    /// (or the most allowed).
+    pub iterations: usize,
+    /// The diagnostic: the models fitted with one temperature per set point (each set point's
+    /// stops taken as if at its mean temperature), as before the joint fit.
+    pub per_set_point: ThermalModel,
+    /// Per set point (in the order of `temperatures`): the block's lowest and highest reading
+    /// over its stops, C.
+    pub stop_range_c: Vec<[f64; 2]>,
+    /// The largest standard uncertainty of one stop's temperature, by component, C.
+    pub worst_stop: trical_solver::thermal_referral::StopTemperatureBudget,
+}
+
+/// The most referral rounds of [`ThermalSection::fit_sweep`].
+pub const MAX_REFERRAL_ROUNDS: usize = 6;
+
+/// One set point's readings and what its temperature is: the mean of its stops' block
+/// readings and its standard uncertainty, the readings' resolution only (a block that moves
+/// during the set point is not an error: each stop is referred to this mean).
+fn referred_temperature(
+    readings: &[Reading],
+    set_point_c: f64,
+    resolution_c: f64,
+) -> (f64, Option<f64>) {
+    let measured: Vec<f64> = readings.iter().filter_map(|r| r.temperature_c).collect();
+    match trical_solver::thermal::point_temperature(&measured, resolution_c) {
+        Some((mean, _)) => (mean, Some(resolution_c / 12f64.sqrt())),
+        None => (set_point_c, None),
+    }
 }
 
 impl ThermalSection {
@@ -200,7 +238,152 @@ impl ThermalSection {
         Ok(ThermalSection {
             temperatures,
             model,
+            joint: None,
         })
+    }
+
+    /// A sweep fitted with one temperature per set point: each set point's readings solved
+    /// by `solve` and taken as if at their mean block temperature, the spread of their
+    /// readings in that temperature's uncertainty ([`trical_solver::thermal::point_temperature`]).
+    pub fn fit_per_set_point(
+        groups: &[(f64, Vec<Reading>)],
+        solve: impl Fn(&[Reading]) -> Result<SolutionReport, String>,
+        options: &ThermalOptions,
+    ) -> Result<Self, String> {
+        let temperatures = groups
+            .iter()
+            .map(|(set_point_c, rows)| {
+                let report =
+                    solve(rows).map_err(|e| format!("at the set point {set_point_c} C: {e}"))?;
+                let measured: Vec<f64> = rows.iter().filter_map(|r| r.temperature_c).collect();
+                let (temperature_c, temperature_std_c) =
+                    match trical_solver::thermal::point_temperature(
+                        &measured,
+                        options.temperature_resolution_c,
+                    ) {
+                        Some((mean, u)) => (mean, Some(u)),
+                        None => (*set_point_c, None),
+                    };
+                Ok(TemperatureResult {
+                    set_point_c: *set_point_c,
+                    temperature_c,
+                    temperature_std_c,
+                    report,
+                })
+            })
+            .collect::<Result<Vec<_>, String>>()?;
+        ThermalSection::fit(temperatures, options)
+            .map_err(|e| format!("the temperature models: {e}"))
+    }
+
+    /// The joint fit of a sweep (`trical_solver::thermal_referral`): `groups` are the set
+    /// points with their readings in the order taken; `solve` solves one set point's readings.
+    /// First each set point as if its stops were all at its mean temperature (kept as
+    /// [`JointFit::per_set_point`]); then, until the slopes settle, every stop referred from
+    /// its own temperature to its set point's by the current models, with its temperature's
+    /// uncertainty, and solved again.
+    pub fn fit_sweep(
+        groups: &[(f64, Vec<Reading>)],
+        solve: impl Fn(&[Reading]) -> Result<SolutionReport, String>,
+        options: &ThermalOptions,
+    ) -> Result<Self, String> {
+        use trical_solver::thermal_referral::{refer_readings, stop_temperature_budgets};
+        let resolution = options.temperature_resolution_c;
+        let solve_all = |readings: &[Vec<Reading>]| -> Result<Vec<TemperatureResult>, String> {
+            groups
+                .iter()
+                .zip(readings)
+                .map(|((set_point_c, raw), rows)| {
+                    let report = solve(rows)
+                        .map_err(|e| format!("at the set point {set_point_c} C: {e}"))?;
+                    let (temperature_c, temperature_std_c) =
+                        referred_temperature(raw, *set_point_c, resolution);
+                    Ok(TemperatureResult {
+                        set_point_c: *set_point_c,
+                        temperature_c,
+                        temperature_std_c,
+                        report,
+                    })
+                })
+                .collect()
+        };
+        let fit = |t: Vec<TemperatureResult>| {
+            ThermalSection::fit(t, options).map_err(|e| format!("the temperature models: {e}"))
+        };
+        // The diagnostic and the first round's model: one temperature per set point.
+        let per_set_point = Self::fit_per_set_point(groups, &solve, options)?.model;
+        let budgets: Vec<Option<Vec<_>>> = groups
+            .iter()
+            .map(|(_, rows)| stop_temperature_budgets(rows, resolution))
+            .collect();
+        let mut model = per_set_point.clone();
+        let mut section = None;
+        let mut iterations = 0;
+        while iterations < MAX_REFERRAL_ROUNDS {
+            iterations += 1;
+            let referred: Vec<Vec<Reading>> = groups
+                .iter()
+                .zip(&budgets)
+                .map(|((set_point_c, rows), budget)| {
+                    let (to_c, _) = referred_temperature(rows, *set_point_c, resolution);
+                    refer_readings(rows, &model, to_c, budget.as_deref())
+                })
+                .collect();
+            let next = fit(solve_all(&referred)?)?;
+            let moved = next
+                .model
+                .models
+                .iter()
+                .zip(&model.models)
+                .map(|(a, b)| {
+                    let slope = |m: &trical_solver::thermal::CoefficientModel| {
+                        m.terms.get(1).copied().unwrap_or(0.0)
+                    };
+                    let u = a
+                        .terms_std
+                        .as_ref()
+                        .and_then(|s| s.get(1).copied())
+                        .unwrap_or(f64::INFINITY);
+                    (slope(a) - slope(b)).abs() / u
+                })
+                .fold(0.0, f64::max);
+            model = next.model.clone();
+            section = Some(next);
+            if moved < 0.01 {
+                break;
+            }
+        }
+        let mut section = section.ok_or("no referral round")?;
+        let stop_range_c = section
+            .temperatures
+            .iter()
+            .map(|t| {
+                let rows = groups
+                    .iter()
+                    .find(|(sp, _)| *sp == t.set_point_c)
+                    .map(|(_, r)| r.as_slice())
+                    .unwrap_or(&[]);
+                let temps = rows.iter().filter_map(|r| r.temperature_c);
+                [
+                    temps.clone().fold(f64::INFINITY, f64::min),
+                    temps.fold(f64::NEG_INFINITY, f64::max),
+                ]
+            })
+            .collect();
+        let worst_stop = budgets
+            .iter()
+            .flatten()
+            .flatten()
+            .copied()
+            .max_by(|a, b| a.combined_c().total_cmp(&b.combined_c()))
+            .unwrap_or_default();
+        section.joint = Some(JointFit {
+            iterations,
+            per_set_point,
+            stop_range_c,
+            worst_stop,
+        });
+        Ok(section)
     }
 
     /// True when there is at least one temperature and the gravity check passed (and was not

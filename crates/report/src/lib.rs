@@ -51,7 +51,9 @@ pub use admin::{
     Laboratory, DECISION_RULE, DEFAULT_CERTIFICATE_PREFIX, ITEM_ONLY_STATEMENT,
     MAX_CERTIFICATE_TEXT_CHARS, TRACEABILITY_STATEMENT,
 };
-pub use certificate::{Certificate, TemperatureResult, ThermalSection};
+pub use certificate::{
+    Certificate, JointFit, TemperatureResult, ThermalSection, MAX_REFERRAL_ROUNDS,
+};
 pub use dcc::{dcc_xml, DccError, DCC_FILE, DCC_SCHEMA_VERSION};
 pub use error::ReportError;
 pub use html::certificate_html;

@@ -32,6 +32,7 @@ pub mod simulate;
 pub mod solve;
 pub mod sweep;
 pub mod thermal;
+pub mod thermal_referral;
 pub mod tolerances;
 pub mod uncertainty;
 pub mod units;

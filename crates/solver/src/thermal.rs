@@ -86,6 +86,32 @@ pub struct ThermalOptions {
     /// controller that reads to a tenth of a degree); see [`point_temperature`].
     #[serde(default = "tenth_c")]
     pub temperature_resolution_c: f64,
+    /// How a sweep's stops enter the models: each at its own temperature (the default), or
+    /// each set point's stops at their mean (the diagnostic, and the method before it).
+    #[serde(default)]
+    pub fit: SweepFit,
+}
+
+/// How a temperature sweep is fitted (`[thermal] fit`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum SweepFit {
+    /// Every stop at its own block temperature ([`crate::thermal_referral`]): a block that
+    /// moves while a set point is measured is modelled, not an error.
+    #[default]
+    Joint,
+    /// Every set point's stops taken as if at their mean temperature, the spread of their
+    /// readings in that temperature's uncertainty.
+    PerSetPoint,
+}
+
+impl std::fmt::Display for SweepFit {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            SweepFit::Joint => "joint",
+            SweepFit::PerSetPoint => "per-set-point",
+        })
+    }
 }
 
 fn tenth_c() -> f64 {
@@ -130,6 +156,7 @@ impl Default for ThermalOptions {
             range_margin_c: 0.5,
             bracket_common: true,
             temperature_resolution_c: tenth_c(),
+            fit: SweepFit::Joint,
         }
     }
 }

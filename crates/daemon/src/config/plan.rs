@@ -186,6 +186,28 @@ pub struct ThermalConfig {
     pub block_min_c: Option<f64>,
     /// The warmest the block may be taken, degrees C. Default: the chamber's range only.
     pub block_max_c: Option<f64>,
+    /// How a sweep's stops enter the temperature models: `"joint"` (default: each stop at its
+    /// own block temperature) or `"per-set-point"` (each set point's stops at their mean).
+    pub fit: trical_solver::thermal::SweepFit,
+    /// When a soak is over: `"band"` (default: air and block within their bands of the set
+    /// point for `soak_min_s`) or `"rate"` (once the air is in its band and the block's
+    /// temperature changes by less than `max_stop_change_c` within one stop; with `fit =
+    /// "joint"`, see `crate::run::soak`).
+    pub soak: SoakCriterion,
+    /// With `soak = "rate"`: the most the block may change within one stop, degrees C.
+    /// Default 0.1 (one count of the controller's 0.1 C).
+    pub max_stop_change_c: f64,
+}
+
+/// When a soak is over (`[thermal] soak`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum SoakCriterion {
+    /// Air and block within their bands for the minimum time.
+    #[default]
+    Band,
+    /// The block's rate of change: its change within one stop below `max_stop_change_c`.
+    Rate,
 }
 
 impl Default for ThermalConfig {
@@ -204,6 +226,9 @@ impl Default for ThermalConfig {
             max_overshoot_c: 10.0,
             block_min_c: None,
             block_max_c: None,
+            fit: trical_solver::thermal::SweepFit::Joint,
+            soak: SoakCriterion::Band,
+            max_stop_change_c: 0.1,
         }
     }
 }
@@ -341,6 +366,7 @@ pub(super) fn check_thermal(src: &Source<'_>, t: &ThermalConfig) -> Result<(), C
         ("soak_limit_s", t.soak_limit_s, false),
         ("poll_s", t.poll_s, false),
         ("ramp_c_per_min", t.ramp_c_per_min, false),
+        ("max_stop_change_c", t.max_stop_change_c, false),
     ] {
         if !(value.is_finite() && (value > 0.0 || (allow_zero && value == 0.0))) {
             return Err(src.invalid(
@@ -348,6 +374,15 @@ pub(super) fn check_thermal(src: &Source<'_>, t: &ThermalConfig) -> Result<(), C
                 format!("[thermal] {name} = {value} must be a positive number"),
             ));
         }
+    }
+    if t.soak == SoakCriterion::Rate && t.fit == trical_solver::thermal::SweepFit::PerSetPoint {
+        return Err(src.invalid(
+            "thermal.soak",
+            "[thermal] soak = \"rate\" measures while the block still moves, which only fit = \
+             \"joint\" models (each stop at its own temperature); with fit = \"per-set-point\" \
+             use soak = \"band\""
+                .into(),
+        ));
     }
     if t.soak_limit_s < t.soak_min_s {
         return Err(src.invalid(

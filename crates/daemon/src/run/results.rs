@@ -97,34 +97,20 @@ pub fn solve_thermal_run(
     solve_options: &SolveOptions,
 ) -> Result<serde_json::Value, String> {
     let kind: SolverKind = solver.parse()?;
-    let mut temperatures = Vec::new();
-    for (set_point_c, readings) in groups {
-        let at = |e: String| format!("at the set point {set_point_c} C: {e}");
-        let solution = solve(
-            kind.estimator_for(&solve_options.tolerances).as_ref(),
-            readings,
-            solve_options,
-        )
-        .map_err(|e| at(e.to_string()))?;
-        let report =
-            SolutionReport::new(&solution, readings, g_mps2).map_err(|e| at(e.to_string()))?;
-        let measured: Vec<f64> = readings.iter().filter_map(|r| r.temperature_c).collect();
-        let (temperature_c, temperature_std_c) = match trical_solver::thermal::point_temperature(
-            &measured,
-            options.temperature_resolution_c,
-        ) {
-            Some((mean, std)) => (mean, Some(std)),
-            None => (*set_point_c, None),
-        };
-        temperatures.push(trical_report::TemperatureResult {
-            set_point_c: *set_point_c,
-            temperature_c,
-            temperature_std_c,
-            report,
-        });
-    }
-    let section = trical_report::ThermalSection::fit(temperatures, options)
-        .map_err(|e| format!("the temperature models: {e}"))?;
+    let estimator = kind.estimator_for(&solve_options.tolerances);
+    let solve_one = |readings: &[Reading]| -> Result<SolutionReport, String> {
+        let solution =
+            solve(estimator.as_ref(), readings, solve_options).map_err(|e| e.to_string())?;
+        SolutionReport::new(&solution, readings, g_mps2).map_err(|e| e.to_string())
+    };
+    let section = match options.fit {
+        trical_solver::thermal::SweepFit::Joint => {
+            trical_report::ThermalSection::fit_sweep(groups, solve_one, options)?
+        }
+        trical_solver::thermal::SweepFit::PerSetPoint => {
+            trical_report::ThermalSection::fit_per_set_point(groups, solve_one, options)?
+        }
+    };
     let nearest = section
         .temperatures
         .iter()

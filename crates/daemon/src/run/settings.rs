@@ -191,11 +191,14 @@ fn thermal_settings(
             min: secs(thermal.soak_min_s),
             limit: secs(thermal.soak_limit_s),
             poll: secs(thermal.poll_s),
+            max_stop_change_c: (thermal.soak == crate::config::SoakCriterion::Rate)
+                .then_some(thermal.max_stop_change_c),
         },
         models: trical_solver::thermal::ThermalOptions {
             reference_c: thermal.reference_c,
             max_degree: thermal.max_degree,
             temperature_resolution_c: thermal.temperature_resolution_c,
+            fit: thermal.fit,
             ..Default::default()
         },
         set_point_range_c: chamber.set_point_range_c(),

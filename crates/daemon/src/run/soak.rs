@@ -2,6 +2,16 @@
 //! has been within its band of the set point continuously for the minimum time; a soak that
 //! does not settle within the limit is a fault with the reason, never an endless wait.
 //!
+//! With `[thermal] soak = "rate"` the soak ends sooner: each stop carries its own block
+//! temperature (the joint fit, `trical_solver::thermal_referral`), so the block need not sit
+//! in a band of the set point; it need only change by less than `max_stop_change_c` within one
+//! stop. Once the air is in its band (the air's own approach is over, so the block's rate only
+//! falls from there), the block's rate is `|T_air - T_block| / tau_block` (the chamber's
+//! physics, with `tau_block` learned from the run's own soaks: no derivative of readings
+//! quantised to 0.1 C), and the soak is over when that rate times the time a stop takes stays
+//! within the limit for [`RATE_HOLD_POLLS`] polls in a row. Without a learned model yet, or
+//! without a block sensor, the band criterion decides.
+//!
 //! [`SoakTracker`] is the decision alone (readings and times in, a verdict out), so it is
 //! tested without a chamber; the engine feeds it readings at the configured poll interval.
 
@@ -26,6 +36,22 @@ pub struct SoakSettings {
     pub limit: Duration,
     /// How often the chamber is read.
     pub poll: Duration,
+    /// The rate criterion (`soak = "rate"`): the most the block may change within one stop,
+    /// C; `None`: the band criterion.
+    pub max_stop_change_c: Option<f64>,
+}
+
+/// Polls in a row the rate criterion must hold (a reading's quantisation is not a verdict).
+pub const RATE_HOLD_POLLS: u32 = 3;
+
+/// What the rate criterion needs besides a reading: how long a stop takes and the block's
+/// time constant, both in the engine's (wall) seconds.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RateContext {
+    /// The time one stop takes, seconds.
+    pub stop_s: f64,
+    /// The block's time constant behind the air, seconds.
+    pub tau_block_s: f64,
 }
 
 /// Where a soak stands after a reading.
@@ -48,6 +74,8 @@ pub struct SoakTracker {
     set_point_c: f64,
     settings: SoakSettings,
     in_band_since: Option<Duration>,
+    rate: Option<RateContext>,
+    rate_held: u32,
 }
 
 impl SoakTracker {
@@ -57,7 +85,23 @@ impl SoakTracker {
             set_point_c,
             settings,
             in_band_since: None,
+            rate: None,
+            rate_held: 0,
         }
+    }
+
+    /// Gives the rate criterion what it needs (the engine, once the chamber model is known).
+    pub fn set_rate_context(&mut self, context: RateContext) {
+        self.rate = Some(context);
+    }
+
+    /// The block's change within one stop at `reading`, C, when the rate criterion decides
+    /// (configured, a block sensor, a model); `None`: the band criterion decides.
+    pub fn change_within_stop_c(&self, reading: &ChamberReading) -> Option<f64> {
+        self.settings.max_stop_change_c?;
+        let context = self.rate?;
+        let block = reading.block_c?;
+        Some((reading.air_c - block).abs() / context.tau_block_s.max(1e-9) * context.stop_s)
     }
 
     /// Whether `reading` is within the bands, their edges included: a controller that reads
@@ -74,6 +118,21 @@ impl SoakTracker {
 
     /// The verdict after `reading`, taken `elapsed` after the set point was commanded.
     pub fn observe(&mut self, reading: &ChamberReading, elapsed: Duration) -> SoakState {
+        if let (Some(change), Some(limit)) = (
+            self.change_within_stop_c(reading),
+            self.settings.max_stop_change_c,
+        ) {
+            let air_in_band =
+                (reading.air_c - self.set_point_c).abs() <= self.settings.band_c + BAND_EDGE_C;
+            if air_in_band && change <= limit {
+                self.rate_held += 1;
+                if self.rate_held >= RATE_HOLD_POLLS {
+                    return SoakState::Settled;
+                }
+            } else {
+                self.rate_held = 0;
+            }
+        }
         if self.in_band(reading) {
             let since = *self.in_band_since.get_or_insert(elapsed);
             let in_band_for = elapsed.saturating_sub(since);
@@ -128,6 +187,7 @@ mod tests {
             min: Duration::from_secs(600),
             limit: Duration::from_secs(3600),
             poll: Duration::from_secs(10),
+            max_stop_change_c: None,
         }
     }
 
@@ -222,6 +282,61 @@ mod tests {
             soak.observe(&at(50.0, Some(49.5)), secs(1400)),
             SoakState::Settled
         );
+    }
+
+    #[test]
+    fn the_rate_criterion_ends_the_soak_once_a_stop_would_change_the_block_by_little() {
+        // A stop of 200 s, tau_block 1800 s, at most 0.1 C per stop: |air - block| <= 0.9 C.
+        let rate = SoakSettings {
+            max_stop_change_c: Some(0.1),
+            ..settings()
+        };
+        let mut soak = SoakTracker::new(50.0, rate);
+        // Without a model, the band criterion decides: far outside the band, soaking.
+        assert!(matches!(
+            soak.observe(&at(50.0, Some(49.0)), secs(0)),
+            SoakState::Soaking { .. }
+        ));
+        assert_eq!(soak.change_within_stop_c(&at(50.0, Some(49.0))), None);
+        soak.set_rate_context(RateContext {
+            stop_s: 200.0,
+            tau_block_s: 1800.0,
+        });
+        let change = soak.change_within_stop_c(&at(50.0, Some(49.0))).unwrap();
+        assert!((change - 1.0 / 9.0).abs() < 1e-12, "{change}");
+        // 1.0 C behind: 0.111 C per stop, too much.
+        for t in 1..10 {
+            assert!(matches!(
+                soak.observe(&at(50.0, Some(49.0)), secs(10 * t)),
+                SoakState::Soaking { .. }
+            ));
+        }
+        // 0.8 C behind, the air in its band: settled at the third poll in a row, where the
+        // band criterion would still want its 600 s.
+        let mut polls = 0;
+        let state = loop {
+            polls += 1;
+            match soak.observe(&at(50.3, Some(49.5)), secs(200 + 10 * polls)) {
+                SoakState::Soaking { .. } => continue,
+                other => break other,
+            }
+        };
+        assert_eq!(
+            (state, polls),
+            (SoakState::Settled, u64::from(RATE_HOLD_POLLS))
+        );
+        // The air out of its band (an overdrive's hold) never passes, however slow the block.
+        let mut driven = SoakTracker::new(50.0, rate);
+        driven.set_rate_context(RateContext {
+            stop_s: 200.0,
+            tau_block_s: 1800.0,
+        });
+        for t in 0..10 {
+            assert!(matches!(
+                driven.observe(&at(55.0, Some(50.0 + 0.1 * t as f64)), secs(10 * t)),
+                SoakState::Soaking { .. }
+            ));
+        }
     }
 
     #[test]

@@ -3,6 +3,7 @@
 //! prompts through the API.
 #![allow(dead_code)]
 
+pub mod overnight;
 pub mod process;
 pub mod settling;
 pub mod thermal;

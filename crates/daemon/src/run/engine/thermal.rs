@@ -106,6 +106,10 @@ impl Engine {
             soak.min.as_secs_f64()
         )));
         let mut tracker = crate::run::soak::SoakTracker::new(target, soak);
+        let mut rate_context = self.rate_context();
+        if let Some(context) = rate_context {
+            tracker.set_rate_context(context);
+        }
         let mut started = Instant::now();
         let mut was_in_band = false;
         // The step this soak follows, from the chamber's last reading (for the ETA's model).
@@ -164,6 +168,9 @@ impl Engine {
                         commanded = target;
                     }
                     tracker = crate::run::soak::SoakTracker::new(target, soak);
+                    if let Some(context) = rate_context {
+                        tracker.set_rate_context(context);
+                    }
                     started = Instant::now();
                     continue;
                 }
@@ -206,6 +213,18 @@ impl Engine {
                         drive = Some((plan, write.at));
                         overdriven = true;
                     }
+                }
+            }
+            if rate_context.is_none() && soak.max_stop_change_c.is_some() {
+                rate_context = self.rate_context();
+                if let Some(context) = rate_context {
+                    tracker.set_rate_context(context);
+                    self.run.emit(pb::run_event::Kind::Soak(format!(
+                        "soaking at {target} C until a stop of {} changes the block by at most                          {} C (the block's time constant learned: {:.3} s)",
+                        crate::run::eta::duration_text(context.stop_s),
+                        soak.max_stop_change_c.unwrap_or_default(),
+                        context.tau_block_s
+                    )));
                 }
             }
             match tracker.observe(&reading, started.elapsed()) {
@@ -267,6 +286,31 @@ impl Engine {
             };
             self.sleep_until(wake)?;
         }
+    }
+
+    /// What the rate criterion of a soak needs (`[thermal] soak = "rate"`), once the chamber
+    /// model learned from this session's soak history pins the block's time constant down
+    /// ([`MID_SOAK_RELATIVE_U`]): the time a stop takes (this session's longest so far is not
+    /// kept, so its mean, and before any stop the settling limit or the configured estimate,
+    /// whichever is longer) and that time constant.
+    pub(super) fn rate_context(&self) -> Option<crate::run::soak::RateContext> {
+        self.settings.thermal.as_ref()?.soak.max_stop_change_c?;
+        let fitted = crate::run::overdrive::fit(&self.soak_history)
+            .filter(|f| f.relative_u <= MID_SOAK_RELATIVE_U)?;
+        let pace = &self.run.view().pace;
+        let stop_s = if pace.stops_timed > 0 {
+            pace.stop_s()
+        } else {
+            self.settings
+                .adaptive
+                .as_ref()
+                .map_or(0.0, |a| a.limit.as_secs_f64())
+                .max(pace.stop_s())
+        };
+        Some(crate::run::soak::RateContext {
+            stop_s,
+            tau_block_s: fitted.model.tau_block_s,
+        })
     }
 
     /// Commands the chamber's set point, through suspensions while it does not answer;
