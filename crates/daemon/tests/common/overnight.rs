@@ -115,10 +115,7 @@ pub fn night_config(dir: &Path, night: &Night) -> Config {
         });
     let daemon = shipped
         .replace("data_dir = \"../data\"", "data_dir = \"data\"")
-        .replace(
-            "[thermal]",
-            &format!("[thermal]\n{}", night.thermal),
-        );
+        .replace("[thermal]", &format!("[thermal]\n{}", night.thermal));
     // Later keys would be duplicates: drop the shipped line of every key the night sets.
     let set: Vec<String> = night
         .thermal
