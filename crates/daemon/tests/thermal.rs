@@ -206,9 +206,37 @@ async fn a_serpentine_sweep_fits_the_blocks_temperature_coefficients() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_restart_mid_sweep_resumes_at_the_right_set_point_after_a_new_soak() {
+    restart_mid_sweep("", 0.15).await;
+}
+
+/// The same with the rate soak (issue 35): the stops are taken while the block still
+/// approaches (so further from the set point), and the joint fit uses every stop once.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_restart_mid_sweep_with_the_rate_soak_resumes_and_the_joint_fit_uses_every_stop_once() {
+    let json = restart_mid_sweep("soak = \"rate\"", 1.5).await;
+    let thermal = &json["thermal"];
+    assert!(thermal["joint"].is_object(), "{thermal}");
+    let per_set_point: Vec<usize> = thermal["temperatures"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|t| {
+            t["report"]["gravity_check"]["attitudes"]
+                .as_array()
+                .unwrap()
+                .len()
+        })
+        .collect();
+    assert_eq!(per_set_point, [54, 54], "each set point's stops, each once");
+}
+
+/// A two-set-point sweep stopped mid-way and resumed by a new daemon: the stops after the
+/// resume follow a new soak, every stop is recorded once and within `tolerance_c` of its set
+/// point. Returns the result's JSON.
+async fn restart_mid_sweep(thermal_extra: &str, tolerance_c: f64) -> serde_json::Value {
     let dir = tempfile::tempdir().unwrap();
     let bench = thermal_bench(dir.path(), 100.0);
-    let config = thermal_config(dir.path(), 20.0, "");
+    let config = thermal_config_with(dir.path(), 20.0, thermal_extra, "");
     let first = daemon(&config, &bench).await;
     let mut api = client(&first).await;
     let set_points = [10.0, 30.0];
@@ -287,11 +315,13 @@ async fn a_restart_mid_sweep_resumes_at_the_right_set_point_after_a_new_soak() {
     for (i, r) in readings.iter().enumerate() {
         let set_point = set_points[(i / 27) % 2];
         assert!(
-            (r.temperature_c.unwrap() - set_point).abs() <= 0.15,
+            (r.temperature_c.unwrap() - set_point).abs() <= tolerance_c,
             "stop {i}: {r:?}"
         );
     }
+    let result = common::get_result(&mut api, run.id.clone()).await;
     second.shutdown().await;
+    serde_json::from_str(&result.report_json).unwrap()
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -750,9 +780,21 @@ fn assert_slopes_match_truth(json: &serde_json::Value, bench: &trical_sim::Runni
 /// is room for a loaded 2-core machine).
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn the_eta_is_within_15_percent_of_the_time_that_really_remained() {
+    eta_within_15_percent("").await;
+}
+
+/// The same for the schedule of issue 35: the rate soak, the joint fit.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_eta_of_the_rate_soak_schedule_is_within_15_percent_of_the_time_that_remained() {
+    eta_within_15_percent("soak = \"rate\"").await;
+}
+
+/// A three-set-point sweep with `thermal_extra` in `[thermal]`: its ETA at 25, 50 and 75 %
+/// of the stops within 15 % of the time that really remained.
+async fn eta_within_15_percent(thermal_extra: &str) {
     let dir = tempfile::tempdir().unwrap();
     let bench = thermal_bench(dir.path(), 100.0);
-    let config = thermal_config(dir.path(), 20.0, "");
+    let config = thermal_config_with(dir.path(), 20.0, thermal_extra, "");
     let daemon = daemon(&config, &bench).await;
     let mut api = client(&daemon).await;
     let run = api

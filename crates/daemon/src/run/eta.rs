@@ -33,6 +33,10 @@ pub struct SoakSample {
     pub seconds: f64,
     /// Whether the overdrive drove it (see [`crate::run::overdrive`]).
     pub overdriven: bool,
+    /// Whether the rate criterion decided it from its start (`[thermal] soak = "rate"` with
+    /// the chamber model already learned): such soaks end sooner than the first ones, which
+    /// the band decided until the model was known.
+    pub by_rate: bool,
 }
 
 /// What a session of the engine has measured of its own pace.
@@ -77,10 +81,14 @@ impl Pace {
         // With the overdrive on and driving, a plain soak (the first, which it learned from)
         // is no guide to the steps ahead; remounts (no step) are never overdriven.
         let driven = self.overdrive && self.soaks.iter().any(|s| s.overdriven);
+        // Likewise, once a soak was decided by the rate criterion from its start, the soaks the
+        // band decided (the first, before the chamber model was learned) are no guide.
+        let rated = self.soaks.iter().any(|s| s.by_rate);
         let informative: Vec<(f64, f64)> = self
             .soaks
             .iter()
             .filter(|s| !driven || s.overdriven || s.step_c <= band)
+            .filter(|s| !rated || s.by_rate || s.step_c <= band)
             .map(|s| (log_step(s.step_c), s.seconds - prior.soak_min_s))
             .collect();
         match fit(&informative) {
@@ -203,6 +211,7 @@ mod tests {
             step_c: 20.0,
             seconds: truth(20.0),
             overdriven: false,
+            by_rate: false,
         });
         // One soak: tau through the origin, within 4 % at a double step.
         let one = pace.soak_s(40.0);
@@ -215,6 +224,7 @@ mod tests {
             step_c: 5.0,
             seconds: truth(5.0),
             overdriven: false,
+            by_rate: false,
         });
         // Two different steps: offset and tau both, exact for this model.
         assert!((pace.soak_s(40.0) - truth(40.0)).abs() < 1e-6);
@@ -227,12 +237,23 @@ mod tests {
             step_c: 20.0,
             seconds: 0.5 * truth(20.0),
             overdriven: true,
+            by_rate: false,
         });
         let driven = pace.soak_s(20.0);
         assert!(
             (driven / (0.5 * truth(20.0)) - 1.0).abs() < 0.01,
             "{driven}"
         );
+        // Once a soak was decided by the rate criterion from its start, the band's soaks no
+        // longer count either: a rate soak of a third of the time is the guide.
+        pace.soaks.push(SoakSample {
+            step_c: 20.0,
+            seconds: truth(20.0) / 3.0,
+            overdriven: true,
+            by_rate: true,
+        });
+        let rated = pace.soak_s(20.0);
+        assert!((rated / (truth(20.0) / 3.0) - 1.0).abs() < 0.01, "{rated}");
     }
 
     #[test]

@@ -107,6 +107,7 @@ impl Engine {
         )));
         let mut tracker = crate::run::soak::SoakTracker::new(target, soak);
         let mut rate_context = self.rate_context();
+        let by_rate = rate_context.is_some();
         if let Some(context) = rate_context {
             tracker.set_rate_context(context);
         }
@@ -244,6 +245,7 @@ impl Engine {
                             step_c,
                             seconds: took.as_secs_f64(),
                             overdriven,
+                            by_rate,
                         });
                     });
                     let eta_s = crate::run::convert::run_to_pb(&self.run.view()).eta_s;
