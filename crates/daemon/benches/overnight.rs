@@ -20,7 +20,7 @@ use common::overnight::{run_night, Night, NightResult};
 const METHODS: [(&str, &str, &str); 2] = [
     (
         "today (per-set-point fit, band soak, 67 s stillness)",
-        "overdrive = true\nfit = \"per-set-point\"\nsoak = \"band\"",
+        "overdrive = true\nfit = \"per-set-point\"\nsoak = \"band\"\ntemperature_floor = false",
         "stillness_window_s = 0.006=>stillness_window_s = 0.2",
     ),
     (

@@ -197,6 +197,12 @@ pub struct ThermalConfig {
     /// With `soak = "rate"`: the most the block may change within one stop, degrees C.
     /// Default 0.1 (one count of the controller's 0.1 C).
     pub max_stop_change_c: f64,
+    /// With adaptive settling and `fit = "joint"`: average each stop of a temperature run only
+    /// down to the noise its temperature already carries, `|dU/dT| r / sqrt(12)` (the
+    /// channel's sensitivity from the same stop at an earlier set point, the sensor's
+    /// resolution `r`), where `[plan] target_std_v` is smaller; the transient is judged against
+    /// that target too. Default false.
+    pub temperature_floor: bool,
 }
 
 /// When a soak is over (`[thermal] soak`).
@@ -229,6 +235,7 @@ impl Default for ThermalConfig {
             fit: trical_solver::thermal::SweepFit::Joint,
             soak: SoakCriterion::Band,
             max_stop_change_c: 0.1,
+            temperature_floor: false,
         }
     }
 }
@@ -381,6 +388,15 @@ pub(super) fn check_thermal(src: &Source<'_>, t: &ThermalConfig) -> Result<(), C
             "[thermal] soak = \"rate\" measures while the block still moves, which only fit = \
              \"joint\" models (each stop at its own temperature); with fit = \"per-set-point\" \
              use soak = \"band\""
+                .into(),
+        ));
+    }
+    if t.temperature_floor && t.fit == trical_solver::thermal::SweepFit::PerSetPoint {
+        return Err(src.invalid(
+            "thermal.temperature_floor",
+            "[thermal] temperature_floor = true leaves each stop's temperature noise in its \
+             voltages, which only fit = \"joint\" carries; with fit = \"per-set-point\" leave \
+             it false"
                 .into(),
         ));
     }

@@ -91,6 +91,9 @@ pub struct ThermalSettings {
     pub block_sensor: bool,
     /// Soak acceleration and its limits, when on (`[thermal] overdrive`).
     pub overdrive: Option<crate::run::overdrive::Limits>,
+    /// A stop's averaging target no finer than its temperature's noise (`[thermal]
+    /// temperature_floor`, with the joint fit; see `crate::run::engine`'s `floor.rs`).
+    pub temperature_floor: bool,
 }
 
 impl EngineSettings {
@@ -204,6 +207,8 @@ fn thermal_settings(
         set_point_range_c: chamber.set_point_range_c(),
         ramp_c_per_s: thermal.ramp_c_per_min / 60.0,
         block_sensor: chamber.has_block_sensor(),
+        temperature_floor: thermal.temperature_floor
+            && thermal.fit == trical_solver::thermal::SweepFit::Joint,
         overdrive: thermal.overdrive.then(|| {
             let (lo, hi) = chamber.set_point_range_c();
             crate::run::overdrive::Limits {

@@ -27,20 +27,33 @@ impl Engine {
     /// Settles and averages one stop whose move ended at `rested`. Past the limit the stop is
     /// [`StopError::Unsettled`], unless `accept_unsettled`: then it is averaged and marked not
     /// settled.
+    ///
+    /// With a `floor` (a temperature run, [`super::floor`]) the target standard error is set
+    /// from the first block of readings: no finer than the stop's temperature noise.
     pub(super) fn settle_and_average(
         &mut self,
         adaptive: &AdaptiveSettling,
+        floor: Option<super::floor::FloorReference>,
         rested: Instant,
         accept_unsettled: bool,
     ) -> Result<Settled, StopError> {
         let block = self.settings.samples_per_stop.max(1);
         self.sleep(self.settings.settle)?;
+        let mut adaptive = *adaptive;
+        let mut floor = floor;
         let mut approach = [Approach::new(), Approach::new(), Approach::new()];
         let mut next_check_s = 0.0;
         let limit_s = adaptive.limit.as_secs_f64();
         let (residual_v, settled) = loop {
             self.next_command(Some(std::time::Duration::ZERO))?;
             let samples = self.timed_block(block, rested)?;
+            if let Some(reference) = floor.take() {
+                let first: [f64; 3] = std::array::from_fn(|c| {
+                    samples[c].iter().map(|(_, v)| v).sum::<f64>() / samples[c].len().max(1) as f64
+                });
+                adaptive.criteria.target_std_v =
+                    reference.target_std_v(first, adaptive.criteria.target_std_v);
+            }
             for (channel, readings) in approach.iter_mut().zip(samples) {
                 for (t_s, v) in readings {
                     channel.push(t_s, v);

@@ -100,7 +100,9 @@ impl Engine {
             Some(adaptive) => {
                 let before = self.hardware.read_angle_deg()?;
                 self.run.commit_events();
-                let settled = self.settle_and_average(&adaptive, rested, accept_unsettled)?;
+                let floor = self.floor_reference(stop);
+                let settled =
+                    self.settle_and_average(&adaptive, floor, rested, accept_unsettled)?;
                 (before, settled.samples, Some(settled.settling))
             }
         };
