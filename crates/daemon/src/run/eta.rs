@@ -56,6 +56,14 @@ pub struct Pace {
     pub soaking: Option<(Instant, f64)>,
     /// The block's (or the air's) temperature when the session started, C.
     pub start_c: Option<f64>,
+    /// With `[thermal] temperature_floor`: how far an earlier visit of the same stop must be
+    /// for the stop to be averaged only to its temperature's floor (such stops are quicker,
+    /// so they are timed apart: [`Pace::stop_s_of`]).
+    pub floor_min_step_c: Option<f64>,
+    /// Wall time spent taking the stops of this session that had such an earlier visit.
+    pub floored_time: Duration,
+    /// How many stops that is.
+    pub floored_timed: usize,
     /// Whether the overdrive is on: once one soak was overdriven, the steps ahead are
     /// predicted from the overdriven ones (and the remounts), not from the plain first soak.
     pub overdrive: bool,
@@ -68,6 +76,34 @@ impl Pace {
             self.stop_time.as_secs_f64() / self.stops_timed as f64
         } else {
             self.stop_prior_s
+        }
+    }
+
+    /// Seconds per stop of one kind (averaged to the temperature floor or not), measured once
+    /// there is one of that kind; else [`Pace::stop_s`].
+    pub fn stop_s_of(&self, floored: bool) -> f64 {
+        let (time, n) = if floored {
+            (self.floored_time, self.floored_timed)
+        } else {
+            (
+                self.stop_time.saturating_sub(self.floored_time),
+                self.stops_timed.saturating_sub(self.floored_timed),
+            )
+        };
+        if n > 0 {
+            time.as_secs_f64() / n as f64
+        } else {
+            self.stop_s()
+        }
+    }
+
+    /// Records a stop taken in `took`, `floored` when it had an earlier visit.
+    pub fn time_stop(&mut self, took: Duration, floored: bool) {
+        self.stop_time += took;
+        self.stops_timed += 1;
+        if floored {
+            self.floored_time += took;
+            self.floored_timed += 1;
         }
     }
 
@@ -128,6 +164,25 @@ fn fit(points: &[(f64, f64)]) -> Option<(f64, f64)> {
     (tau > 0.0).then_some((0.0, tau))
 }
 
+/// Whether the stop at `index` of `sequence` was taken before at a set point at least
+/// `min_step_c` away (so its averaging has a temperature floor).
+pub fn floorable(
+    sequence: &[SweepStop],
+    set_points_c: &[f64],
+    index: usize,
+    min_step_c: f64,
+) -> bool {
+    let Some(s) = sequence.get(index) else {
+        return false;
+    };
+    let key = (s.stop.mounting, s.stop.pass, s.stop.position);
+    let at = |i: usize| set_points_c.get(i).copied().unwrap_or(f64::NAN);
+    sequence[..index].iter().any(|e| {
+        (e.stop.mounting, e.stop.pass, e.stop.position) == key
+            && (at(e.set_point) - at(s.set_point)).abs() >= min_step_c
+    })
+}
+
 /// The remaining wall seconds of a run at `stops_done` of `sequence` (its set points
 /// `set_points_c`, empty for a run without temperatures), starting from `start_c` when no stop
 /// is done yet.
@@ -139,7 +194,12 @@ pub fn remaining_s(
     pace: &Pace,
 ) -> f64 {
     let left = sequence.len().saturating_sub(stops_done);
-    let stops = left as f64 * pace.stop_s();
+    let stops = match pace.floor_min_step_c {
+        Some(step) if !set_points_c.is_empty() => (stops_done..sequence.len())
+            .map(|i| pace.stop_s_of(floorable(sequence, set_points_c, i, step)))
+            .sum(),
+        _ => left as f64 * pace.stop_s(),
+    };
     if set_points_c.is_empty() || pace.prior.is_none() {
         return stops;
     }

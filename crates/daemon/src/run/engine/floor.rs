@@ -67,7 +67,9 @@ impl Engine {
         let recorded = self.run.with_journal(|j| j.readings()).ok()?.items;
         let then = recorded
             .iter()
-            .filter(|r| (r.mounting, r.pass, r.position) == (stop.mounting, stop.pass, stop.position))
+            .filter(|r| {
+                (r.mounting, r.pass, r.position) == (stop.mounting, stop.pass, stop.position)
+            })
             .filter_map(|r| Some((r.temperature_c?, r.u_v)))
             .filter(|(t, _)| (t - now_c).abs() >= MIN_STEP_C)
             .max_by(|a, b| (a.0 - now_c).abs().total_cmp(&(b.0 - now_c).abs()))?;
@@ -96,7 +98,10 @@ mod tests {
         // floor 2e-5 * 0.0289 = 5.77e-7 V, half of it 2.89e-7 V.
         let now = [0.1006, 0.201, 0.3004];
         let target = reference.target_std_v(now, 2e-7);
-        assert!((target - 0.5 * 2e-5 * 0.1 / 12f64.sqrt()).abs() < 1e-12, "{target}");
+        assert!(
+            (target - 0.5 * 2e-5 * 0.1 / 12f64.sqrt()).abs() < 1e-12,
+            "{target}"
+        );
         // A plan's target above the floor stands.
         assert_eq!(reference.target_std_v(now, 1e-6), 1e-6);
         // A channel that does not move with temperature: no floor.

@@ -56,6 +56,12 @@ impl Engine {
                     soak_min_s: t.soak.min.as_secs_f64(),
                 }),
             stop_prior_s: self.settings.stop_estimate_s,
+            floor_min_step_c: self
+                .settings
+                .thermal
+                .as_ref()
+                .is_some_and(|t| t.temperature_floor)
+                .then_some(super::floor::MIN_STEP_C),
             overdrive: self
                 .settings
                 .thermal
@@ -212,9 +218,13 @@ impl Engine {
             return Ok(false);
         }
         self.run.update(|v| {
+            let floored = v.pace.floor_min_step_c.is_some_and(|step| {
+                let sequence = v.meta.sequence();
+                let set_points = v.meta.sweep.as_ref().map_or(&[][..], |s| &s.set_points_c);
+                crate::run::eta::floorable(&sequence, set_points, v.stops_done, step)
+            });
             v.stops_done += 1;
-            v.pace.stop_time += took;
-            v.pace.stops_timed += 1;
+            v.pace.time_stop(took, floored);
         });
         // After the count: a scrape never sees more stops timed than done.
         self.run.observe_stop(took);
