@@ -228,14 +228,22 @@ pub async fn run_night(night: &Night) -> NightResult {
                 etas.push((last_recorded, recorded.run_eta_s));
             }
             Some(pb::run_event::Kind::Prompt(prompt)) => {
-                api.respond_prompt(pb::RespondPromptRequest {
-                    run_id: run.id.clone(),
-                    prompt_id: prompt.prompt_id.clone(),
-                    accept: true,
-                    note: "night shift".into(),
-                })
-                .await
-                .expect("the prompt is answered");
+                // The daemon's simulated operator may have answered it first.
+                let answered = api
+                    .respond_prompt(pb::RespondPromptRequest {
+                        run_id: run.id.clone(),
+                        prompt_id: prompt.prompt_id.clone(),
+                        accept: true,
+                        note: "night shift".into(),
+                    })
+                    .await;
+                if let Err(status) = answered {
+                    assert_eq!(
+                        status.code(),
+                        tonic::Code::FailedPrecondition,
+                        "the prompt is answered: {status}"
+                    );
+                }
             }
             _ => {}
         }

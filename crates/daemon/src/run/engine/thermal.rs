@@ -27,20 +27,11 @@ impl Engine {
         learned: &str,
     ) -> Option<crate::run::overdrive::Plan> {
         let limits = thermal.overdrive?;
-        let mut band = if thermal.block_sensor {
+        let band = if thermal.block_sensor {
             thermal.soak.block_band_c
         } else {
             thermal.soak.band_c
         };
-        // With the rate criterion the block need only come as close as a stop's allowed
-        // change at its rate: |air - block| <= max_stop_change_c * tau_block / stop_s.
-        if let (Some(change_c), Some(context), true) = (
-            thermal.soak.max_stop_change_c,
-            self.rate_context(),
-            thermal.block_sensor,
-        ) {
-            band = band.max(change_c * context.tau_block_s / context.stop_s.max(1e-9));
-        }
         let model = fitted.model;
         let plan = crate::run::overdrive::plan(
             model,
