@@ -1120,5 +1120,21 @@ async fn a_block_away_from_equilibrium_biases_one_temperature_per_set_point_not_
         joint_rms <= 1.3 && joint_max <= 4.0,
         "the joint fit: RMS z {joint_rms:.2}, max |z| {joint_max:.2}"
     );
+    // The certificate says how the temperatures were taken.
+    let html = std::fs::read_to_string(
+        config
+            .storage
+            .data_dir
+            .join("runs")
+            .join(&run.id)
+            .join("report.html"),
+    )
+    .unwrap();
+    assert!(
+        html.contains(
+            "id=\"thermal-temperatures\">Each stop was taken at its own block temperature"
+        ),
+        "the certificate's temperature section does not say how temperatures were taken"
+    );
     daemon.shutdown().await;
 }

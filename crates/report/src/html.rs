@@ -22,7 +22,8 @@ use crate::plot::{
 };
 use crate::thermal::{
     anchor_words, celsius, coefficient_unit, main_temperature, margin_statement, model_index,
-    range_statement, sorted, term_unit, verdict_reason, word, worst_residual, MAX_TERMS,
+    range_statement, sorted, temperatures_statement, term_unit, verdict_reason, word,
+    worst_residual, MAX_TERMS,
 };
 
 const STYLE: &str = r#"
@@ -503,8 +504,8 @@ fn thermal(h: &mut Html, section: &ThermalSection, svgs: &[String; 3]) {
     let temperatures = sorted(section);
     h.raw("<section id=\"thermal\">\n<h2>Temperature calibration</h2>\n<p>");
     h.text(&format!(
-        "The block was calibrated at {} temperatures, each solved on its own; across them each \
-         coefficient is modelled as a polynomial in ΔT = T − T_ref, T_ref = {} °C, of the \
+        "The block was calibrated at {} temperatures, each solved on its own (how its stops' \
+         temperatures were taken is said below); across them each coefficient is modelled as a polynomial in ΔT = T − T_ref, T_ref = {} °C, of the \
          lowest degree the data need.",
         temperatures.len(),
         celsius(model.reference_c)
@@ -513,6 +514,8 @@ fn thermal(h: &mut Html, section: &ThermalSection, svgs: &[String; 3]) {
     h.text(&range_statement(model));
     h.raw("</p>\n<p class=\"muted\">");
     h.text(&margin_statement(model));
+    h.raw("</p>\n<p id=\"thermal-temperatures\">");
+    h.text(&temperatures_statement(section));
     h.raw("</p>\n");
 
     h.raw("<h3>Coefficients at each temperature</h3>\n");

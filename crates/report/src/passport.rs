@@ -16,7 +16,7 @@ use crate::format::{
 };
 use crate::thermal::{
     celsius, coefficient_unit, main_temperature, margin_statement, model_index, range_statement,
-    sorted, term_unit, verdict_reason, word, worst_residual, MAX_TERMS,
+    sorted, temperatures_statement, term_unit, verdict_reason, word, worst_residual, MAX_TERMS,
 };
 
 /// The passport's widest line, in characters (Unicode scalar values).
@@ -738,6 +738,7 @@ fn thermal_section(out: &mut Text, section: &ThermalSection) {
     );
     out.para(&range_statement(model));
     out.para(&margin_statement(model));
+    out.para(&temperatures_statement(section));
     out.blank();
 
     out.line("  Coefficients at each temperature (value in the row's unit)".to_string());

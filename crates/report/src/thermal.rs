@@ -71,6 +71,42 @@ pub(crate) fn margin_statement(model: &ThermalModel) -> String {
     )
 }
 
+/// How the block's temperatures were taken into the models (the certificate's temperature
+/// section says it): each stop at its own temperature (the joint fit), or each set point's
+/// stops at their mean.
+pub(crate) fn temperatures_statement(section: &ThermalSection) -> String {
+    let Some(joint) = &section.joint else {
+        return "Each set point's stops were taken as if at their mean block temperature, the \
+                spread of the stops' readings included in that temperature's uncertainty."
+            .to_string();
+    };
+    let spans: Vec<String> = section
+        .temperatures
+        .iter()
+        .zip(&joint.stop_range_c)
+        .map(|(t, [lo, hi])| {
+            format!(
+                "{} to {} °C at the set point {} °C",
+                celsius(*lo),
+                celsius(*hi),
+                celsius(t.set_point_c)
+            )
+        })
+        .collect();
+    format!(
+        "Each stop was taken at its own block temperature: its voltages were referred by the \
+         models to its set point's mean block temperature ({} rounds to converge), the models \
+         fitted to the referred solutions. Each stop's temperature is uncertain by its sensor's \
+         resolution and its change within the stop (the worst stop: {:.3} °C and {:.3} °C, \
+         standard uncertainties), carried into its voltages through the models' temperature \
+         sensitivity; each set point's mean by the resolution. The block read {}.",
+        joint.iterations,
+        joint.worst_stop.resolution_c,
+        joint.worst_stop.within_stop_c,
+        spans.join("; ")
+    )
+}
+
 /// The largest `|residual|` of a model, in the coefficient's unit.
 pub(crate) fn worst_residual(m: &CoefficientModel) -> f64 {
     m.residuals.iter().fold(0.0f64, |a, r| a.max(r.abs()))
