@@ -30,6 +30,14 @@ const METHODS: [(&str, &str, &str); 2] = [
     ),
 ];
 
+/// `FROM=>TO;FROM=>TO` as pairs.
+fn replacements(text: &str) -> Vec<(String, String)> {
+    text.split(';')
+        .filter_map(|p| p.split_once("=>"))
+        .map(|(a, b)| (a.to_string(), b.to_string()))
+        .collect()
+}
+
 fn main() {
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
@@ -43,14 +51,7 @@ fn main() {
     let only = arg("method");
     let print_slopes = std::env::args().any(|a| a == "slopes");
     // `-- replace=FROM=>TO;FROM=>TO`: try another daemon configuration.
-    let replace: Vec<(String, String)> = arg("replace")
-        .map(|r| {
-            r.split(';')
-                .filter_map(|p| p.split_once("=>"))
-                .map(|(a, b)| (a.to_string(), b.to_string()))
-                .collect()
-        })
-        .unwrap_or_default();
+    let replace = replacements(&arg("replace").unwrap_or_default());
     let mut summaries = Vec::new();
     for (name, thermal, shipped_changes) in METHODS {
         if only.as_deref().is_some_and(|m| !name.starts_with(m)) {
@@ -61,12 +62,7 @@ fn main() {
             let night = Night {
                 seed,
                 thermal: thermal.to_string(),
-                replace: shipped_changes
-                    .split(';')
-                    .filter_map(|p| p.split_once("=>"))
-                    .map(|(a, b)| (a.to_string(), b.to_string()))
-                    .chain(replace.iter().cloned())
-                    .collect(),
+                replace: [replacements(shipped_changes), replace.clone()].concat(),
                 ..Night::default()
             };
             let r = runtime.block_on(run_night(&night));

@@ -115,19 +115,7 @@ async fn a_serpentine_sweep_fits_the_blocks_temperature_coefficients() {
         Some(pb::run_event::Kind::Soak(t)) if t.starts_with("soaked at 0 C") && t.ends_with(" to go"))));
 
     // Every stop carries the block's temperature, near its set point.
-    let readings = trical_readings::parse(
-        std::fs::File::open(
-            config
-                .storage
-                .data_dir
-                .join("runs")
-                .join(&run.id)
-                .join("readings.csv"),
-        )
-        .unwrap(),
-    )
-    .unwrap()
-    .readings;
+    let readings = run_readings(&config, &run.id);
     assert_eq!(readings.len(), 162);
     for (i, r) in readings.iter().enumerate() {
         // 27 stops per set point; M2's 81 stops at the set points in reverse.
@@ -157,15 +145,7 @@ async fn a_serpentine_sweep_fits_the_blocks_temperature_coefficients() {
         assert!((0.1 / 12f64.sqrt() - 1e-12..0.1).contains(&u), "{p}");
     }
     // The certificate is stored with the run, with its temperature section.
-    let html = std::fs::read_to_string(
-        config
-            .storage
-            .data_dir
-            .join("runs")
-            .join(&run.id)
-            .join("report.html"),
-    )
-    .unwrap();
+    let html = std::fs::read_to_string(run_file(&config, &run.id, "report.html")).unwrap();
     assert!(html.contains("id=\"thermal\""));
     // Its DCC validates, with one result per set point and the models after the main one.
     let dcc = config
@@ -298,19 +278,7 @@ async fn restart_mid_sweep(thermal_extra: &str, tolerance_c: f64) -> serde_json:
     assert!(first_soak < first_stop, "{after:?}");
 
     // Every stop once, each at its set point.
-    let readings = trical_readings::parse(
-        std::fs::File::open(
-            config
-                .storage
-                .data_dir
-                .join("runs")
-                .join(&run.id)
-                .join("readings.csv"),
-        )
-        .unwrap(),
-    )
-    .unwrap()
-    .readings;
+    let readings = run_readings(&config, &run.id);
     assert_eq!(readings.len(), 108);
     for (i, r) in readings.iter().enumerate() {
         let set_point = set_points[(i / 27) % 2];
@@ -1010,19 +978,7 @@ async fn a_block_away_from_equilibrium_biases_one_temperature_per_set_point_not_
         Duration::from_secs(10),
     )
     .await;
-    let readings = trical_readings::parse(
-        std::fs::File::open(
-            config
-                .storage
-                .data_dir
-                .join("runs")
-                .join(&run.id)
-                .join("readings.csv"),
-        )
-        .unwrap(),
-    )
-    .unwrap()
-    .readings;
+    let readings = run_readings(&config, &run.id);
     assert_eq!(readings.len(), 162);
     // The set points' stops in the order taken (serpentine: M1 up, M2 down).
     let mut groups: Vec<(f64, Vec<trical_solver::Reading>)> =
@@ -1121,15 +1077,7 @@ async fn a_block_away_from_equilibrium_biases_one_temperature_per_set_point_not_
         "the joint fit: RMS z {joint_rms:.2}, max |z| {joint_max:.2}"
     );
     // The certificate says how the temperatures were taken.
-    let html = std::fs::read_to_string(
-        config
-            .storage
-            .data_dir
-            .join("runs")
-            .join(&run.id)
-            .join("report.html"),
-    )
-    .unwrap();
+    let html = std::fs::read_to_string(run_file(&config, &run.id, "report.html")).unwrap();
     assert!(
         html.contains(
             "id=\"thermal-temperatures\">Each stop was taken at its own block temperature"
@@ -1137,4 +1085,16 @@ async fn a_block_away_from_equilibrium_biases_one_temperature_per_set_point_not_
         "the certificate's temperature section does not say how temperatures were taken"
     );
     daemon.shutdown().await;
+}
+
+/// A file of the run's journal directory.
+fn run_file(config: &tricald::config::Config, run_id: &str, name: &str) -> std::path::PathBuf {
+    config.storage.data_dir.join("runs").join(run_id).join(name)
+}
+
+/// The run's journalled readings (`readings.csv`).
+fn run_readings(config: &tricald::config::Config, run_id: &str) -> Vec<trical_solver::Reading> {
+    trical_readings::parse(std::fs::File::open(run_file(config, run_id, "readings.csv")).unwrap())
+        .unwrap()
+        .readings
 }

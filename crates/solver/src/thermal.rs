@@ -219,7 +219,7 @@ pub struct CoefficientModel {
 
 impl CoefficientModel {
     /// The model's value at `temperature_c`, with `reference_c` its `T_ref`.
-    fn value(&self, temperature_c: f64, reference_c: f64) -> f64 {
+    pub(crate) fn value(&self, temperature_c: f64, reference_c: f64) -> f64 {
         let dt = temperature_c - reference_c;
         self.terms.iter().rev().fold(0.0, |acc, c| acc * dt + c)
     }

@@ -87,10 +87,9 @@ pub fn stop_temperature_budgets(
 /// The 12 coefficients' polynomials at `temperature_c`, without the range check of
 /// [`ThermalModel::evaluate`] (a stop may lie a little outside the set points' means).
 fn coefficients_at(model: &ThermalModel, temperature_c: f64) -> [f64; COEFFICIENT_COUNT] {
-    let dt = temperature_c - model.reference_c;
     let mut out = [0.0; COEFFICIENT_COUNT];
     for (value, m) in out.iter_mut().zip(&model.models) {
-        *value = m.terms.iter().rev().fold(0.0, |acc, c| acc * dt + c);
+        *value = m.value(temperature_c, model.reference_c);
     }
     out
 }

@@ -113,43 +113,32 @@ pub fn night_config(dir: &Path, night: &Night) -> Config {
         .fold(DAEMON_CONFIG.to_string(), |text, (from, to)| {
             text.replace(from, to)
         });
-    let daemon = shipped
-        .replace("data_dir = \"../data\"", "data_dir = \"data\"")
-        .replace("[thermal]", &format!("[thermal]\n{}", night.thermal));
-    // Later keys would be duplicates: drop the shipped line of every key the night sets.
-    let set: Vec<String> = night
+    // The shipped `[thermal]` lines of the keys the night sets go; the night's lines open
+    // the section.
+    let keys: Vec<&str> = night
         .thermal
         .lines()
-        .filter_map(|l| l.split('=').next())
-        .map(|k| k.trim().to_string())
-        .filter(|k| !k.is_empty())
+        .filter_map(|l| l.split_once('=').map(|(k, _)| k.trim()))
         .collect();
     let mut in_thermal = false;
-    let mut seen_own = 0;
-    let own_lines = night
-        .thermal
-        .lines()
-        .filter(|l| !l.trim().is_empty())
-        .count();
-    let daemon: String = daemon
+    let daemon: String = shipped
+        .replace("data_dir = \"../data\"", "data_dir = \"data\"")
         .lines()
         .filter(|line| {
             if line.starts_with('[') {
                 in_thermal = line.starts_with("[thermal]");
-                seen_own = 0;
-                return true;
-            }
-            if !in_thermal {
-                return true;
-            }
-            if seen_own < own_lines && !line.trim().is_empty() {
-                seen_own += 1;
                 return true;
             }
             let key = line.split('=').next().unwrap_or("").trim();
-            !set.iter().any(|k| k == key)
+            !(in_thermal && keys.contains(&key))
         })
-        .map(|l| format!("{l}\n"))
+        .map(|l| {
+            if l.starts_with("[thermal]") {
+                format!("{l}\n{}\n", night.thermal)
+            } else {
+                format!("{l}\n")
+            }
+        })
         .collect();
     let path = dir.join("tricald.toml");
     std::fs::write(&path, daemon).unwrap();
