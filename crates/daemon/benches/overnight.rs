@@ -6,7 +6,8 @@
 //! the methods' ratios.
 //!
 //! `cargo bench -p tricald --bench overnight` (`-- seeds=N`: seeds 1..N, default 8;
-//! `-- method=NAME`: only that method; `-- slopes`: every slope).
+//! `-- method=NAME`: only that method; `-- slopes`: every slope; `-- eta`: the ETA every 9 stops;
+//! `-- seeds=3,4`: those seeds only).
 
 #[path = "../tests/common/mod.rs"]
 mod common;
@@ -47,7 +48,15 @@ fn main() {
     let arg = |name: &str| {
         std::env::args().find_map(|a| a.strip_prefix(&format!("{name}=")).map(str::to_string))
     };
-    let seeds: u64 = arg("seeds").and_then(|s| s.parse().ok()).unwrap_or(8);
+    // `seeds=N` runs seeds 1..=N; `seeds=3,4` runs those.
+    let seeds: Vec<u64> = match arg("seeds") {
+        Some(list) if list.contains(',') => {
+            list.split(',').filter_map(|s| s.parse().ok()).collect()
+        }
+        Some(n) => (1..=n.parse().unwrap_or(8)).collect(),
+        None => (1..=8).collect(),
+    };
+    let print_eta = std::env::args().any(|a| a == "eta");
     let only = arg("method");
     let print_slopes = std::env::args().any(|a| a == "slopes");
     // `-- replace=FROM=>TO;FROM=>TO`: try another daemon configuration.
@@ -58,7 +67,7 @@ fn main() {
             continue;
         }
         let mut results: Vec<NightResult> = Vec::new();
-        for seed in 1..=seeds {
+        for &seed in &seeds {
             let night = Night {
                 seed,
                 thermal: thermal.to_string(),
@@ -82,6 +91,19 @@ fn main() {
                 100.0 * r.eta_errors[2],
                 r.worst_reference_error
             );
+            if print_eta {
+                let n = r.eta_trace.len();
+                for (i, (eta, left)) in r.eta_trace.iter().enumerate() {
+                    let next = r.eta_trace.get(i + 1).map_or(0.0, |(_, l)| *l);
+                    println!(
+                        "    stop {i}/{n}: ETA {:.2} h, really left {:.2} h ({:+.1} %), the next stop {:.0} s",
+                        eta / 3600.0,
+                        left / 3600.0,
+                        100.0 * (eta - left) / left,
+                        left - next
+                    );
+                }
+            }
             if print_slopes {
                 for ((n, fitted, u, truth), z) in r.slopes.iter().zip(r.slope_z()) {
                     println!("    {n}: {fitted:.4e} +- {u:.1e} (truth {truth:.4e}, z {z:+.2})");

@@ -1076,8 +1076,94 @@ async fn a_block_away_from_equilibrium_biases_one_temperature_per_set_point_not_
         joint_rms <= 1.3 && joint_max <= 4.0,
         "the joint fit: RMS z {joint_rms:.2}, max |z| {joint_max:.2}"
     );
+    // Each slope's budget by component: the readings' share and each temperature
+    // component's, which add up in quadrature to the model's own uncertainty (to the few
+    // per cent the reweighting of the fit moves); no lag without one configured.
+    // costliest here; no lag without one configured.
+    let slope_budget = |json: &serde_json::Value| -> Vec<(f64, f64, [f64; 3])> {
+        json["thermal"]["joint"]["slope_budget"]
+            .as_array()
+            .expect("the slopes' budget")
+            .iter()
+            .map(|b| {
+                let c = &b["components"];
+                (
+                    b["combined"].as_f64().unwrap(),
+                    b["readings"].as_f64().unwrap(),
+                    [0, 1, 2].map(|k| c[k][1].as_f64().unwrap()),
+                )
+            })
+            .collect()
+    };
+    let stored_budget = slope_budget(&stored);
+    assert_eq!(stored_budget.len(), 12);
+    let mut moved = 0;
+    for (i, (combined, readings, [resolution, in_stop, lag])) in stored_budget.iter().enumerate() {
+        let sum = (readings.powi(2) + resolution.powi(2) + in_stop.powi(2) + lag.powi(2)).sqrt();
+        assert!(
+            (sum / combined - 1.0).abs() < 0.1,
+            "slope {i}: the components add to {sum:.3e}, the model says {combined:.3e}"
+        );
+        assert!(*resolution > 0.0, "slope {i}: {stored_budget:?}");
+        assert_eq!(*lag, 0.0, "slope {i}: a lag without sensor_lag_s");
+        if *in_stop > 0.0 {
+            moved += 1;
+        }
+    }
+    assert!(
+        moved >= 9,
+        "the block's motion within the stops: {stored_budget:?}"
+    );
+    // With the elements 60 s behind the sensor (the stops time-stamped 200 s apart, the
+    // bench's own pace, instead of the compressed wall clock): a lag share in every slope,
+    // and every slope's uncertainty at least as large.
+    let stamped: Vec<(f64, Vec<trical_solver::Reading>)> = groups
+        .iter()
+        .scan(0u64, |n, (t, rows)| {
+            let rows = rows
+                .iter()
+                .map(|r| {
+                    *n += 1;
+                    let mut r = r.clone();
+                    r.time_utc = Some(tricald::common::clock::format_utc(1_798_000_000 + 200 * *n));
+                    r
+                })
+                .collect();
+            Some((*t, rows))
+        })
+        .collect();
+    let lagged = tricald::run::results::solve_thermal_run(
+        &run.id,
+        &stamped,
+        "least-squares",
+        config.g_mps2(),
+        &trical_solver::thermal::ThermalOptions {
+            sensor_lag_s: 60.0,
+            ..trical_solver::thermal::ThermalOptions::default()
+        },
+        &tricald::run::results::solve_options(
+            &config.uncertainty.tolerances(false),
+            trical_solver::ModelKind::Linear,
+        ),
+    )
+    .unwrap();
+    for (i, ((with, _, [_, _, lag]), (without, ..))) in slope_budget(&lagged)
+        .iter()
+        .zip(slope_budget(&solve(trical_solver::thermal::SweepFit::Joint)).iter())
+        .enumerate()
+    {
+        assert!(*lag > 0.0, "slope {i}: no lag share with sensor_lag_s = 60");
+        assert!(
+            with >= &(without * 0.999),
+            "slope {i}: {with:.3e} < {without:.3e}"
+        );
+    }
     // The certificate says how the temperatures were taken.
     let html = std::fs::read_to_string(run_file(&config, &run.id, "report.html")).unwrap();
+    assert!(
+        html.contains("id=\"thermal-slope-budget\""),
+        "the certificate has no slope budget table"
+    );
     assert!(
         html.contains(
             "id=\"thermal-temperatures\">Each stop was taken at its own block temperature"

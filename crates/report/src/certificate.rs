@@ -9,6 +9,7 @@ use trical_solver::report::SolutionReport;
 use trical_solver::thermal::{
     SecondOrderPoint, TemperaturePoint, ThermalError, ThermalModel, ThermalOptions,
 };
+use trical_solver::thermal_referral::{StopTemperatureBudget, TemperatureComponent};
 use trical_solver::Reading;
 
 use crate::admin::{Administration, InstrumentTrace};
@@ -201,6 +202,72 @@ pub struct JointFit {
     pub stop_range_c: Vec<[f64; 2]>,
     /// The largest standard uncertainty of one stop's temperature, by component, C.
     pub worst_stop: trical_solver::thermal_referral::StopTemperatureBudget,
+    /// Each coefficient's temperature slope (first-order term) and its standard uncertainty
+    /// by component: what the readings alone give, and what each temperature component adds.
+    #[serde(default)]
+    pub slope_budget: Vec<SlopeBudget>,
+}
+
+/// One coefficient's temperature slope and its standard uncertainty by component, in the
+/// coefficient's unit per C.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SlopeBudget {
+    /// `U0x`, `Kxy`, ...
+    pub coefficient: String,
+    /// The slope.
+    pub slope: f64,
+    /// Its standard uncertainty with every component (the model's own).
+    pub combined: f64,
+    /// Its standard uncertainty from the readings' own scatter and the bench (no temperature
+    /// uncertainty at all).
+    pub readings: f64,
+    /// What each temperature component adds alone, in quadrature: `sqrt(u_with^2 -
+    /// u_readings^2)`, in [`TemperatureComponent::ALL`]'s order.
+    pub components: Vec<(TemperatureComponent, f64)>,
+}
+
+/// How a refit maps each stop's temperature budget.
+type BudgetMap = dyn Fn(&StopTemperatureBudget) -> StopTemperatureBudget;
+
+/// Each slope's budget (see [`SlopeBudget`]) of the joint fit's `model`: `refit` fits the
+/// sweep again by the same model with each stop's temperature budget mapped (all components
+/// removed, then one at a time).
+fn slope_budget(
+    model: &ThermalModel,
+    refit: &dyn Fn(&BudgetMap) -> Result<ThermalModel, String>,
+) -> Result<Vec<SlopeBudget>, String> {
+    let slope_std = |m: &trical_solver::thermal::CoefficientModel| {
+        m.terms_std
+            .as_ref()
+            .and_then(|s| s.get(1).copied())
+            .unwrap_or(f64::NAN)
+    };
+    let bare = refit(&|_| StopTemperatureBudget::default())?;
+    let alone: Vec<(TemperatureComponent, ThermalModel)> = TemperatureComponent::ALL
+        .iter()
+        .map(|&c| Ok((c, refit(&move |b: &StopTemperatureBudget| b.only(c))?)))
+        .collect::<Result<_, String>>()?;
+    Ok(model
+        .models
+        .iter()
+        .enumerate()
+        .map(|(i, m)| {
+            let readings = slope_std(&bare.models[i]);
+            SlopeBudget {
+                coefficient: m.name.clone(),
+                slope: m.terms.get(1).copied().unwrap_or(0.0),
+                combined: slope_std(m),
+                readings,
+                components: alone
+                    .iter()
+                    .map(|(c, with)| {
+                        let u = slope_std(&with.models[i]);
+                        (*c, (u * u - readings * readings).max(0.0).sqrt())
+                    })
+                    .collect(),
+            }
+        })
+        .collect())
 }
 
 /// The most referral rounds of [`ThermalSection::fit_sweep`].
@@ -314,22 +381,31 @@ impl ThermalSection {
         let per_set_point = Self::fit_per_set_point(groups, &solve, options)?.model;
         let budgets: Vec<Option<Vec<_>>> = groups
             .iter()
-            .map(|(_, rows)| stop_temperature_budgets(rows, resolution))
+            .map(|(_, rows)| stop_temperature_budgets(rows, resolution, options.sensor_lag_s))
             .collect();
-        let mut model = per_set_point.clone();
-        let mut section = None;
-        let mut iterations = 0;
-        while iterations < MAX_REFERRAL_ROUNDS {
-            iterations += 1;
+        // One round: every set point's readings referred by `model` with the budgets
+        // `budget_of` makes of each stop's, solved and fitted.
+        let round = |model: &ThermalModel,
+                     budget_of: &dyn Fn(&StopTemperatureBudget) -> StopTemperatureBudget|
+         -> Result<ThermalSection, String> {
             let referred: Vec<Vec<Reading>> = groups
                 .iter()
                 .zip(&budgets)
                 .map(|((set_point_c, rows), budget)| {
                     let (to_c, _) = referred_temperature(rows, *set_point_c, resolution);
-                    refer_readings(rows, &model, to_c, budget.as_deref())
+                    let budget: Option<Vec<StopTemperatureBudget>> =
+                        budget.as_ref().map(|b| b.iter().map(budget_of).collect());
+                    refer_readings(rows, model, to_c, budget.as_deref())
                 })
                 .collect();
-            let next = fit(solve_all(&referred)?)?;
+            fit(solve_all(&referred)?)
+        };
+        let mut model = per_set_point.clone();
+        let mut section = None;
+        let mut iterations = 0;
+        while iterations < MAX_REFERRAL_ROUNDS {
+            iterations += 1;
+            let next = round(&model, &|b| *b)?;
             let moved = next
                 .model
                 .models
@@ -354,6 +430,9 @@ impl ThermalSection {
             }
         }
         let mut section = section.ok_or("no referral round")?;
+        let slope_budget = slope_budget(&section.model, &|budget_of| {
+            round(&model, budget_of).map(|s| s.model)
+        })?;
         let stop_range_c = section
             .temperatures
             .iter()
@@ -382,6 +461,7 @@ impl ThermalSection {
             per_set_point,
             stop_range_c,
             worst_stop,
+            slope_budget,
         });
         Ok(section)
     }

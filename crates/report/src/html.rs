@@ -22,8 +22,8 @@ use crate::plot::{
 };
 use crate::thermal::{
     anchor_words, celsius, coefficient_unit, main_temperature, margin_statement, model_index,
-    range_statement, sorted, temperatures_statement, term_unit, verdict_reason, word,
-    worst_residual, MAX_TERMS,
+    range_statement, slope_budget_headers, slope_budget_rows, sorted, temperatures_statement,
+    term_unit, verdict_reason, word, worst_residual, MAX_TERMS,
 };
 
 const STYLE: &str = r#"
@@ -517,6 +517,32 @@ fn thermal(h: &mut Html, section: &ThermalSection, svgs: &[String; 3]) {
     h.raw("</p>\n<p id=\"thermal-temperatures\">");
     h.text(&temperatures_statement(section));
     h.raw("</p>\n");
+    if let Some(rows) = slope_budget_rows(section) {
+        h.raw("<h3>Each slope's standard uncertainty by component</h3>\n");
+        h.raw("<table class=\"compact\" id=\"thermal-slope-budget\">\n<tr>");
+        for (k, head) in slope_budget_headers(false).iter().enumerate() {
+            h.raw(if k < 2 { "<th>" } else { "<th class=\"num\">" });
+            h.text(head);
+            h.raw("</th>");
+        }
+        h.raw("</tr>\n");
+        for row in rows {
+            h.raw("<tr>");
+            for (k, cell) in row.iter().enumerate() {
+                if k < 2 {
+                    h.cell(cell);
+                } else {
+                    h.num(cell);
+                }
+            }
+            h.raw("</tr>\n");
+        }
+        h.raw(
+            "</table>\n<p class=\"muted\">Each temperature component's share is what it \
+               adds alone to the slope's standard uncertainty from the readings, in quadrature; \
+               the combined value is the model's own (1 σ).</p>\n",
+        );
+    }
 
     h.raw("<h3>Coefficients at each temperature</h3>\n");
     h.raw("<table class=\"compact\" id=\"thermal-coefficients\">\n<tr><th>Coefficient</th>");

@@ -16,7 +16,8 @@ use crate::format::{
 };
 use crate::thermal::{
     celsius, coefficient_unit, main_temperature, margin_statement, model_index, range_statement,
-    sorted, temperatures_statement, term_unit, verdict_reason, word, worst_residual, MAX_TERMS,
+    slope_budget_headers, slope_budget_rows, sorted, temperatures_statement, term_unit,
+    verdict_reason, word, worst_residual, MAX_TERMS,
 };
 
 /// The passport's widest line, in characters (Unicode scalar values).
@@ -740,6 +741,33 @@ fn thermal_section(out: &mut Text, section: &ThermalSection) {
     out.para(&margin_statement(model));
     out.para(&temperatures_statement(section));
     out.blank();
+    if let Some(rows) = slope_budget_rows(section) {
+        out.line(
+            "  Each slope's standard uncertainty by component (in the row's unit)".to_string(),
+        );
+        let headers = slope_budget_headers(true);
+        let widths: Vec<usize> = (0..headers.len())
+            .map(|k| {
+                rows.iter()
+                    .map(|r| r[k].chars().count())
+                    .chain([headers[k].chars().count()])
+                    .max()
+                    .unwrap_or(0)
+            })
+            .collect();
+        let render = |cells: &[String]| {
+            let mut line = String::from(" ");
+            for (cell, w) in cells.iter().zip(&widths) {
+                let _ = write!(line, " {cell:>w$}");
+            }
+            line
+        };
+        out.line(render(&headers));
+        for row in &rows {
+            out.line(render(row));
+        }
+        out.blank();
+    }
 
     out.line("  Coefficients at each temperature (value in the row's unit)".to_string());
     let values: Vec<[f64; 12]> = temperatures

@@ -97,14 +97,74 @@ pub(crate) fn temperatures_statement(section: &ThermalSection) -> String {
         "Each stop was taken at its own block temperature: its voltages were referred by the \
          models to its set point's mean block temperature ({} rounds to converge), the models \
          fitted to the referred solutions. Each stop's temperature is uncertain by its sensor's \
-         resolution and its change within the stop (the worst stop: {:.3} °C and {:.3} °C, \
+         resolution, its change within the stop and the sensing elements' lag behind the \
+         sensor while the block moves (the worst stop: {:.3} °C, {:.3} °C and {:.3} °C, \
          standard uncertainties), carried into its voltages through the models' temperature \
-         sensitivity; each set point's mean by the resolution. The block read {}.",
+         sensitivity (each slope's share of each is tabulated); each set point's mean by the \
+         resolution. A common offset of the sensor moves T_ref, not the slopes. The block \
+         read {}.",
         joint.iterations,
         joint.worst_stop.resolution_c,
         joint.worst_stop.within_stop_c,
+        joint.worst_stop.lag_c,
         spans.join("; ")
     )
+}
+
+/// The slopes' budget as table rows: coefficient, unit per °C, slope, then standard
+/// uncertainties: from the readings, each temperature component's share, combined. None
+/// without a joint fit's budget.
+pub(crate) fn slope_budget_rows(section: &ThermalSection) -> Option<Vec<Vec<String>>> {
+    let joint = section.joint.as_ref()?;
+    if joint.slope_budget.is_empty() {
+        return None;
+    }
+    Some(
+        joint
+            .slope_budget
+            .iter()
+            .enumerate()
+            .map(|(position, b)| {
+                let index = COEFFICIENT_NAMES
+                    .iter()
+                    .position(|n| *n == b.coefficient)
+                    .unwrap_or(position);
+                let mut row = vec![
+                    b.coefficient.clone(),
+                    term_unit(index, 1),
+                    format!("{:+.3e}", b.slope),
+                    crate::format::sci(b.readings),
+                ];
+                row.extend(b.components.iter().map(|(_, u)| crate::format::sci(*u)));
+                row.push(crate::format::sci(b.combined));
+                row
+            })
+            .collect(),
+    )
+}
+
+/// The slope budget table's headers, in [`slope_budget_rows`]' order (`short`: one word per
+/// component, for the passport's fixed width).
+pub(crate) fn slope_budget_headers(short: bool) -> Vec<String> {
+    let mut h = vec![
+        "Coefficient".to_string(),
+        "Unit".to_string(),
+        "Slope".to_string(),
+        "u readings".to_string(),
+    ];
+    h.extend(
+        trical_solver::thermal_referral::TemperatureComponent::ALL
+            .iter()
+            .map(|c| {
+                if short {
+                    format!("u {}", c.short_label())
+                } else {
+                    format!("u {}", c.label())
+                }
+            }),
+    );
+    h.push("u combined".to_string());
+    h
 }
 
 /// The largest `|residual|` of a model, in the coefficient's unit.

@@ -90,6 +90,14 @@ pub struct ThermalOptions {
     /// each set point's stops at their mean (the diagnostic, and the method before it).
     #[serde(default)]
     pub fit: SweepFit,
+    /// How long the block's sensing elements lag behind its temperature sensor, seconds of
+    /// the readings' own time stamps (`[thermal] sensor_lag_s`): while the block moves at
+    /// `dT/dt`, the elements' temperature is bounded by `dT/dt * lag` from what the sensor
+    /// reads, a component of each stop's temperature (see
+    /// [`crate::thermal_referral::StopTemperatureBudget::lag_c`]). Default 0: the sensor
+    /// reads the elements' own temperature.
+    #[serde(default)]
+    pub sensor_lag_s: f64,
 }
 
 /// How a temperature sweep is fitted (`[thermal] fit`).
@@ -157,6 +165,7 @@ impl Default for ThermalOptions {
             bracket_common: true,
             temperature_resolution_c: tenth_c(),
             fit: SweepFit::Joint,
+            sensor_lag_s: 0.0,
         }
     }
 }

@@ -15,8 +15,9 @@
 //! correction that is itself small).
 //!
 //! Each stop's temperature carries its own uncertainty ([`StopTemperatureBudget`]): the
-//! sensor's resolution and the change of temperature within the stop (bounded by the change
-//! between its neighbours). Through the model's derivative at the stop's attitude they become
+//! sensor's resolution, the change of temperature within the stop (bounded by the change
+//! between its neighbours) and the sensing elements' lag behind the sensor while the block
+//! moves (the block's rate between the neighbours times the configured lag). Through the model's derivative at the stop's attitude they become
 //! a voltage uncertainty, added to the stop's standard error, so the fit weighs a stop taken
 //! while the block moves fast as it deserves and the budget says how much the temperatures
 //! cost.
@@ -42,21 +43,100 @@ pub struct StopTemperatureBudget {
     /// bound over the stop, `|T_next - T_prev| / 2 / sqrt(12)` (the end stops: their one
     /// neighbour's difference).
     pub within_stop_c: f64,
+    /// The sensing elements' lag behind the sensor: the block's rate between the neighbours
+    /// (their temperatures over their time stamps' difference) times
+    /// [`crate::thermal::ThermalOptions::sensor_lag_s`], as a rectangular bound, `|dT/dt|
+    /// lag / sqrt(3)`; 0 without a lag or without time stamps that tell the rate.
+    #[serde(default)]
+    pub lag_c: f64,
 }
 
 impl StopTemperatureBudget {
     /// The combined standard uncertainty, C.
     pub fn combined_c(&self) -> f64 {
-        self.resolution_c.hypot(self.within_stop_c)
+        self.resolution_c
+            .hypot(self.within_stop_c)
+            .hypot(self.lag_c)
     }
+
+    /// The budget with only the components `keep` names (the others 0): how much one
+    /// component alone costs a slope.
+    pub fn only(&self, keep: TemperatureComponent) -> StopTemperatureBudget {
+        StopTemperatureBudget {
+            resolution_c: if keep == TemperatureComponent::Resolution {
+                self.resolution_c
+            } else {
+                0.0
+            },
+            within_stop_c: if keep == TemperatureComponent::WithinStop {
+                self.within_stop_c
+            } else {
+                0.0
+            },
+            lag_c: if keep == TemperatureComponent::Lag {
+                self.lag_c
+            } else {
+                0.0
+            },
+        }
+    }
+}
+
+/// The named components of a stop's temperature uncertainty.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum TemperatureComponent {
+    /// The sensor's resolution ([`StopTemperatureBudget::resolution_c`]).
+    Resolution,
+    /// The block's change within the stop ([`StopTemperatureBudget::within_stop_c`]).
+    WithinStop,
+    /// The elements' lag behind the sensor ([`StopTemperatureBudget::lag_c`]).
+    Lag,
+}
+
+impl TemperatureComponent {
+    /// Every component, in the order the certificate lists them.
+    pub const ALL: [TemperatureComponent; 3] = [
+        TemperatureComponent::Resolution,
+        TemperatureComponent::WithinStop,
+        TemperatureComponent::Lag,
+    ];
+
+    /// How the certificate names it.
+    pub fn label(self) -> &'static str {
+        match self {
+            TemperatureComponent::Resolution => "sensor resolution",
+            TemperatureComponent::WithinStop => "change within the stop",
+            TemperatureComponent::Lag => "elements' lag behind the sensor",
+        }
+    }
+
+    /// One word for it (a table's narrow column).
+    pub fn short_label(self) -> &'static str {
+        match self {
+            TemperatureComponent::Resolution => "resolution",
+            TemperatureComponent::WithinStop => "in-stop",
+            TemperatureComponent::Lag => "lag",
+        }
+    }
+}
+
+/// Seconds since the epoch of a reading's `time_utc` (RFC 3339), None without one.
+fn reading_time_s(reading: &Reading) -> Option<f64> {
+    let text = reading.time_utc.as_deref()?;
+    let t =
+        time::OffsetDateTime::parse(text, &time::format_description::well_known::Rfc3339).ok()?;
+    Some(t.unix_timestamp_nanos() as f64 * 1e-9)
 }
 
 /// Each stop's temperature budget for one set point's readings in the order they were taken
 /// (a stop's neighbours are those of its own mounting: the block was remounted between two
-/// visits of a set point): `None` when a reading has no temperature.
+/// visits of a set point), with the sensing elements `sensor_lag_s` behind the sensor:
+/// `None` when a reading has no temperature.
 pub fn stop_temperature_budgets(
     readings: &[Reading],
     resolution_c: f64,
+    sensor_lag_s: f64,
 ) -> Option<Vec<StopTemperatureBudget>> {
     let t: Vec<f64> = readings
         .iter()
@@ -69,15 +149,25 @@ pub fn stop_temperature_budgets(
                 let same = |j: usize| readings[j].mounting == readings[i].mounting;
                 let before = i.checked_sub(1).filter(|&j| same(j));
                 let after = (i + 1 < n).then_some(i + 1).filter(|&j| same(j));
-                let change = match (before, after) {
-                    (Some(p), Some(q)) => (t[q] - t[p]).abs() / 2.0,
-                    (Some(p), None) => (t[i] - t[p]).abs(),
-                    (None, Some(q)) => (t[q] - t[i]).abs(),
-                    (None, None) => 0.0,
+                let (from, to) = match (before, after) {
+                    (Some(p), Some(q)) => (p, q),
+                    (Some(p), None) => (p, i),
+                    (None, Some(q)) => (i, q),
+                    (None, None) => (i, i),
+                };
+                let steps = (to - from).max(1) as f64;
+                let change = (t[to] - t[from]).abs() / steps;
+                let rate_c_per_s = match (
+                    reading_time_s(&readings[from]),
+                    reading_time_s(&readings[to]),
+                ) {
+                    (Some(a), Some(b)) if b > a => (t[to] - t[from]).abs() / (b - a),
+                    _ => 0.0,
                 };
                 StopTemperatureBudget {
                     resolution_c: resolution_c / 12f64.sqrt(),
                     within_stop_c: change / 12f64.sqrt(),
+                    lag_c: rate_c_per_s * sensor_lag_s.max(0.0) / 3f64.sqrt(),
                 }
             })
             .collect(),
@@ -152,4 +242,66 @@ pub fn refer_readings(
             referred
         })
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::Mounting;
+
+    fn reading(mounting: Mounting, temperature_c: f64, time_utc: &str) -> Reading {
+        Reading {
+            mounting,
+            pass: 1,
+            position: 1,
+            phi_set_deg: 0.0,
+            phi_read_deg: None,
+            u_v: [0.0; 3],
+            std_v: Some([1e-6; 3]),
+            n_samples: 10,
+            temperature_c: Some(temperature_c),
+            time_utc: Some(time_utc.to_string()),
+            settling: None,
+        }
+    }
+
+    #[test]
+    fn each_stop_carries_its_resolution_its_change_and_the_elements_lag() {
+        // A block warming 0.2 C per 100 s stop, then remounted (its neighbours end there).
+        let rows = [
+            reading(Mounting::M1, 20.0, "2026-12-24T01:00:00Z"),
+            reading(Mounting::M1, 20.2, "2026-12-24T01:01:40Z"),
+            reading(Mounting::M1, 20.4, "2026-12-24T01:03:20Z"),
+            reading(Mounting::M2, 25.0, "2026-12-24T02:00:00Z"),
+        ];
+        let budgets = stop_temperature_budgets(&rows, 0.1, 60.0).expect("temperatures");
+        let r = 0.1 / 12f64.sqrt();
+        let within = 0.2 / 12f64.sqrt();
+        // 0.002 C/s for 60 s: a bound of 0.12 C, rectangular.
+        let lag = 0.002 * 60.0 / 3f64.sqrt();
+        for b in &budgets[..3] {
+            assert!((b.resolution_c - r).abs() < 1e-12);
+            assert!((b.within_stop_c - within).abs() < 1e-12, "{b:?}");
+            assert!((b.lag_c - lag).abs() < 1e-9, "{b:?}");
+        }
+        // The remounted stop has no neighbour of its own mounting: it did not move.
+        assert_eq!(budgets[3].within_stop_c, 0.0);
+        assert_eq!(budgets[3].lag_c, 0.0);
+        let combined = budgets[1].combined_c();
+        assert!((combined - (r * r + within * within + lag * lag).sqrt()).abs() < 1e-12);
+        // One component alone.
+        let only = budgets[1].only(TemperatureComponent::Lag);
+        assert_eq!((only.resolution_c, only.within_stop_c), (0.0, 0.0));
+        assert!((only.combined_c() - lag).abs() < 1e-12);
+        // Without a lag, or without time stamps that tell the rate: no lag component.
+        assert!(stop_temperature_budgets(&rows, 0.1, 0.0).unwrap()[1].lag_c == 0.0);
+        let mut same_second = rows.clone();
+        for r in &mut same_second {
+            r.time_utc = Some("2026-12-24T01:00:00Z".into());
+        }
+        assert_eq!(
+            stop_temperature_budgets(&same_second, 0.1, 60.0).unwrap()[1].lag_c,
+            0.0
+        );
+    }
 }

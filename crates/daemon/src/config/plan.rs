@@ -203,6 +203,13 @@ pub struct ThermalConfig {
     /// resolution `r`), where `[plan] target_std_v` is smaller; the transient is judged against
     /// that target too. Default false.
     pub temperature_floor: bool,
+    /// How long the block's sensing elements lag behind its temperature sensor, seconds (the
+    /// readings' time stamps' clock): while the block moves, a component `|dT/dt| lag /
+    /// sqrt(3)` of each stop's temperature (see
+    /// `trical_solver::thermal_referral::StopTemperatureBudget::lag_c`). Default 0 (the sensor
+    /// reads the elements' temperature); a sensor in a pocket of the block's case: its
+    /// measured time constant.
+    pub sensor_lag_s: f64,
 }
 
 /// When a soak is over (`[thermal] soak`).
@@ -236,6 +243,7 @@ impl Default for ThermalConfig {
             soak: SoakCriterion::Band,
             max_stop_change_c: 0.1,
             temperature_floor: false,
+            sensor_lag_s: 0.0,
         }
     }
 }
@@ -374,6 +382,7 @@ pub(super) fn check_thermal(src: &Source<'_>, t: &ThermalConfig) -> Result<(), C
         ("poll_s", t.poll_s, false),
         ("ramp_c_per_min", t.ramp_c_per_min, false),
         ("max_stop_change_c", t.max_stop_change_c, false),
+        ("sensor_lag_s", t.sensor_lag_s, true),
     ] {
         if !(value.is_finite() && (value > 0.0 || (allow_zero && value == 0.0))) {
             return Err(src.invalid(

@@ -202,6 +202,7 @@ fn thermal_settings(
             max_degree: thermal.max_degree,
             temperature_resolution_c: thermal.temperature_resolution_c,
             fit: thermal.fit,
+            sensor_lag_s: thermal.sensor_lag_s,
             ..Default::default()
         },
         set_point_range_c: chamber.set_point_range_c(),

@@ -70,6 +70,8 @@ pub struct NightResult {
     /// The daemon's ETA error at 25, 50 and 75 % of the stops: (ETA - really left) / really
     /// left.
     pub eta_errors: [f64; 3],
+    /// Every recorded stop's ETA and the wall time really left after it, simulated seconds.
+    pub eta_trace: Vec<(f64, f64)>,
     /// Each temperature model's name, first-order term, its standard uncertainty and the
     /// simulator's true first-order coefficient.
     pub slopes: Vec<(String, f64, f64, f64)>,
@@ -247,6 +249,15 @@ pub async fn run_night(night: &Night) -> NightResult {
         let left = (last_recorded - at).as_secs_f64();
         (eta_s - left) / left
     });
+    let eta_trace = etas
+        .iter()
+        .map(|(at, eta_s)| {
+            (
+                eta_s / night.time_scale,
+                (last_recorded - *at).as_secs_f64() / night.time_scale,
+            )
+        })
+        .collect();
     let result = api
         .get_result(pb::GetResultRequest {
             run_id: run.id.clone(),
@@ -305,6 +316,7 @@ pub async fn run_night(night: &Night) -> NightResult {
         mean_settle_s: settle_wall_s / night.time_scale / f64::from(done.stops_done.max(1)),
         mean_samples: samples / f64::from(done.stops_done.max(1)),
         eta_errors,
+        eta_trace,
         slopes,
         worst_reference_error,
         result,
