@@ -16,6 +16,7 @@
 //! every estimator).
 
 pub mod budget;
+pub mod comparison;
 pub mod coverage;
 pub mod estimate;
 pub mod geometry;
