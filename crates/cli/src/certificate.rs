@@ -255,6 +255,7 @@ pub fn certificate(
         site: format!("g = {:.6} m/s^2 (the daemon's [site])", result.g_mps2),
         g_mps2: result.g_mps2,
         instruments: run.instruments.clone().into_iter().collect(),
+        bench_id: run.bench_id.clone(),
         daemon_version: run.daemon_version.clone(),
         notes: run.notes.clone(),
         state: state_name(run.state),

@@ -1,6 +1,8 @@
 //! `trical history --unit SN`: each coefficient across a unit's calibrations, oldest first, with
-//! the change between consecutive calibrations flagged where it exceeds their combined expanded
-//! uncertainty `k * sqrt(u1^2 + u2^2)` (k = 2): the block has drifted, not the measurement.
+//! the change between consecutive calibrations as the daemon judged it (GetUnitHistory's
+//! `changes`: the En number of the two results with each one's own U and k, the sources they
+//! share removed; significant at `|En| >= 1`): the block has drifted, not the measurement.
+//! Nothing is judged here.
 
 use serde::Serialize;
 use trical_proto::v1 as pb;
@@ -9,9 +11,6 @@ use trical_solver::model::COEFFICIENT_NAMES;
 use crate::client::{ConnectArgs, Remote};
 use crate::exit::CliError;
 use crate::live::print_json_line;
-
-/// The coverage factor of the expanded uncertainty a change is compared with.
-pub const COVERAGE_K: f64 = 2.0;
 
 /// Arguments of `trical history`.
 #[derive(clap::Args, Debug)]
@@ -54,9 +53,12 @@ pub struct Change {
     pub to_run: String,
     /// Later minus earlier, V or V/g.
     pub delta: f64,
-    /// `k * sqrt(u1^2 + u2^2)`, `None` when either lacks an uncertainty.
+    /// The expanded uncertainty of the difference (the En number's denominator), `None` when
+    /// either result lacks a budget.
     pub expanded_uncertainty: Option<f64>,
-    /// The change exceeds its expanded uncertainty.
+    /// `delta / expanded_uncertainty`, `None` when not judged.
+    pub en: Option<f64>,
+    /// `|En| >= 1`.
     pub significant: bool,
 }
 
@@ -125,7 +127,7 @@ pub async fn run(args: Args) -> Result<(), CliError> {
         .collect();
     let history = History {
         unit_serial: args.unit,
-        changes: changes(&calibrations),
+        changes: history.changes.iter().map(change).collect(),
         calibrations,
         checks,
         source: history.source,
@@ -156,29 +158,17 @@ fn calibration(entry: &pb::Calibration) -> Calibration {
     }
 }
 
-/// The changes between consecutive calibrations, each judged against its uncertainty.
-pub fn changes(calibrations: &[Calibration]) -> Vec<Change> {
-    let mut changes = Vec::new();
-    for pair in calibrations.windows(2) {
-        let (a, b) = (&pair[0], &pair[1]);
-        if a.values.len() != 12 || b.values.len() != 12 {
-            continue;
-        }
-        for (i, name) in COEFFICIENT_NAMES.iter().enumerate() {
-            let delta = b.values[i] - a.values[i];
-            let expanded_uncertainty = (a.std.len() == 12 && b.std.len() == 12)
-                .then(|| COVERAGE_K * a.std[i].hypot(b.std[i]));
-            changes.push(Change {
-                coefficient: name.to_string(),
-                from_run: a.run_id.clone(),
-                to_run: b.run_id.clone(),
-                delta,
-                expanded_uncertainty,
-                significant: expanded_uncertainty.is_some_and(|u| delta.abs() > u),
-            });
-        }
+/// A change as the daemon judged it.
+fn change(c: &pb::JudgedChange) -> Change {
+    Change {
+        coefficient: c.coefficient.clone(),
+        from_run: c.from_run.clone(),
+        to_run: c.to_run.clone(),
+        delta: c.delta,
+        expanded_uncertainty: c.judged.then_some(c.expanded_uncertainty),
+        en: c.judged.then_some(c.en),
+        significant: c.significant,
     }
-    changes
 }
 
 fn print_history(history: &History) {
@@ -231,14 +221,16 @@ fn print_history(history: &History) {
         println!("  {name:<6} {unit:<4} {values}");
     }
     println!(
-        "\n  changes between consecutive calibrations (* exceeds k={COVERAGE_K} combined uncertainty):"
+        "\n  changes between consecutive calibrations (* |En| >= 1, each result's own U and k):"
     );
     let mut any = false;
     for change in &history.changes {
-        let u = match change.expanded_uncertainty {
-            Some(u) => format!("{u:.3e}"),
-            None => "no uncertainty (closed form: `trical resolve RUN --solver least-squares`)"
-                .to_string(),
+        let u = match (change.expanded_uncertainty, change.en) {
+            (Some(u), Some(en)) => format!("{u:.3e}  En {en:+.2}"),
+            _ => {
+                "no expanded uncertainty (closed form: `trical resolve RUN --solver least-squares`)"
+                    .to_string()
+            }
         };
         let mark = if change.significant { "*" } else { " " };
         any |= change.significant;
@@ -249,37 +241,5 @@ fn print_history(history: &History) {
     }
     if !any {
         println!("  no change exceeds its uncertainty");
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    fn cal(id: &str, u0x: f64, std: f64) -> Calibration {
-        let mut values = vec![0.0; 12];
-        values[0] = u0x;
-        Calibration {
-            run_id: id.into(),
-            bench_id: "local".into(),
-            created_utc: String::new(),
-            solver: "least-squares".into(),
-            values,
-            std: if std > 0.0 { vec![std; 12] } else { vec![] },
-        }
-    }
-
-    #[test]
-    fn a_change_is_significant_only_beyond_its_expanded_uncertainty() {
-        // 2 * hypot(1e-5, 1e-5) = 2.83e-5.
-        let c = changes(&[cal("a", 0.0, 1e-5), cal("b", 2.8e-5, 1e-5)]);
-        assert_eq!(c.len(), 12);
-        assert!(!c[0].significant);
-        assert!((c[0].expanded_uncertainty.unwrap() - 2.0 * 2f64.sqrt() * 1e-5).abs() < 1e-18);
-        let c = changes(&[cal("a", 0.0, 1e-5), cal("b", 2.9e-5, 1e-5)]);
-        assert!(c[0].significant);
-        assert!(!c[1].significant, "an unchanged coefficient is not flagged");
-        let c = changes(&[cal("a", 0.0, 0.0), cal("b", 1.0, 1e-5)]);
-        assert!(c[0].expanded_uncertainty.is_none() && !c[0].significant);
     }
 }

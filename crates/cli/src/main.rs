@@ -9,6 +9,7 @@
 mod budget;
 mod certificate;
 mod client;
+mod compare;
 mod control;
 mod demo;
 mod exit;
@@ -68,6 +69,9 @@ enum Command {
     Export(query::ExportArgs),
     /// Each coefficient across a unit's calibrations, with significant changes flagged.
     History(history::Args),
+    /// Each coefficient's En number between two calibrations of a unit (two benches, or twice
+    /// on one), from the daemon or from two DCC files.
+    Compare(compare::Args),
     /// Approve a completed run's certificate (it is a DRAFT until then).
     Approve(certificate::ApproveArgs),
     /// Write a run's certificate (report.html), passport (passport.txt) and DCC (dcc.xml).
@@ -126,6 +130,7 @@ fn on_runtime(command: Command) -> Result<(), CliError> {
             Command::Approve(args) => certificate::approve(args).await,
             Command::Export(args) => query::export(args).await,
             Command::History(args) => history::run(args).await,
+            Command::Compare(args) => compare::run(args).await,
             Command::Report(args) => certificate::report(args).await,
             Command::Solve(_) | Command::Budget(_) | Command::Probe(_) | Command::Generate(_) => {
                 unreachable!("offline commands run without the runtime")

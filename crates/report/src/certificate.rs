@@ -40,6 +40,10 @@ pub struct Certificate {
     /// Instrument identities by role (`dmm_x` -> its `*IDN?` reply, ...).
     #[serde(default)]
     pub instruments: BTreeMap<String, String>,
+    /// The bench that measured it (`[bench] id`): what names the stand's own error sources
+    /// when two results are compared (see [`crate::compared`]).
+    #[serde(default)]
+    pub bench_id: String,
     /// Version of the daemon (or tool) that made the run.
     #[serde(default)]
     pub daemon_version: String,
@@ -479,6 +483,19 @@ pub(crate) fn verdict(report: &SolutionReport) -> bool {
 }
 
 impl Certificate {
+    /// The result's coefficients as comparisons need them (see [`crate::compared`]).
+    pub fn compared_coefficients(&self) -> Vec<crate::ComparedCoefficient> {
+        let certificates = crate::compared::certificates_of(self);
+        crate::compared::compared_coefficients(
+            &self.report,
+            &crate::SourceContext {
+                bench_id: &self.bench_id,
+                instruments: &self.instruments,
+                certificates: &certificates,
+            },
+        )
+    }
+
     /// The certificate's id: the configured one, else `TRICAL-<run id>`.
     pub fn certificate_id(&self) -> String {
         if self.admin.certificate_id.is_empty() {

@@ -319,7 +319,13 @@ fn administrative_data(d: &mut Doc, cert: &Certificate) -> Res {
                     "refType trical_<name> names a parameter of the accelerometer block's \
                      model: U0x..U0z (offsets), Kij (scale factors and cross terms: channel i, \
                      acceleration axis j), Qi.jk (second-order terms: channel i, product of \
-                     axes j and k), in the block's frame of method.md section 1.",
+                     axes j and k), in the block's frame of method.md section 1. A \
+                     coefficient's further quantities of refType trical_sharedContribution \
+                     state the contributions of its budget that another result could share: \
+                     the source by name (its kind, the instrument's role, identity and \
+                     calibration certificate, or the bench for the stand's own errors) and its \
+                     standard uncertainty; a comparison of two results (the En number) removes \
+                     the sources both name.",
                 )?;
                 d.leaf("dcc:namespace", "trical")?;
                 d.leaf("dcc:link", "urn:trical:method")
@@ -632,7 +638,9 @@ fn measurement_results(d: &mut Doc, cert: &Certificate) -> Res {
             d.el("dcc:influenceConditions", |d| {
                 influence_conditions(d, cert, report, cert.block_temperature_c())
             })?;
-            d.el("dcc:results", |d| results(d, report))
+            d.el("dcc:results", |d| {
+                results(d, report, &cert.compared_coefficients())
+            })
         })?;
         if let Some(section) = &cert.thermal {
             thermal_results(d, cert, section)?;
@@ -802,9 +810,18 @@ fn influence_conditions(
 }
 
 /// Each parameter as a result, then all of them with their covariance.
-fn results(d: &mut Doc, report: &SolutionReport) -> Res {
+/// The `refType` of a coefficient's quantity that states one contribution of its budget another
+/// result could share (`crate::compared`): its source by name, its standard uncertainty.
+pub(crate) const SHARED_CONTRIBUTION_REF: &str = "trical_sharedContribution";
+
+fn results(d: &mut Doc, report: &SolutionReport, compared: &[crate::ComparedCoefficient]) -> Res {
     let params = si_parameters(report);
     for p in &params {
+        let shared = compared
+            .iter()
+            .find(|c| c.name == p.name)
+            .map(|c| c.value.contributions.as_slice())
+            .unwrap_or_default();
         d.el_with(
             "dcc:result",
             &[("refType", &format!("trical_{}", p.name))],
@@ -826,7 +843,22 @@ fn results(d: &mut Doc, report: &SolutionReport) -> Res {
                             }
                             Ok(())
                         })
-                    })
+                    })?;
+                    for (source, u) in shared {
+                        d.el_with(
+                            "dcc:quantity",
+                            &[("refType", SHARED_CONTRIBUTION_REF)],
+                            |d| {
+                                d.text("dcc:name", source)?;
+                                d.el("si:real", |d| {
+                                    d.leaf("si:label", "u")?;
+                                    d.leaf("si:value", &decimal(u * p.to_si))?;
+                                    d.leaf("si:unit", &p.unit.dsi(0))
+                                })
+                            },
+                        )?;
+                    }
+                    Ok(())
                 })
             },
         )?;
@@ -952,7 +984,7 @@ fn thermal_results(d: &mut Doc, cert: &Certificate, section: &ThermalSection) ->
                     &[("g", t.report.g_mps2, "\\metre\\second\\tothe{-2}")],
                 )
             })?;
-            d.el("dcc:results", |d| results(d, &t.report))
+            d.el("dcc:results", |d| results(d, &t.report, &[]))
         })?;
     }
     let model = &section.model;

@@ -21,6 +21,8 @@
 //! - [`certificate_html`]: the certificate;
 //! - [`dcc_xml`]: the Digital Calibration Certificate (DCC 3.3.0 XML of the PTB, quantities
 //!   in D-SI), for other labs' software;
+//! - [`compared_from_dcc`]: a trical DCC's coefficients read back for a comparison
+//!   ([`ComparedCoefficient`]: value, U, k and the budget's shareable sources);
 //! - [`write_certificate`]: all three, written atomically as `report.html`, `passport.txt`
 //!   and `dcc.xml`.
 //!
@@ -35,7 +37,9 @@
 mod admin;
 mod admin_html;
 mod certificate;
+mod compared;
 mod dcc;
+mod dcc_read;
 mod error;
 mod format;
 mod html;
@@ -54,7 +58,12 @@ pub use admin::{
 pub use certificate::{
     Certificate, JointFit, TemperatureResult, ThermalSection, MAX_REFERRAL_ROUNDS,
 };
+pub use compared::{
+    compare_coefficients, compared_coefficients, CoefficientComparison, ComparedCoefficient,
+    SourceContext,
+};
 pub use dcc::{dcc_xml, DccError, DCC_FILE, DCC_SCHEMA_VERSION};
+pub use dcc_read::{compared_from_dcc, DccComparison};
 pub use error::ReportError;
 pub use html::certificate_html;
 pub use markup::escape_html;

@@ -435,3 +435,118 @@ fn an_invalid_dcc_is_rejected_by_the_schema() {
         assert!(why.contains("does not validate against"), "{what}: {why}");
     }
 }
+
+#[test]
+fn a_dccs_coefficients_read_back_compare_as_the_results_own() {
+    let dir = tempfile::tempdir().unwrap();
+    // The same block on two benches sharing the X voltmeter (same identity and certificate)
+    // and the encoder readout, each with its own stand.
+    let mut a = common::standard_least_squares();
+    lab_admin(&mut a);
+    let mut b = common::extended_mounting_aware();
+    lab_admin(&mut b);
+    b.bench_id = "bench-b".to_string();
+    let read = |name: &str, cert: &Certificate| {
+        let path = check(dir.path(), name, cert);
+        trical_report::compared_from_dcc(&std::fs::read_to_string(path).unwrap()).unwrap()
+    };
+    let (ra, rb) = (read("a", &a), read("b", &b));
+    assert_eq!(ra.certificate_id, "KYIV-ACC-2025-0042");
+    for (cert, back) in [(&a, &ra), (&b, &rb)] {
+        let own = cert.compared_coefficients();
+        assert_eq!(own.len(), 12);
+        assert_eq!(back.coefficients.len(), 12);
+        for (o, r) in own.iter().zip(&back.coefficients) {
+            assert_eq!(
+                (o.name.as_str(), o.unit.as_str()),
+                (r.name.as_str(), r.unit.as_str())
+            );
+            let rel = |x: f64, y: f64| (x - y).abs() <= 1e-12 * y.abs().max(1e-300);
+            assert!(
+                rel(r.value.value, o.value.value),
+                "{}: {r:?} vs {o:?}",
+                o.name
+            );
+            assert!(rel(
+                r.value.expanded_uncertainty,
+                o.value.expanded_uncertainty
+            ));
+            // D-SI's kValueType: four decimals.
+            assert!((r.value.coverage_factor - o.value.coverage_factor).abs() <= 5e-5);
+            assert_eq!(r.value.contributions.len(), o.value.contributions.len());
+            for ((sr, ur), (so, uo)) in r.value.contributions.iter().zip(&o.value.contributions) {
+                assert_eq!(sr, so);
+                assert!(rel(*ur, *uo), "{}: {sr} {ur:e} vs {uo:e}", o.name);
+            }
+        }
+    }
+    // The En numbers from the files are the results' own, and the formula's from the two
+    // result.json budgets (independently of trical_report::compared).
+    let from_files = trical_report::compare_coefficients(&ra.coefficients, &rb.coefficients);
+    let direct =
+        trical_report::compare_coefficients(&a.compared_coefficients(), &b.compared_coefficients());
+    let json_a = serde_json::to_value(&a.report).unwrap();
+    let json_b = serde_json::to_value(&b.report).unwrap();
+    for (i, (f, d)) in from_files.iter().zip(&direct).enumerate() {
+        assert!(
+            (f.en.en - d.en.en).abs() <= 1e-4 * d.en.en.abs().max(1.0),
+            "{f:?} vs {d:?}"
+        );
+        assert_eq!(f.en.shared, d.en.shared);
+        let shared: Vec<&str> = d.en.shared.iter().map(String::as_str).collect();
+        // Channel x's coefficients (U0x, Kxx, Kxy, Kxz) see the X voltmeter; every one the angle.
+        let channel_x = i == 0 || (3..6).contains(&i);
+        assert_eq!(
+            shared.iter().any(|s| s.starts_with("voltmeter Ux")),
+            channel_x,
+            "{}: {shared:?}",
+            d.name
+        );
+        assert!(
+            shared.iter().any(|s| s.starts_with("angle of each stop")),
+            "{shared:?}"
+        );
+        assert!(
+            !shared.iter().any(|s| s.contains("the stand of bench")),
+            "{shared:?}"
+        );
+        let (ba, bb) = (
+            &json_a["uncertainty"]["budget"][i],
+            &json_b["uncertainty"]["budget"][i],
+        );
+        let u = |b: &serde_json::Value, source: &str| {
+            b["contributions"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .find(|c| c["source"] == source)
+                .map_or(0.0, |c| c["standard_uncertainty"].as_f64().unwrap())
+        };
+        let (ka, kb) = (
+            ba["coverage_factor"].as_f64().unwrap(),
+            bb["coverage_factor"].as_f64().unwrap(),
+        );
+        let (ua, ub) = (
+            ba["expanded_uncertainty"].as_f64().unwrap(),
+            bb["expanded_uncertainty"].as_f64().unwrap(),
+        );
+        let common = u(ba, "voltmeter_x") * u(bb, "voltmeter_x")
+            + u(ba, "angle_reading") * u(bb, "angle_reading");
+        let value = |j: &serde_json::Value| {
+            let c = &j["coefficients"];
+            if i < 3 {
+                c["u0_v"][i].as_f64().unwrap()
+            } else {
+                c["k_v_per_g"][(i - 3) / 3][(i - 3) % 3].as_f64().unwrap()
+            }
+        };
+        let formula =
+            (value(&json_a) - value(&json_b)) / (ua * ua + ub * ub - 2.0 * ka * kb * common).sqrt();
+        assert!(
+            (d.en.en - formula).abs() <= 1e-12 * formula.abs().max(1.0),
+            "{}: En {} vs the formula {formula}",
+            d.name,
+            d.en.en
+        );
+    }
+}

@@ -16,9 +16,10 @@ pub struct Migration {
 }
 
 /// The migrations; version `n` is `MIGRATIONS[n - 1]`.
-pub const MIGRATIONS: &[Migration] = &[Migration {
-    // 1: runs, results, instruments (per bench), units, and the embedded index's outbox.
-    common: "
+pub const MIGRATIONS: &[Migration] = &[
+    Migration {
+        // 1: runs, results, instruments (per bench), units, and the embedded index's outbox.
+        common: "
     CREATE TABLE runs (
         bench_id     TEXT NOT NULL,
         id           TEXT NOT NULL,
@@ -60,12 +61,20 @@ pub const MIGRATIONS: &[Migration] = &[Migration {
         SELECT unit_serial, COUNT(*) AS runs, MIN(created_utc) AS first_utc,
                MAX(created_utc) AS last_utc
         FROM runs GROUP BY unit_serial;",
-    sqlite_only: "
+        sqlite_only: "
     CREATE TABLE outbox (
         seq    INTEGER PRIMARY KEY AUTOINCREMENT,
         run_id TEXT NOT NULL
     );",
-}];
+    },
+    Migration {
+        // 2: each result's coefficients as comparisons need them (value, U, k, the shareable
+        // sources' contributions; the daemon's JSON, opaque here). The embedded index's stamps are
+        // cleared so that reconciling makes every row again from the journal with it.
+        common: "ALTER TABLE results ADD COLUMN comparison_json TEXT NOT NULL DEFAULT '';",
+        sqlite_only: "UPDATE runs SET stamp = '';",
+    },
+];
 
 /// Why a migration could not run.
 #[derive(Debug)]

@@ -53,6 +53,9 @@ pub struct ResultRecord {
     pub std: Vec<f64>,
     /// The gravity check's verdict, when there was one.
     pub gravity_pass: Option<bool>,
+    /// The coefficients as comparisons need them (the daemon's JSON, opaque to the store;
+    /// empty for a row made before schema 2 and not yet made again).
+    pub comparison_json: String,
 }
 
 /// One calibration in a unit's history.
@@ -179,11 +182,12 @@ pub(crate) fn upsert_run(conn: &mut Conn, run: &RunRecord) -> Result<(), DbError
 pub(crate) fn upsert_result(conn: &mut Conn, result: &ResultRecord) -> Result<(), DbError> {
     conn.execute(
         "INSERT INTO results (bench_id, run_id, solver, model, coefficients_json, std_json,
-           gravity_pass)
-         VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7)
+           gravity_pass, comparison_json)
+         VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8)
          ON CONFLICT (bench_id, run_id) DO UPDATE SET solver = excluded.solver,
            model = excluded.model, coefficients_json = excluded.coefficients_json,
-           std_json = excluded.std_json, gravity_pass = excluded.gravity_pass",
+           std_json = excluded.std_json, gravity_pass = excluded.gravity_pass,
+           comparison_json = excluded.comparison_json",
         &[
             (&result.bench_id).into(),
             (&result.run_id).into(),
@@ -192,6 +196,7 @@ pub(crate) fn upsert_result(conn: &mut Conn, result: &ResultRecord) -> Result<()
             floats_json(&result.coefficients),
             floats_json(&result.std),
             result.gravity_pass.into(),
+            (&result.comparison_json).into(),
         ],
     )
     .map(drop)
@@ -234,8 +239,8 @@ pub(crate) fn result_of(
     run_id: &str,
 ) -> Result<Option<ResultRecord>, DbError> {
     let rows = conn.query(
-        "SELECT solver, model, coefficients_json, std_json, gravity_pass FROM results
-         WHERE bench_id = ?1 AND run_id = ?2",
+        "SELECT solver, model, coefficients_json, std_json, gravity_pass, comparison_json
+         FROM results WHERE bench_id = ?1 AND run_id = ?2",
         &[bench_id.into(), run_id.into()],
     )?;
     Ok(rows.first().map(|r| ResultRecord {
@@ -246,6 +251,7 @@ pub(crate) fn result_of(
         coefficients: floats(&r[2]),
         std: floats(&r[3]),
         gravity_pass: r[4].opt_int().map(|v| v != 0),
+        comparison_json: r[5].text(),
     }))
 }
 
@@ -334,7 +340,7 @@ pub(crate) fn unit_history(
     let rows = conn.query(
         &format!(
             "SELECT {RUN_COLUMNS}, results.solver, results.model, results.coefficients_json,
-                    results.std_json, results.gravity_pass
+                    results.std_json, results.gravity_pass, results.comparison_json
              FROM runs JOIN results
                ON results.bench_id = runs.bench_id AND results.run_id = runs.id
              WHERE runs.unit_serial = ?1 AND {hint}runs.state = 'completed'
@@ -355,6 +361,7 @@ pub(crate) fn unit_history(
                 coefficients: floats(&row[14]),
                 std: floats(&row[15]),
                 gravity_pass: row[16].opt_int().map(|v| v != 0),
+                comparison_json: row[17].text(),
             };
             crate::HistoryEntry { run, result }
         })

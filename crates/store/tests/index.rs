@@ -46,6 +46,7 @@ fn result(id: &str, value: f64) -> ResultRecord {
         coefficients: vec![value; 12],
         std: vec![1e-6; 12],
         gravity_pass: Some(true),
+        comparison_json: format!("{{\"run\":\"{id}\"}}"),
     }
 }
 

@@ -189,6 +189,17 @@ impl Bench for BenchService {
         ))
     }
 
+    async fn compare_unit(
+        &self,
+        request: Request<pb::CompareUnitRequest>,
+    ) -> Result<Response<pb::UnitComparison>, Status> {
+        self.tokens.check(&request, Access::Read)?;
+        let body = request.into_inner();
+        Ok(Response::new(
+            self.blocking(move |d| d.compare_unit(&body)).await?,
+        ))
+    }
+
     async fn get_run(
         &self,
         request: Request<pb::GetRunRequest>,

@@ -115,8 +115,9 @@ impl RunIndex {
     }
 
     /// Writes a run's result row (after its `result.json` was written).
-    pub fn result_stored(&self, run_id: &str, result: &serde_json::Value) -> Result<(), String> {
-        if let Some(record) = result_record_of(&self.bench_id, run_id, result) {
+    pub fn result_stored(&self, meta: &RunMeta, result: &serde_json::Value) -> Result<(), String> {
+        let run_id = &meta.id;
+        if let Some(record) = result_record_of(&self.bench_id, meta, result) {
             let written =
                 trical_journal::faults::check(&self.path, trical_journal::faults::Op::Write)
                     .map_err(|e| e.to_string())
@@ -177,7 +178,7 @@ impl RunIndex {
             pace: Default::default(),
         };
         let record = self.record_of(&view, &stamp_of(run.dir()));
-        let result = result.and_then(|json| result_record_of(&self.bench_id, &view.meta.id, &json));
+        let result = result.and_then(|json| result_record_of(&self.bench_id, &view.meta, &json));
         Ok((record, result))
     }
 
@@ -285,12 +286,13 @@ pub fn stamp_of(dir: &Path) -> String {
     )
 }
 
-/// The index's part of a stored `result.json` of run `run_id` of bench `bench_id`.
+/// The index's part of a stored `result.json` of the run `meta` of bench `bench_id`.
 pub fn result_record_of(
     bench_id: &str,
-    run_id: &str,
+    meta: &RunMeta,
     json: &serde_json::Value,
 ) -> Option<ResultRecord> {
+    let run_id = &meta.id;
     let result = crate::run::results::result_to_pb(json);
     let flat = |c: &Option<pb::Coefficients>| -> Vec<f64> {
         c.as_ref()
@@ -310,6 +312,10 @@ pub fn result_record_of(
         coefficients,
         std: flat(&result.std),
         gravity_pass: result.gravity_check.map(|g| g.pass),
+        comparison_json: serde_json::to_string(&crate::history::compare::stored_coefficients(
+            bench_id, meta, json,
+        ))
+        .unwrap_or_default(),
     })
 }
 
@@ -342,7 +348,7 @@ impl crate::run::handle::IndexUpdates for RunIndex {
         RunIndex::run_changed(self, view, dir)
     }
 
-    fn result_stored(&self, run_id: &str, result: &serde_json::Value) -> Result<(), String> {
-        RunIndex::result_stored(self, run_id, result)
+    fn result_stored(&self, meta: &RunMeta, result: &serde_json::Value) -> Result<(), String> {
+        RunIndex::result_stored(self, meta, result)
     }
 }

@@ -76,6 +76,16 @@ pub fn lab_of(meta: &RunMeta) -> Laboratory {
         .unwrap_or_default()
 }
 
+/// The bench that measured the run, as its config snapshot says (`[bench] id`), else
+/// `fallback`.
+pub fn bench_of(meta: &RunMeta, fallback: &str) -> String {
+    meta.config["bench"]["id"]
+        .as_str()
+        .filter(|id| !id.is_empty())
+        .unwrap_or(fallback)
+        .to_string()
+}
+
 /// The id of the run's current certificate.
 pub fn certificate_id(meta: &RunMeta) -> String {
     id_of(meta, meta.certificate_revision)

@@ -58,8 +58,12 @@ pub trait IndexUpdates: Send + Sync {
     /// The run's `run.json` (in `dir`) now says what `view` holds; an error names the index
     /// file and the cause.
     fn run_changed(&self, view: &RunView, dir: &std::path::Path) -> Result<(), String>;
-    /// The run's `result.json` is now `result`.
-    fn result_stored(&self, run_id: &str, result: &serde_json::Value) -> Result<(), String>;
+    /// The run's `result.json` is now `result` (`meta`: its `run.json`).
+    fn result_stored(
+        &self,
+        meta: &trical_journal::RunMeta,
+        result: &serde_json::Value,
+    ) -> Result<(), String>;
 }
 
 /// A failed write of the data disk in words: what the disk is (full, read-only, failing), the
@@ -190,7 +194,7 @@ impl RunHandle {
             return Err(reason);
         }
         if let Some(index) = self.index.get() {
-            if let Err(e) = index.result_stored(&self.id, result) {
+            if let Err(e) = index.result_stored(&self.view().meta, result) {
                 self.events.set_fault(e.clone());
                 return Err(e);
             }

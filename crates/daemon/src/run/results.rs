@@ -271,6 +271,7 @@ pub fn certificate(
         site: format!("g = {g_mps2:.6} m/s^2 (the daemon's [site])"),
         g_mps2,
         instruments: meta.instruments.clone(),
+        bench_id: crate::run::certify::bench_of(meta, crate::config::DEFAULT_BENCH_ID),
         daemon_version: meta.daemon_version.clone(),
         notes: meta.notes.clone(),
         state: meta.state.to_string(),

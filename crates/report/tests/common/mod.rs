@@ -48,6 +48,7 @@ pub fn certificate(plan: &TestPlan, report: SolutionReport, readings: Vec<Readin
         site: format!("g = {STANDARD_GRAVITY_MPS2} m/s^2 (configured)"),
         g_mps2: STANDARD_GRAVITY_MPS2,
         instruments,
+        bench_id: "bench-a".to_string(),
         daemon_version: "tricald 0.1.0".to_string(),
         notes: "Chamber at 20 C.".to_string(),
         state: "completed".to_string(),

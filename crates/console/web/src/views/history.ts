@@ -1,5 +1,7 @@
-// Unit history view: each coefficient across a unit's calibrations with U = 2·std, significant changes flagged.
-import type { Calibration, UnitHistory } from "../../gen/trical/v1/bench_pb";
+// Unit history view: each coefficient across a unit's calibrations with its own U (k as the
+// result states it), and the changes the daemon judged (GetUnitHistory's changes: the En number
+// of consecutive results, trical_solver::comparison). Nothing is judged here.
+import type { Calibration, JudgedChange, UnitHistory } from "../../gen/trical/v1/bench_pb";
 import { client, errorText, isAbort } from "../api";
 import { COEFFICIENTS, flat } from "../coefficients";
 import { fill, h, setText } from "../dom";
@@ -7,40 +9,19 @@ import { dateTime, sig, stateName } from "../format";
 import { drawPlot, plotElement, type Series } from "../plot";
 import type { Route } from "../router";
 
-/** The CLI's coverage factor (crates/cli/src/history.rs COVERAGE_K). */
-const COVERAGE_K = 2;
-
-export interface Change {
-  index: number;
-  from: number;
-  to: number;
-  delta: number;
-  expanded: number | null;
-  significant: boolean;
-}
-
-/** As `trical history`: consecutive pairs with 12 values each; U = k·hypot(u1, u2) when both have 12 stds. */
-export function changes(values: number[][], stds: number[][]): Change[] {
-  const out: Change[] = [];
-  for (let n = 0; n + 1 < values.length; n++) {
-    const a = values[n], b = values[n + 1];
-    if (a.length !== 12 || b.length !== 12) continue;
-    for (let i = 0; i < 12; i++) {
-      const delta = b[i] - a[i];
-      const expanded = stds[n].length === 12 && stds[n + 1].length === 12 ? COVERAGE_K * Math.hypot(stds[n][i], stds[n + 1][i]) : null;
-      out.push({ index: i, from: n, to: n + 1, delta, expanded, significant: expanded !== null && Math.abs(delta) > expanded });
-    }
-  }
-  return out;
+/** A calibration's coefficient `name` as its result states it: U and k, when it has a budget. */
+function expanded(c: Calibration, name: string): { u: number; k: number } | undefined {
+  const found = c.compared.find((x) => x.name === name);
+  return found ? { u: found.expandedUncertainty, k: found.coverageFactor } : undefined;
 }
 
 function render(hist: UnitHistory, plots: HTMLElement, list: HTMLElement, checks: HTMLElement, info: HTMLElement): void {
   const cals: Calibration[] = hist.calibrations;
   const values = cals.map((c) => flat(c.coefficients));
-  const stds = cals.map((c) => flat(c.std));
-  const all = changes(values, stds);
+  const all: JudgedChange[] = hist.changes;
   const significant = all.filter((c) => c.significant);
-  const markedAt = new Set(significant.map((c) => `${c.index}/${c.to}`));
+  const position = new Map(cals.map((c, n) => [c.run?.id ?? "", n]));
+  const markedAt = new Set(significant.map((c) => `${c.coefficient}/${position.get(c.toRun)}`));
   setText(
     info,
     `${cals.length} calibration${cals.length === 1 ? "" : "s"} of ${hist.unitSerial} (${hist.source || "this bench"})${hist.truncated ? ", older ones left out" : ""}`,
@@ -58,13 +39,16 @@ function render(hist: UnitHistory, plots: HTMLElement, list: HTMLElement, checks
           points: cals
             .map((c, n) => ({ c, n }))
             .filter(({ n }) => values[n].length === 12)
-            .map(({ c, n }) => ({
-              x: n + 1,
-              y: values[n][i],
-              err: stds[n].length === 12 ? COVERAGE_K * stds[n][i] : undefined,
-              mark: markedAt.has(`${i}/${n}`),
-              title: `${c.run?.id ?? ""} ${dateTime(c.run?.createdUtc ?? "")}: ${name.label} = ${values[n][i]} ${name.unit}${stds[n].length === 12 ? ` ± ${sig(COVERAGE_K * stds[n][i], 3)} (U, k=2)` : ""}`,
-            })),
+            .map(({ c, n }) => {
+              const u = expanded(c, name.label);
+              return {
+                x: n + 1,
+                y: values[n][i],
+                err: u?.u,
+                mark: markedAt.has(`${name.label}/${n}`),
+                title: `${c.run?.id ?? ""} ${dateTime(c.run?.createdUtc ?? "")}: ${name.label} = ${values[n][i]} ${name.unit}${u ? ` ± ${sig(u.u, 3)} (U, k = ${sig(u.k, 3)})` : ""}`,
+              };
+            }),
         },
       ];
       drawPlot(
@@ -88,16 +72,18 @@ function render(hist: UnitHistory, plots: HTMLElement, list: HTMLElement, checks
     list,
     significant.length
       ? significant.map((c) => {
-          const n = COEFFICIENTS[c.index];
-          const from = cals[c.from].run?.id ?? "";
-          const to = cals[c.to].run?.id ?? "";
+          const n = COEFFICIENTS.find((x) => x.label === c.coefficient) ?? COEFFICIENTS[0];
           return h(
             "li",
-            { "data-name": n.field, "data-from-run": from, "data-to-run": to, class: "significant" },
-            `${n.label}: ${from} → ${to} changed by ${sig(c.delta, 4)} ${n.unit}, beyond U = ${sig(c.expanded ?? NaN, 3)} ${n.unit} (k=2)`,
+            { "data-name": n.field, "data-from-run": c.fromRun, "data-to-run": c.toRun, "data-en": String(c.en), class: "significant" },
+            `${n.label}: ${c.fromRun} → ${c.toRun} changed by ${sig(c.delta, 4)} ${n.unit}, En ${sig(c.en, 3)} (the difference's U ${sig(c.expandedUncertainty, 3)} ${n.unit})`,
           );
         })
-      : h("li", { class: "none" }, all.length ? "no significant change" : "fewer than two calibrations with coefficients"),
+      : h(
+          "li",
+          { class: "none" },
+          all.length ? (all.some((c) => c.judged) ? "no significant change" : "no result with expanded uncertainties to judge by") : "fewer than two calibrations with coefficients",
+        ),
   );
   fill(
     checks,
@@ -133,7 +119,7 @@ export function historyView(root: HTMLElement, route: Route, signal: AbortSignal
     form,
     error,
     info,
-    h("section", { class: "card" }, h("h2", null, "Significant changes (|Δ| > 2·√(u₁² + u₂²))"), list),
+    h("section", { class: "card" }, h("h2", null, "Significant changes (|En| ≥ 1, each result's own U)"), list),
     plots,
     h("section", { class: "card" }, h("h2", null, "Check runs"), checks),
   );

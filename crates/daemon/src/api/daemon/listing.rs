@@ -165,6 +165,10 @@ impl Daemon {
                 coefficients: coefficients(&entry.result.coefficients),
                 std: coefficients(&entry.result.std),
                 gravity_pass: entry.result.gravity_pass.unwrap_or(false),
+                compared: crate::history::compare::parse_stored(&entry.result.comparison_json)
+                    .iter()
+                    .map(crate::history::compare::to_pb)
+                    .collect(),
             };
             bytes += prost::Message::encoded_len(&calibration) + 8;
             if bytes > crate::common::limits::MAX_RESPONSE_BYTES {
@@ -174,8 +178,10 @@ impl Daemon {
             calibrations.push(calibration);
         }
         calibrations.reverse();
+        let changes = crate::history::compare::judged_changes(&calibrations);
         Ok(pb::UnitHistory {
             unit_serial: unit.to_string(),
+            changes,
             calibrations,
             truncated,
             source,
@@ -183,6 +189,74 @@ impl Daemon {
                 .iter()
                 .map(crate::history::index::run_from_record)
                 .collect(),
+        })
+    }
+
+    /// Each coefficient's En number between two calibrations of a unit (the API's
+    /// CompareUnit): the two runs named, else [`crate::history::compare::default_pair`].
+    pub fn compare_unit(
+        &self,
+        request: &pb::CompareUnitRequest,
+    ) -> Result<pb::UnitComparison, ApiError> {
+        let history = self.unit_history(&request.unit_serial, 0)?;
+        let calibrations = &history.calibrations;
+        let unit = history.unit_serial.clone();
+        let find = |run: &str, bench: &str, field: &'static str| -> Result<usize, ApiError> {
+            calibrations
+                .iter()
+                .position(|c| {
+                    c.run.as_ref().is_some_and(|r| {
+                        r.id == run.trim()
+                            && (bench.trim().is_empty() || r.bench_id == bench.trim())
+                    })
+                })
+                .ok_or_else(|| {
+                    invalid(
+                        field,
+                        format!("is {run}: not a completed calibration of {unit}"),
+                    )
+                })
+        };
+        let (a, b, chosen) = match (request.run_a.trim(), request.run_b.trim()) {
+            ("", "") => crate::history::compare::default_pair(calibrations).ok_or_else(|| {
+                ApiError::FailedPrecondition(format!(
+                    "{unit} has {} completed calibration(s) ({}): a comparison needs two",
+                    calibrations.len(),
+                    history.source
+                ))
+            })?,
+            (run_a, run_b) if !run_a.is_empty() && !run_b.is_empty() => (
+                find(run_a, &request.bench_a, "run_a")?,
+                find(run_b, &request.bench_b, "run_b")?,
+                "the two runs asked for".to_string(),
+            ),
+            _ => {
+                return Err(invalid(
+                    if request.run_a.trim().is_empty() {
+                        "run_a"
+                    } else {
+                        "run_b"
+                    },
+                    "is empty: give both run_a and run_b, or neither",
+                ))
+            }
+        };
+        let (ca, cb) = (&calibrations[a], &calibrations[b]);
+        for c in [ca, cb] {
+            if c.compared.is_empty() {
+                return Err(ApiError::FailedPrecondition(format!(
+                    "the result of run {} has no expanded uncertainties (its estimator gives                      no budget, or its index row predates them: `tricald reindex`)",
+                    c.run.as_ref().map(|r| r.id.as_str()).unwrap_or("?")
+                )));
+            }
+        }
+        Ok(pb::UnitComparison {
+            unit_serial: unit,
+            coefficients: crate::history::compare::compare(ca, cb),
+            a: Some(ca.clone()),
+            b: Some(cb.clone()),
+            source: history.source.clone(),
+            chosen,
         })
     }
 
