@@ -527,3 +527,109 @@ fn json_output_is_what_grpcurl_prints_field_for_field() {
     assert!(ours.abs_diff(theirs) < 1 << 30, "{ours} vs {theirs}");
     assert_eq!(vec![bench], got);
 }
+
+#[test]
+fn compare_gives_each_coefficients_en_from_the_daemon_and_from_the_dcc_files() {
+    let dir = tempfile::tempdir().unwrap();
+    let lab = Lab::start(dir.path(), "");
+    let first = lab.calibrate("SN-410", "least-squares");
+    let second = lab.calibrate("SN-410", "least-squares");
+    let compared = lab.json(&["compare", "--unit", "SN-410"]);
+    assert_eq!(compared["a"]["run"]["id"], second.as_str(), "{compared}");
+    assert_eq!(compared["b"]["run"]["id"], first.as_str());
+    assert!(
+        compared["chosen"]
+            .as_str()
+            .unwrap()
+            .starts_with("the two newest calibrations"),
+        "{compared}"
+    );
+    // The formula, from the two runs' own result.json (not the index the daemon compared
+    // from): on one bench every source but repeatability is common to both results.
+    let result = |id: &str| -> serde_json::Value {
+        let path = dir.path().join("data/runs").join(id).join("result.json");
+        serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
+    };
+    let (ra, rb) = (result(&second), result(&first));
+    let coefficients = compared["coefficients"].as_array().unwrap();
+    assert_eq!(coefficients.len(), 12);
+    for (i, c) in coefficients.iter().enumerate() {
+        let (ba, bb) = (
+            &ra["uncertainty"]["budget"][i],
+            &rb["uncertainty"]["budget"][i],
+        );
+        assert_eq!(c["name"], ba["name"]);
+        let f = |b: &serde_json::Value, k: &str| b[k].as_f64().unwrap();
+        let common: f64 = ba["contributions"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .filter(|x| x["source"] != "repeatability")
+            .map(|x| {
+                let other = bb["contributions"]
+                    .as_array()
+                    .unwrap()
+                    .iter()
+                    .find(|y| y["source"] == x["source"])
+                    .map_or(0.0, |y| f(y, "standard_uncertainty"));
+                f(x, "standard_uncertainty") * other
+            })
+            .sum();
+        let value = |r: &serde_json::Value| {
+            let k = &r["coefficients"];
+            if i < 3 {
+                k["u0_v"][i].as_f64().unwrap()
+            } else {
+                k["k_v_per_g"][(i - 3) / 3][(i - 3) % 3].as_f64().unwrap()
+            }
+        };
+        let (ua, ub) = (f(ba, "expanded_uncertainty"), f(bb, "expanded_uncertainty"));
+        let formula = (value(&ra) - value(&rb))
+            / (ua * ua + ub * ub
+                - 2.0 * f(ba, "coverage_factor") * f(bb, "coverage_factor") * common)
+                .sqrt();
+        let en = c["en"].as_f64().unwrap_or(0.0);
+        assert!(
+            (en - formula).abs() <= 1e-12 * formula.abs().max(1.0),
+            "{}: En {en} vs the formula {formula}",
+            c["name"]
+        );
+        let shared: Vec<&str> = c["shared"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|s| s.as_str().unwrap())
+            .collect();
+        assert!(
+            shared
+                .iter()
+                .any(|s| s.contains("the stand of bench local")),
+            "{shared:?}"
+        );
+    }
+    // The same numbers from the two runs' DCC files alone (D-SI writes k to four decimals).
+    let dcc = |id: &str| {
+        dir.path()
+            .join("data/runs")
+            .join(id)
+            .join("dcc.xml")
+            .to_str()
+            .unwrap()
+            .to_string()
+    };
+    let files = lab.json(&["compare", &dcc(&second), &dcc(&first)]);
+    for (c, f) in coefficients
+        .iter()
+        .zip(files["coefficients"].as_array().unwrap())
+    {
+        let (a, b) = (
+            c["en"].as_f64().unwrap_or(0.0),
+            f["en"].as_f64().unwrap_or(0.0),
+        );
+        assert!((a - b).abs() <= 1e-4 * a.abs().max(1.0), "{c} vs {f}");
+        assert_eq!(c["shared"], f["shared"]);
+    }
+    let text = lab.ok(&["compare", "--unit", "SN-410"]);
+    assert!(text.contains("En") && text.contains("Kxx"), "{text}");
+    assert!(text.contains("the stand of bench local"), "{text}");
+}

@@ -342,3 +342,156 @@ async fn runs_queued_while_the_database_is_down_reach_it_in_order_once_each_acro
     );
     second.shutdown().await;
 }
+
+/// Issue 39: the same block calibrated on two benches of one lab database (each its own
+/// simulated stand errors and seed): CompareUnit gives every coefficient's En number, equal to
+/// the formula from the two results' own budgets (to 1e-12), the sources both name removed and
+/// named; the history's judged change is the same number; the two DCC files give the same.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn two_benches_compare_one_unit_by_en_numbers_from_the_database_and_the_dcc_files() {
+    let cluster = PgCluster::start();
+    let (dir_a, dir_b) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+    let sim_a = bench(dir_a.path(), Stand::Manual);
+    let sim_b = {
+        let mut config = trical_sim::SimConfig::for_tests(0.0005);
+        config.block.noise_v = 2e-6;
+        config.seed = 7;
+        config.links_dir = Some(dir_b.path().join("links"));
+        std::sync::Arc::new(trical_sim::SimBench::start(config).unwrap())
+    };
+    let daemon_a = daemon(&lab_config(dir_a.path(), "bench-a", &cluster.url()), &sim_a).await;
+    let daemon_b = daemon(&lab_config(dir_b.path(), "bench-b", &cluster.url()), &sim_b).await;
+    let (mut api_a, mut api_b) = (client(&daemon_a).await, client(&daemon_b).await);
+    let least_squares = |unit: &str| pb::StartRunRequest {
+        solver: "least-squares".into(),
+        ..start(unit, "standard")
+    };
+    let mut runs = Vec::new();
+    for (api, sim, daemon) in [
+        (&mut api_a, sim_a.clone(), &daemon_a),
+        (&mut api_b, sim_b.clone(), &daemon_b),
+    ] {
+        let run = api
+            .start_run(least_squares("SN-EN"))
+            .await
+            .unwrap()
+            .into_inner();
+        operate(client(daemon).await, sim, run.id.clone()).await;
+        assert_eq!(get_run(api, &run.id).await.state(), pb::RunState::Completed);
+        let result = common::get_result(api, run.id.clone()).await;
+        let json: serde_json::Value = serde_json::from_str(&result.report_json).unwrap();
+        let dcc = api
+            .get_certificate(pb::GetCertificateRequest {
+                run_id: run.id.clone(),
+            })
+            .await
+            .unwrap()
+            .into_inner()
+            .dcc_xml;
+        runs.push((run.id, json, dcc));
+    }
+    // Both calibrations in the lab's history, asked on bench A.
+    let history = eventually(20, "both calibrations in the lab's history", || {
+        let mut api = api_a.clone();
+        async move {
+            let h = history(&mut api, "SN-EN").await;
+            (h.calibrations.len() == 2).then_some(h)
+        }
+    })
+    .await;
+    let compared = api_a
+        .compare_unit(pb::CompareUnitRequest {
+            unit_serial: "SN-EN".into(),
+            ..Default::default()
+        })
+        .await
+        .unwrap()
+        .into_inner();
+    assert_eq!(compared.source, "lab database");
+    assert_eq!(
+        compared.chosen,
+        "the newest calibration on bench bench-b against the newest on bench bench-a"
+    );
+    let (b_run, b_json, b_dcc) = &runs[1];
+    let (a_run, a_json, a_dcc) = &runs[0];
+    assert_eq!(
+        compared.a.as_ref().unwrap().run.as_ref().unwrap().id,
+        *b_run
+    );
+    assert_eq!(
+        compared.b.as_ref().unwrap().run.as_ref().unwrap().id,
+        *a_run
+    );
+    assert_eq!(compared.coefficients.len(), 12);
+    // The formula from the two result.json budgets: the benches' meters and readouts report
+    // the same identity (the simulator's) and certificate, so those are common; the stands
+    // are each bench's own.
+    let common_sources = ["voltmeter_x", "voltmeter_y", "voltmeter_z", "angle_reading"];
+    for (i, c) in compared.coefficients.iter().enumerate() {
+        let (ba, bb) = (
+            &b_json["uncertainty"]["budget"][i],
+            &a_json["uncertainty"]["budget"][i],
+        );
+        assert_eq!(c.name, ba["name"].as_str().unwrap());
+        let f = |b: &serde_json::Value, k: &str| b[k].as_f64().unwrap();
+        let u = |b: &serde_json::Value, source: &str| {
+            b["contributions"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .find(|x| x["source"] == source)
+                .map_or(0.0, |x| f(x, "standard_uncertainty"))
+        };
+        let common: f64 = common_sources.iter().map(|s| u(ba, s) * u(bb, s)).sum();
+        let value = |j: &serde_json::Value| {
+            let k = &j["coefficients"];
+            if i < 3 {
+                k["u0_v"][i].as_f64().unwrap()
+            } else {
+                k["k_v_per_g"][(i - 3) / 3][(i - 3) % 3].as_f64().unwrap()
+            }
+        };
+        let (ua, ub) = (f(ba, "expanded_uncertainty"), f(bb, "expanded_uncertainty"));
+        let formula = (value(b_json) - value(a_json))
+            / (ua * ua + ub * ub
+                - 2.0 * f(ba, "coverage_factor") * f(bb, "coverage_factor") * common)
+                .sqrt();
+        assert!(
+            (c.en - formula).abs() <= 1e-12 * formula.abs().max(1.0),
+            "{}: En {} vs the formula {formula}",
+            c.name,
+            c.en
+        );
+        assert!(
+            c.shared.iter().any(|s| s.starts_with("angle of each stop"))
+                && !c.shared.iter().any(|s| s.contains("the stand of bench")),
+            "{}: {:?}",
+            c.name,
+            c.shared
+        );
+        // The history judged the same change with the same number.
+        let change = history
+            .changes
+            .iter()
+            .find(|h| h.coefficient == c.name)
+            .unwrap();
+        assert!(change.judged && (change.en - c.en).abs() <= 1e-12 * c.en.abs().max(1.0));
+        assert_eq!(change.significant, c.signal);
+    }
+    // The same numbers from the two benches' DCC files alone.
+    let read = |xml: &str| trical_report::compared_from_dcc(xml).unwrap().coefficients;
+    let from_files = trical_report::compare_coefficients(&read(b_dcc), &read(a_dcc));
+    for (c, f) in compared.coefficients.iter().zip(&from_files) {
+        assert_eq!(c.name, f.name);
+        assert!(
+            (c.en - f.en.en).abs() <= 1e-4 * c.en.abs().max(1.0),
+            "{}: {} from the database, {} from the DCC files",
+            c.name,
+            c.en,
+            f.en.en
+        );
+        assert_eq!(c.shared, f.en.shared);
+    }
+    daemon_a.shutdown().await;
+    daemon_b.shutdown().await;
+}
