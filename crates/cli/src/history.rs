@@ -21,6 +21,10 @@ pub struct Args {
     /// Print JSON.
     #[arg(long)]
     pub json: bool,
+    /// For a check standard ([lab] check_standards): write its control charts (each bench's,
+    /// each coefficient's) to this SVG file.
+    #[arg(long, value_name = "FILE.svg")]
+    pub chart: Option<std::path::PathBuf>,
     #[command(flatten)]
     pub connect: ConnectArgs,
 }
@@ -75,6 +79,52 @@ pub struct History {
     pub checks: Vec<Check>,
     /// Where the history comes from (the lab's database, or this bench).
     pub source: String,
+    /// Whether the unit is one of the lab's check standards.
+    pub check_standard: bool,
+    /// Its control charts (check standards only), as the daemon drew them up.
+    pub charts: Vec<Chart>,
+}
+
+/// A check standard's control chart of one coefficient on one bench.
+#[derive(Debug, Clone, Serialize)]
+pub struct Chart {
+    /// The bench.
+    pub bench_id: String,
+    /// `U0x`, `Kxy`, ...
+    pub coefficient: String,
+    /// `V` or `V/g`.
+    pub unit: String,
+    /// The chart (the first calibration the reference).
+    #[serde(flatten)]
+    pub chart: trical_solver::comparison::ControlChart,
+    /// Each point's run.
+    pub runs: Vec<String>,
+}
+
+/// A chart of the API as the solver's.
+fn chart(c: &pb::ControlChart) -> Chart {
+    Chart {
+        bench_id: c.bench_id.clone(),
+        coefficient: c.coefficient.clone(),
+        unit: c.unit.clone(),
+        chart: trical_solver::comparison::ControlChart {
+            reference: c.reference,
+            points: c
+                .points
+                .iter()
+                .map(|p| trical_solver::comparison::ChartPoint {
+                    value: p.value,
+                    en: p.en,
+                    limit: p.limit,
+                    ewma: p.ewma,
+                    ewma_limit: p.ewma_limit,
+                    out_of_control: (!p.out_of_control.is_empty())
+                        .then(|| p.out_of_control.clone()),
+                })
+                .collect(),
+        },
+        runs: c.points.iter().map(|p| p.run_id.clone()).collect(),
+    }
 }
 
 /// A check run of the unit: its coefficients against gravity.
@@ -131,7 +181,12 @@ pub async fn run(args: Args) -> Result<(), CliError> {
         calibrations,
         checks,
         source: history.source,
+        check_standard: history.check_standard,
+        charts: history.charts.iter().map(chart).collect(),
     };
+    if let Some(path) = &args.chart {
+        write_charts(&history, path)?;
+    }
     if args.json {
         print_json_line(&history);
     } else {
@@ -169,6 +224,29 @@ fn change(c: &pb::JudgedChange) -> Change {
         en: c.judged.then_some(c.en),
         significant: c.significant,
     }
+}
+
+/// The check standard's charts as one SVG file.
+fn write_charts(history: &History, path: &std::path::Path) -> Result<(), CliError> {
+    if !history.check_standard {
+        return Err(CliError::Input(format!(
+            "--chart: unit {} is not a check standard (the daemon's [lab] check_standards)",
+            history.unit_serial
+        )));
+    }
+    let inputs: Vec<trical_report::ChartInput<'_>> = history
+        .charts
+        .iter()
+        .map(|c| trical_report::ChartInput {
+            title: format!("{} on bench {}", c.coefficient, c.bench_id),
+            unit: c.unit.clone(),
+            chart: &c.chart,
+        })
+        .collect();
+    let svg = trical_report::control_charts_svg(&inputs)
+        .map_err(|e| CliError::Internal(format!("--chart: {e}")))?;
+    std::fs::write(path, svg)
+        .map_err(|e| CliError::Input(format!("--chart: {}: {e}", path.display())))
 }
 
 fn print_history(history: &History) {
@@ -241,5 +319,23 @@ fn print_history(history: &History) {
     }
     if !any {
         println!("  no change exceeds its uncertainty");
+    }
+    if history.check_standard {
+        println!("\n  check standard: control charts (the first calibration on each bench the reference):");
+        let mut out = false;
+        for c in &history.charts {
+            for (point, run) in c.chart.points.iter().zip(&c.runs) {
+                if let Some(why) = &point.out_of_control {
+                    out = true;
+                    println!(
+                        "  ! {:<6} bench {}  run {run}: {why}",
+                        c.coefficient, c.bench_id
+                    );
+                }
+            }
+        }
+        if !out {
+            println!("  every point in control");
+        }
     }
 }

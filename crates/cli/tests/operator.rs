@@ -633,3 +633,94 @@ fn compare_gives_each_coefficients_en_from_the_daemon_and_from_the_dcc_files() {
     assert!(text.contains("En") && text.contains("Kxx"), "{text}");
     assert!(text.contains("the stand of bench local"), "{text}");
 }
+
+#[test]
+fn a_check_standards_step_of_3_u_is_charted_and_named_on_the_next_certificate() {
+    let dir = tempfile::tempdir().unwrap();
+    let extra = "[lab]\ncheck_standards = [\"REF-01\"]\n";
+    let lab = Lab::start(dir.path(), extra);
+    let mut runs: Vec<String> = (0..6)
+        .map(|_| lab.calibrate("REF-01", "least-squares"))
+        .collect();
+    // U0x's expanded uncertainty, as the first calibration states it.
+    let history = lab.json(&["history", "--unit", "REF-01"]);
+    assert_eq!(history["check_standard"], true);
+    let u0x = &history["charts"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|c| c["coefficient"] == "U0x")
+        .unwrap()["points"][1];
+    let action_limit = u0x["limit"].as_f64().unwrap();
+    assert!(action_limit > 0.0, "{u0x}");
+    lab.stop();
+    // The standard's X offset steps by 3 U (U of one calibration: the action limit of a
+    // difference of two equal U is sqrt(2) U) before the 7th calibration.
+    let step_v = 3.0 * action_limit / 2f64.sqrt();
+    let shifted = [U0_V[0] + step_v, U0_V[1], U0_V[2]];
+    let lab = Lab::start_with_block(dir.path(), extra, shifted);
+    runs.extend((0..4).map(|_| lab.calibrate("REF-01", "least-squares")));
+    let history = lab.json(&["history", "--unit", "REF-01"]);
+    let chart = history["charts"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|c| c["coefficient"] == "U0x" && c["bench_id"] == "local")
+        .unwrap();
+    let points = chart["points"].as_array().unwrap();
+    assert_eq!(points.len(), 10);
+    assert_eq!(chart["runs"][6], runs[6].as_str());
+    for (i, p) in points.iter().enumerate().skip(6) {
+        assert!(
+            p["out_of_control"].is_string(),
+            "calibration {}: the 3 U step is not marked: {p}",
+            i + 1
+        );
+    }
+    // The next certificate of the bench (the 8th calibration's) names the 7th's point.
+    let html = std::fs::read_to_string(
+        dir.path()
+            .join("data/runs")
+            .join(&runs[7])
+            .join("report.html"),
+    )
+    .unwrap();
+    assert!(
+        html.contains("check standard REF-01 was out of control")
+            && html.contains(&format!("run {}", runs[6])),
+        "the 8th certificate does not name the out-of-control point"
+    );
+    let text = lab.ok(&["history", "--unit", "REF-01"]);
+    assert!(text.contains(&format!("run {}", runs[6])), "{text}");
+    // The charts as SVG.
+    let svg_path = dir.path().join("ref-01.svg");
+    lab.ok(&[
+        "history",
+        "--unit",
+        "REF-01",
+        "--chart",
+        svg_path.to_str().unwrap(),
+    ]);
+    let svg = std::fs::read_to_string(&svg_path).unwrap();
+    assert!(
+        svg.starts_with("<svg") && svg.contains("U0x on bench local"),
+        "{}",
+        &svg[..200.min(svg.len())]
+    );
+    // Not a check standard: no chart to write.
+    let other = lab.calibrate("SN-1", "least-squares");
+    assert!(!other.is_empty());
+    let refused = lab
+        .trical()
+        .args([
+            "history",
+            "--unit",
+            "SN-1",
+            "--chart",
+            svg_path.to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    assert!(!refused.status.success());
+    assert!(String::from_utf8_lossy(&refused.stderr).contains("not a check standard"));
+}

@@ -120,6 +120,10 @@ pub struct RunMeta {
     /// A snapshot of the daemon's configuration, secrets removed by the caller.
     #[serde(default)]
     pub config: serde_json::Value,
+    /// The lab's check standards found out of control on this bench when the run started,
+    /// in words (a deviation of its certificate, ISO/IEC 17025 7.7).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub check_standard_deviations: Vec<String>,
     /// The last fault seen, if any.
     #[serde(default)]
     pub last_fault: Option<String>,

@@ -23,6 +23,7 @@ fn meta(id: &str) -> RunMeta {
         daemon_version: "0.1.0".to_string(),
         instruments: BTreeMap::from([("voltmeter_x".to_string(), "KEITHLEY,2000".to_string())]),
         config: json!({"bench": {"stage": "sim"}}),
+        check_standard_deviations: Vec::new(),
         last_fault: None,
         coefficients_from_run: None,
         coefficients_from_bench: None,

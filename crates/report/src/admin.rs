@@ -68,6 +68,11 @@ pub struct Laboratory {
     /// Each instrument's own calibration, by its role (`dmm_x`, `readout`, `chamber`, ...).
     #[serde(skip_serializing_if = "BTreeMap::is_empty")]
     pub calibrations: BTreeMap<String, InstrumentCalibration>,
+    /// The units the laboratory keeps as check standards (`[lab] check_standards`): their
+    /// calibrations are charted (`trical history`), and a bench whose standard went out of
+    /// control names it among the deviations of its next certificates.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub check_standards: Vec<String>,
 }
 
 /// `[lab.calibrations.<role>]`: one instrument's own calibration, for traceability.

@@ -37,6 +37,7 @@
 mod admin;
 mod admin_html;
 mod certificate;
+mod chart;
 mod compared;
 mod dcc;
 mod dcc_read;
@@ -58,6 +59,7 @@ pub use admin::{
 pub use certificate::{
     Certificate, JointFit, TemperatureResult, ThermalSection, MAX_REFERRAL_ROUNDS,
 };
+pub use chart::{control_charts_svg, ChartInput};
 pub use compared::{
     compare_coefficients, compared_coefficients, CoefficientComparison, ComparedCoefficient,
     SourceContext,

@@ -21,16 +21,16 @@ use crate::thermal::{anchor_c, celsius};
 
 const WIDTH: u32 = 1000;
 const HEIGHT: u32 = 380;
-const FONT: &str = "sans-serif";
-const LEGEND_HEIGHT: u32 = 30;
+pub(crate) const FONT: &str = "sans-serif";
+pub(crate) const LEGEND_HEIGHT: u32 = 30;
 
-const PASS_COLOR: RGBColor = RGBColor(31, 90, 160);
-const FAIL_COLOR: RGBColor = RGBColor(200, 30, 30);
+pub(crate) const PASS_COLOR: RGBColor = RGBColor(31, 90, 160);
+pub(crate) const FAIL_COLOR: RGBColor = RGBColor(200, 30, 30);
 const BAND_COLOR: RGBColor = RGBColor(46, 139, 87);
-const GRID_COLOR: RGBColor = RGBColor(225, 225, 225);
-const LIGHT_GRID_COLOR: RGBColor = RGBColor(242, 242, 242);
-const AXIS_COLOR: RGBColor = RGBColor(120, 120, 120);
-const CHANNEL_COLORS: [RGBColor; 3] = [
+pub(crate) const GRID_COLOR: RGBColor = RGBColor(225, 225, 225);
+pub(crate) const LIGHT_GRID_COLOR: RGBColor = RGBColor(242, 242, 242);
+pub(crate) const AXIS_COLOR: RGBColor = RGBColor(120, 120, 120);
+pub(crate) const CHANNEL_COLORS: [RGBColor; 3] = [
     RGBColor(31, 119, 180),
     RGBColor(214, 110, 0),
     RGBColor(44, 150, 44),
@@ -49,7 +49,7 @@ const OUT_OF_RANGE_COLOR: RGBColor = RGBColor(150, 150, 150);
 const CURVE_POINTS: usize = 41;
 
 /// Turns any drawing error into a [`ReportError::Plot`].
-trait OrPlot<T> {
+pub(crate) trait OrPlot<T> {
     fn or_plot(self, plot: &'static str) -> Result<T, ReportError>;
 }
 
@@ -633,7 +633,7 @@ fn draw_mounting_dividers(
 }
 
 /// A legend entry's symbol.
-enum Mark {
+pub(crate) enum Mark {
     Band(RGBColor),
     Dot(RGBColor),
     Triangle(RGBColor),
@@ -643,7 +643,7 @@ enum Mark {
 
 /// The legend as one row above the chart, so it never hides a point. Text widths are not
 /// known to the SVG backend, so entries are spaced by a generous estimate.
-fn draw_legend(
+pub(crate) fn draw_legend(
     area: &DrawingArea<SVGBackend<'_>, Shift>,
     items: &[(Mark, String)],
     name: &'static str,
@@ -678,7 +678,7 @@ fn draw_legend(
 }
 
 /// A y tick: few decimals for small ranges, none for large.
-fn format_tick(y: f64) -> String {
+pub(crate) fn format_tick(y: f64) -> String {
     if y == 0.0 {
         "0".to_string()
     } else if y.abs() >= 10.0 {

@@ -188,3 +188,104 @@ pub fn default_pair(calibrations: &[pb::Calibration]) -> Option<(usize, usize, S
         None => None,
     }
 }
+
+/// A check standard's control charts (`trical_solver::comparison::control_chart`): for each
+/// bench its calibrations appear on (in order of first appearance), each coefficient's chart
+/// over that bench's calibrations with budgets, oldest first.
+pub fn charts(calibrations: &[pb::Calibration]) -> Vec<pb::ControlChart> {
+    let bench = |c: &pb::Calibration| {
+        c.run
+            .as_ref()
+            .map(|r| r.bench_id.clone())
+            .unwrap_or_default()
+    };
+    let mut benches: Vec<String> = Vec::new();
+    for c in calibrations.iter().filter(|c| !c.compared.is_empty()) {
+        if !benches.contains(&bench(c)) {
+            benches.push(bench(c));
+        }
+    }
+    let mut out = Vec::new();
+    for b in benches {
+        let own: Vec<&pb::Calibration> = calibrations
+            .iter()
+            .filter(|c| bench(c) == b && !c.compared.is_empty())
+            .collect();
+        for name in COEFFICIENT_NAMES {
+            let values: Vec<(&pb::Calibration, StoredCoefficient)> = own
+                .iter()
+                .filter_map(|c| {
+                    let found = c.compared.iter().find(|x| x.name == name)?;
+                    Some((*c, from_pb(found)))
+                })
+                .collect();
+            let Some((_, first)) = values.first() else {
+                continue;
+            };
+            let unit = first.unit.clone();
+            let chart = trical_solver::comparison::control_chart(
+                &values
+                    .iter()
+                    .map(|(_, v)| v.value.clone())
+                    .collect::<Vec<_>>(),
+            );
+            out.push(pb::ControlChart {
+                bench_id: b.clone(),
+                coefficient: name.to_string(),
+                unit,
+                reference: chart.reference,
+                points: chart
+                    .points
+                    .iter()
+                    .zip(&values)
+                    .map(|(p, (c, _))| pb::ControlChartPoint {
+                        run_id: c.run.as_ref().map(|r| r.id.clone()).unwrap_or_default(),
+                        created_utc: c
+                            .run
+                            .as_ref()
+                            .map(|r| r.created_utc.clone())
+                            .unwrap_or_default(),
+                        value: p.value,
+                        en: p.en,
+                        limit: p.limit,
+                        ewma: p.ewma,
+                        ewma_limit: p.ewma_limit,
+                        out_of_control: p.out_of_control.clone().unwrap_or_default(),
+                    })
+                    .collect(),
+            });
+        }
+    }
+    out
+}
+
+/// The deviations a new certificate of `bench_id` names: each check standard whose newest
+/// calibration on this bench is out of control on some coefficient's chart, in words.
+pub fn check_standard_deviations(
+    standard: &str,
+    bench_id: &str,
+    charts: &[pb::ControlChart],
+) -> Option<String> {
+    let out: Vec<String> = charts
+        .iter()
+        .filter(|c| c.bench_id == bench_id)
+        .filter_map(|c| {
+            let last = c.points.last()?;
+            (!last.out_of_control.is_empty())
+                .then(|| format!("{}: {}", c.coefficient, last.out_of_control))
+        })
+        .collect();
+    let run = charts
+        .iter()
+        .filter(|c| c.bench_id == bench_id)
+        .find_map(|c| c.points.last())
+        .map(|p| p.run_id.clone())?;
+    (!out.is_empty()).then(|| {
+        format!(
+            "The bench's check standard {standard} was out of control at its latest \
+             calibration on this bench (run {run}): {}. Results of this bench since then are \
+             to be reviewed (ISO/IEC 17025 7.7).",
+            out.join("; ")
+        )
+    })
+}

@@ -175,6 +175,7 @@ pub fn administration(meta: &RunMeta, events: &[serde_json::Value]) -> Administr
                 .to_string(),
         );
     }
+    deviations.extend(meta.check_standard_deviations.iter().cloned());
     deviations.extend(deviations_in(events));
     Administration {
         certificate_id: certificate_id(meta),
@@ -185,6 +186,7 @@ pub fn administration(meta: &RunMeta, events: &[serde_json::Value]) -> Administr
             // the id carries the prefix.
             certificate_prefix: None,
             calibrations: BTreeMap::new(),
+            check_standards: Vec::new(),
             ..lab.clone()
         },
         customer: (!facts.customer.is_empty()).then(|| Customer {

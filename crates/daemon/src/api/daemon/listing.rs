@@ -179,9 +179,17 @@ impl Daemon {
         }
         calibrations.reverse();
         let changes = crate::history::compare::judged_changes(&calibrations);
+        let check_standard = self.check_standards().iter().any(|s| s == unit);
+        let charts = if check_standard {
+            crate::history::compare::charts(&calibrations)
+        } else {
+            Vec::new()
+        };
         Ok(pb::UnitHistory {
             unit_serial: unit.to_string(),
             changes,
+            check_standard,
+            charts,
             calibrations,
             truncated,
             source,
@@ -190,6 +198,39 @@ impl Daemon {
                 .map(crate::history::index::run_from_record)
                 .collect(),
         })
+    }
+
+    /// The lab's check standards (`[lab] check_standards`).
+    pub(super) fn check_standards(&self) -> Vec<String> {
+        self.config_snapshot["lab"]["check_standards"]
+            .as_array()
+            .map(|a| {
+                a.iter()
+                    .filter_map(|s| s.as_str().map(str::to_string))
+                    .collect()
+            })
+            .unwrap_or_default()
+    }
+
+    /// What a run starting now names among its certificate's deviations: each check standard
+    /// out of control at its latest calibration on this bench. A history that cannot be read
+    /// is logged and names nothing (the run is not refused for it).
+    pub(super) fn check_standard_deviations(&self) -> Vec<String> {
+        let bench = self.index.bench_id().to_string();
+        self.check_standards()
+            .iter()
+            .filter_map(|standard| match self.unit_history(standard, 0) {
+                Ok(history) => crate::history::compare::check_standard_deviations(
+                    standard,
+                    &bench,
+                    &history.charts,
+                ),
+                Err(e) => {
+                    tracing::warn!(standard = %standard, error = ?e, "the check standard's history cannot be read");
+                    None
+                }
+            })
+            .collect()
     }
 
     /// Each coefficient's En number between two calibrations of a unit (the API's

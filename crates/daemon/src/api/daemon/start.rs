@@ -137,6 +137,7 @@ impl Daemon {
                 .map(|e| (e.role.clone(), e.identity_text()))
                 .collect(),
             config: self.config_snapshot.clone(),
+            check_standard_deviations: self.check_standard_deviations(),
             last_fault: None,
             coefficients_from_run: check_source.as_ref().map(|c| c.run.id.clone()),
             coefficients_from_bench: check_source.as_ref().map(|c| c.run.bench_id.clone()),
