@@ -376,3 +376,66 @@ fn the_run_view_and_the_terminal_show_each_stops_settling_as_readings_csv_record
     );
     assert_eq!(shown["settlingWarns"], true);
 }
+
+/// Issue 39 in the console: the comparison view shows CompareUnit's En numbers and shared
+/// sources exactly as `trical compare --json` prints them, and a check standard's history
+/// draws each coefficient's control chart with its out-of-control points marked as
+/// `trical history --json` says.
+#[test]
+fn the_comparison_view_and_the_check_standards_charts_show_the_daemons_judgement() {
+    let dir = tempfile::tempdir().unwrap();
+    let lab = Lab::start(dir.path(), "[lab]\ncheck_standards = [\"REF-02\"]\n");
+    for unit in ["CMP-1", "CMP-1", "REF-02", "REF-02", "REF-02"] {
+        lab.calibrate(unit, SOLVER);
+    }
+    let compared = lab.json(&["compare", "--unit", "CMP-1"]);
+    let history = lab.json(&["history", "--unit", "REF-02"]);
+    let shown = run_script(
+        "compare.mjs",
+        &[
+            ("CONSOLE_URL", lab.web_url.as_str()),
+            ("UNIT", "CMP-1"),
+            ("STANDARD", "REF-02"),
+        ],
+    );
+    assert_no_console_problems(&shown);
+    let coefficients = compared["coefficients"].as_array().unwrap();
+    assert_eq!(shown["en"].as_object().unwrap().len(), 12, "{shown}");
+    for c in coefficients {
+        let name = c["name"].as_str().unwrap();
+        assert_eq!(
+            shown["en"][name].as_f64(),
+            Some(c["en"].as_f64().unwrap_or(0.0)),
+            "{name}: the page shows another En than the daemon's"
+        );
+    }
+    let mut shared: Vec<String> = coefficients
+        .iter()
+        .flat_map(|c| c["shared"].as_array().unwrap().clone())
+        .map(|s| s.as_str().unwrap().to_string())
+        .collect();
+    shared.sort();
+    shared.dedup();
+    let on_page: Vec<String> = shown["shared"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|s| s.as_str().unwrap().to_string())
+        .collect();
+    assert_eq!(on_page, shared);
+    let charts = shown["charts"].as_array().unwrap();
+    let expected = history["charts"].as_array().unwrap();
+    assert_eq!(charts.len(), 12);
+    assert_eq!(charts.len(), expected.len());
+    for (page, cli) in charts.iter().zip(expected) {
+        assert_eq!(page["name"], cli["coefficient"]);
+        assert_eq!(page["points"], 3, "{page}");
+        let marked = cli["points"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .filter(|p| p["out_of_control"].is_string())
+            .count();
+        assert_eq!(page["marked"], marked as u64, "{page} vs {cli}");
+    }
+}

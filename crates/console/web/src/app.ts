@@ -7,6 +7,7 @@ import { bindConnection } from "./conn";
 import { h, setText, sleep } from "./dom";
 import { startRouter, type Route, type View } from "./router";
 import { benchView } from "./views/bench";
+import { compareView } from "./views/compare";
 import { historyView } from "./views/history";
 import { resultView } from "./views/result";
 import { runView } from "./views/run";
@@ -42,6 +43,7 @@ const NAV: [string, string, string][] = [
   ["runs", "Runs", "#/runs"],
   ["run", "Run", "#/run/"],
   ["history", "History", "#/history"],
+  ["compare", "Compare", "#/compare"],
   ["sweep", "Sweep", "#/sweep/"],
 ];
 
@@ -188,6 +190,7 @@ export async function startApp(): Promise<void> {
     },
     result: resultView,
     history: historyView,
+    compare: compareView,
     sweep: sweepView,
   };
   startRouter(views, main, "bench", (r) => updateNav(r));

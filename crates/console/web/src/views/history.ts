@@ -1,7 +1,7 @@
 // Unit history view: each coefficient across a unit's calibrations with its own U (k as the
 // result states it), and the changes the daemon judged (GetUnitHistory's changes: the En number
 // of consecutive results, trical_solver::comparison). Nothing is judged here.
-import type { Calibration, JudgedChange, UnitHistory } from "../../gen/trical/v1/bench_pb";
+import type { Calibration, ControlChart, JudgedChange, UnitHistory } from "../../gen/trical/v1/bench_pb";
 import { client, errorText, isAbort } from "../api";
 import { COEFFICIENTS, flat } from "../coefficients";
 import { fill, h, setText } from "../dom";
@@ -15,7 +15,49 @@ function expanded(c: Calibration, name: string): { u: number; k: number } | unde
   return found ? { u: found.expandedUncertainty, k: found.coverageFactor } : undefined;
 }
 
-function render(hist: UnitHistory, plots: HTMLElement, list: HTMLElement, checks: HTMLElement, info: HTMLElement): void {
+/** A check standard's chart as the daemon drew it up: value − reference, the action limits (|En| = 1), the EWMA and its limits. */
+function chartFigure(c: ControlChart): HTMLElement {
+  const svg = plotElement({ testid: "control-chart", "data-name": c.coefficient, "data-bench": c.benchId });
+  const micro = (v: number) => (v - c.reference) * 1e6;
+  const xs = c.points.map((_, i) => i + 1);
+  const out = c.points.filter((p) => p.outOfControl).length;
+  const series: Series[] = [
+    {
+      name: "calibration",
+      cls: "s-hist",
+      dots: true,
+      line: false,
+      points: c.points.map((p, i) => ({
+        x: xs[i],
+        y: micro(p.value),
+        mark: p.outOfControl !== "",
+        title: `${p.runId} ${dateTime(p.createdUtc)}: ${c.coefficient} = ${p.value} ${c.unit}, En ${sig(p.en, 3)}${p.outOfControl ? ` — out of control: ${p.outOfControl}` : ""}`,
+      })),
+    },
+    { name: "|En| = 1", cls: "s-limit", dashed: true, points: c.points.slice(1).map((p, i) => ({ x: xs[i + 1], y: p.limit * 1e6 })) },
+    { name: "", cls: "s-limit", dashed: true, points: c.points.slice(1).map((p, i) => ({ x: xs[i + 1], y: -p.limit * 1e6 })) },
+    { name: "EWMA", cls: "s-ewma", points: c.points.map((p, i) => ({ x: xs[i], y: micro(p.ewma) })) },
+    { name: "EWMA limits", cls: "s-ewma-limit", dashed: true, points: c.points.slice(1).map((p, i) => ({ x: xs[i + 1], y: p.ewmaLimit * 1e6 })) },
+    { name: "", cls: "s-ewma-limit", dashed: true, points: c.points.slice(1).map((p, i) => ({ x: xs[i + 1], y: -p.ewmaLimit * 1e6 })) },
+  ];
+  drawPlot(
+    svg,
+    {
+      title: `${c.coefficient} on bench ${c.benchId}${out ? ` — ${out} out of control` : ""}`,
+      xLabel: "calibration (date order)",
+      yLabel: `value − reference (µ${c.unit})`,
+      width: 420,
+      height: 240,
+      xDomain: [0.5, Math.max(1, c.points.length) + 0.5],
+      xTicks: xs.map((x) => ({ x, label: String(x) })),
+      empty: "no calibration",
+    },
+    series.filter((se) => se.name !== "" || se.points.length > 0),
+  );
+  return h("figure", { class: "history-fig" }, svg);
+}
+
+function render(hist: UnitHistory, plots: HTMLElement, list: HTMLElement, checks: HTMLElement, info: HTMLElement, charts: HTMLElement): void {
   const cals: Calibration[] = hist.calibrations;
   const values = cals.map((c) => flat(c.coefficients));
   const all: JudgedChange[] = hist.changes;
@@ -85,6 +127,8 @@ function render(hist: UnitHistory, plots: HTMLElement, list: HTMLElement, checks
           all.length ? (all.some((c) => c.judged) ? "no significant change" : "no result with expanded uncertainties to judge by") : "fewer than two calibrations with coefficients",
         ),
   );
+  charts.hidden = !hist.checkStandard;
+  fill(charts, hist.checkStandard ? [h("h2", null, "Check standard: control charts"), h("div", { class: "history-plots" }, hist.charts.map(chartFigure))] : []);
   fill(
     checks,
     hist.checks.length
@@ -108,6 +152,7 @@ export function historyView(root: HTMLElement, route: Route, signal: AbortSignal
   const plots = h("div", { class: "history-plots" });
   const list = h("ul", { testid: "history-changes", class: "changes" });
   const checks = h("ul", { testid: "history-checks" });
+  const charts = h("section", { class: "card", testid: "history-charts", hidden: true });
   const form = h("form", { class: "filters" }, h("label", null, h("span", { class: "label" }, "unit serial"), serial), h("div", { class: "actions" }, go));
   form.addEventListener("submit", (ev) => {
     ev.preventDefault();
@@ -121,11 +166,12 @@ export function historyView(root: HTMLElement, route: Route, signal: AbortSignal
     info,
     h("section", { class: "card" }, h("h2", null, "Significant changes (|En| ≥ 1, each result's own U)"), list),
     plots,
+    charts,
     h("section", { class: "card" }, h("h2", null, "Check runs"), checks),
   );
   if (!route.arg) return;
   client.getUnitHistory({ unitSerial: route.arg, limit: 50 }, { signal }).then(
-    (hist) => render(hist, plots, list, checks, info),
+    (hist) => render(hist, plots, list, checks, info, charts),
     (e) => {
       if (!isAbort(e, signal)) setText(error, errorText(e));
     },
