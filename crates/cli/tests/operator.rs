@@ -607,7 +607,9 @@ fn compare_gives_each_coefficients_en_from_the_daemon_and_from_the_dcc_files() {
             "{shared:?}"
         );
     }
-    // The same numbers from the two runs' DCC files alone (D-SI writes k to four decimals).
+    // The same numbers from the two runs' DCC files alone: D-SI states K per m/s^2, and the
+    // way back to V/g may move U by an ulp, which the denominator's cancellation (on one bench
+    // nearly all of U is shared: U ~ 4e-4, the denominator ~ 7e-7) magnifies to ~1e-10.
     let dcc = |id: &str| {
         dir.path()
             .join("data/runs")
@@ -626,7 +628,7 @@ fn compare_gives_each_coefficients_en_from_the_daemon_and_from_the_dcc_files() {
             c["en"].as_f64().unwrap_or(0.0),
             f["en"].as_f64().unwrap_or(0.0),
         );
-        assert!((a - b).abs() <= 1e-4 * a.abs().max(1.0), "{c} vs {f}");
+        assert!((a - b).abs() <= 1e-9 * a.abs().max(1.0), "{c} vs {f}");
         assert_eq!(c["shared"], f["shared"]);
     }
     let text = lab.ok(&["compare", "--unit", "SN-410"]);

@@ -346,7 +346,8 @@ async fn runs_queued_while_the_database_is_down_reach_it_in_order_once_each_acro
 /// Issue 39: the same block calibrated on two benches of one lab database (each its own
 /// simulated stand errors and seed): CompareUnit gives every coefficient's En number, equal to
 /// the formula from the two results' own budgets (to 1e-12), the sources both name removed and
-/// named; the history's judged change is the same number; the two DCC files give the same.
+/// named; the history's judged change is the same number; the two DCC files give the same
+/// (to 1e-12: D-SI's per-m/s^2 and back).
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn two_benches_compare_one_unit_by_en_numbers_from_the_database_and_the_dcc_files() {
     let cluster = PgCluster::start();
@@ -484,7 +485,7 @@ async fn two_benches_compare_one_unit_by_en_numbers_from_the_database_and_the_dc
     for (c, f) in compared.coefficients.iter().zip(&from_files) {
         assert_eq!(c.name, f.name);
         assert!(
-            (c.en - f.en.en).abs() <= 1e-4 * c.en.abs().max(1.0),
+            (c.en - f.en.en).abs() <= 1e-12 * c.en.abs().max(1.0),
             "{}: {} from the database, {} from the DCC files",
             c.name,
             c.en,

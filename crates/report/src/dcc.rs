@@ -192,12 +192,12 @@ fn uncertainty(x: f64) -> String {
     }
 }
 
-/// A coverage factor as D-SI's `kValueType` (a decimal of at least 1, no exponent).
+/// A coverage factor as D-SI's `kValueType` (a decimal of at least 1, no exponent): the
+/// shortest text that reads back as the same double, so that a result read back from its DCC
+/// compares exactly as it does from the database.
 fn coverage_factor(k: f64) -> String {
     if k.is_finite() && k >= 1.0 {
-        let text = format!("{k:.4}");
-        let text = text.trim_end_matches('0');
-        text.trim_end_matches('.').to_string()
+        format!("{k}")
     } else {
         "NaN".to_string()
     }
@@ -1075,6 +1075,8 @@ mod tests {
         assert_eq!(uncertainty(-1.0), "NaN");
         assert_eq!(coverage_factor(2.0), "2");
         assert_eq!(coverage_factor(1.6449), "1.6449");
+        assert_eq!(coverage_factor(2.0000000000000004), "2.0000000000000004");
+        assert_eq!(coverage_factor(2.318_204_1), "2.3182041");
         assert_eq!(coverage_factor(0.5), "NaN");
         assert_eq!(probability(0.95), "0.95");
         assert_eq!(probability(1.0), "1");

@@ -91,7 +91,7 @@ fn check(dir: &Path, name: &str, cert: &Certificate) -> PathBuf {
         );
         let k = number(&path, &result_field(name, "coverageFactor"));
         assert!(
-            (k - b["coverage_factor"].as_f64().unwrap()).abs() < 6e-5,
+            k == b["coverage_factor"].as_f64().unwrap(),
             "k of {name}: {k}"
         );
         assert_eq!(
@@ -471,8 +471,7 @@ fn a_dccs_coefficients_read_back_compare_as_the_results_own() {
                 r.value.expanded_uncertainty,
                 o.value.expanded_uncertainty
             ));
-            // D-SI's kValueType: four decimals.
-            assert!((r.value.coverage_factor - o.value.coverage_factor).abs() <= 5e-5);
+            assert_eq!(r.value.coverage_factor, o.value.coverage_factor);
             assert_eq!(r.value.contributions.len(), o.value.contributions.len());
             for ((sr, ur), (so, uo)) in r.value.contributions.iter().zip(&o.value.contributions) {
                 assert_eq!(sr, so);
@@ -489,7 +488,7 @@ fn a_dccs_coefficients_read_back_compare_as_the_results_own() {
     let json_b = serde_json::to_value(&b.report).unwrap();
     for (i, (f, d)) in from_files.iter().zip(&direct).enumerate() {
         assert!(
-            (f.en.en - d.en.en).abs() <= 1e-4 * d.en.en.abs().max(1.0),
+            (f.en.en - d.en.en).abs() <= 1e-12 * d.en.en.abs().max(1.0),
             "{f:?} vs {d:?}"
         );
         assert_eq!(f.en.shared, d.en.shared);
