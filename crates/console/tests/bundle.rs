@@ -1,6 +1,8 @@
 //! The committed console (`dist/`) is what `web/build.mjs` makes from `web/` and `proto/` today:
-//! the bundle cannot drift from the API it speaks. Needs Node and `npm ci` in `web/` (the
-//! test-deps script does both); without them the test fails saying so.
+//! the bundle cannot drift from the API it speaks; and the TypeScript type-checks against the
+//! client generated from `proto/` (`tsc` with `web/tsconfig.json`, strict: esbuild only strips
+//! types, so a renamed proto field would otherwise be `undefined` at run time). Needs Node and
+//! `npm ci` in `web/` (the test-deps script does both); without them the test fails saying so.
 
 use std::path::Path;
 use std::process::Command;
@@ -43,6 +45,20 @@ fn the_committed_bundle_equals_a_rebuild_from_proto_and_the_web_sources() {
     assert_eq!(
         rebuilt, committed,
         "the rebuild makes other files than dist/ holds"
+    );
+    // The build generated web/gen from proto/: the sources type-check against it (in this
+    // test, not another: the build rewrites gen/).
+    let checked = Command::new(web.join("node_modules/.bin/tsc"))
+        .args(["-p", "tsconfig.json"])
+        .current_dir(&web)
+        .output()
+        .unwrap_or_else(|e| panic!("cannot run tsc ({e}): run `npm ci` in {}", web.display()));
+    assert!(
+        checked.status.success(),
+        "the console's TypeScript does not type-check (tsc -p tsconfig.json in {}):\n{}{}",
+        web.display(),
+        String::from_utf8_lossy(&checked.stdout),
+        String::from_utf8_lossy(&checked.stderr)
     );
     for asset in trical_console::ASSETS {
         let fresh = std::fs::read(out.path().join(asset.path)).unwrap();
