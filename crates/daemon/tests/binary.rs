@@ -42,6 +42,12 @@ fn check_opens_every_instrument_and_prints_identities() {
         assert!(stdout.contains(&format!("ok    {role}")), "{stdout}");
     }
     assert!(stdout.contains("HEWLETT-PACKARD,34401A"), "{stdout}");
+    // Piped (as systemd's journal receives it): no colour codes in the output or the log.
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !stdout.contains('\u{1b}') && !stderr.contains('\u{1b}'),
+        "escape codes in piped output: {stdout:?} {stderr:?}"
+    );
 }
 
 #[test]
@@ -363,6 +369,12 @@ fn a_soft_open_files_limit_below_the_hard_one_is_raised_and_logged() {
     };
     let _ = child.kill();
     let _ = child.wait();
+    // A log written to a file (as systemd's journal receives it) has no colour codes.
+    let raw = std::fs::read_to_string(&log).unwrap();
+    assert!(
+        !raw.contains('\u{1b}'),
+        "escape codes in a log that is not a terminal: {raw:?}"
+    );
     assert!(
         line.contains("soft_was=256")
             && line.contains(&format!("hard={hard}"))
