@@ -108,6 +108,25 @@ impl DaemonProcess {
         sim_bench_toml: &str,
         open_files_limit: Option<u32>,
     ) -> DaemonProcess {
+        Self::start_with_env(
+            dir,
+            name,
+            daemon_toml,
+            sim_bench_toml,
+            open_files_limit,
+            &[],
+        )
+    }
+
+    /// [`DaemonProcess::start`] with `env` set for the process (e.g. `LD_PRELOAD`).
+    pub fn start_with_env(
+        dir: &Path,
+        name: &str,
+        daemon_toml: impl Fn(u16) -> String,
+        sim_bench_toml: &str,
+        open_files_limit: Option<u32>,
+        env: &[(&str, String)],
+    ) -> DaemonProcess {
         let port = free_port();
         std::fs::write(dir.join("sim-bench.toml"), sim_bench_toml).unwrap();
         let config = dir.join("tricald.toml");
@@ -127,6 +146,7 @@ impl DaemonProcess {
             .arg("--config")
             .arg(&config)
             .env_remove("TRICALD_CONFIG")
+            .envs(env.iter().map(|(k, v)| (*k, v.as_str())))
             .stdin(Stdio::null())
             .stdout(Stdio::null())
             .stderr(std::fs::File::create(&log).unwrap())
