@@ -203,7 +203,11 @@ fn a_viewer_token_watches_the_run_and_every_action_is_disabled_and_refused() {
         );
     }
     // Forced anyway: the daemon refuses each, and the page says so.
-    for action in ["start", "answer", "pause", "abort", "approve"] {
+    // Every write RPC: StartRun, RespondPrompt (accept, cancel), PauseRun, ResumeRun, AbortRun,
+    // Approve, Resolve.
+    for action in [
+        "start", "answer", "cancel", "pause", "resume", "abort", "approve", "resolve",
+    ] {
         let text = shown["refusals"][action].as_str().unwrap();
         assert!(
             text.contains("PERMISSION_DENIED") && text.contains("viewer"),

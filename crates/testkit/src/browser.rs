@@ -30,7 +30,19 @@ pub fn require_browser_tools() {
     );
 }
 
-/// Runs `tests/<script>` with `env`; returns its `RESULT` JSON, or panics with its output.
+/// How long [`run_script`] lets a script run before it kills it: `TRICAL_BROWSER_LIMIT_S`,
+/// default 300 s (the scripts' own deadline is 240 s, so they normally fail first, with a
+/// screenshot).
+fn script_limit() -> std::time::Duration {
+    let seconds = std::env::var("TRICAL_BROWSER_LIMIT_S")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(300);
+    std::time::Duration::from_secs(seconds)
+}
+
+/// Runs `tests/<script>` with `env`; returns its `RESULT` JSON, or panics with its output
+/// (also when it runs past [`script_limit`], killed).
 pub fn run_script(script: &str, env: &[(&str, &str)]) -> serde_json::Value {
     require_browser_tools();
     let web = console_web_dir();
@@ -43,9 +55,41 @@ pub fn run_script(script: &str, env: &[(&str, &str)]) -> serde_json::Value {
     for (k, v) in env {
         command.env(k, v);
     }
-    let out = command.output().expect("node runs");
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    let stderr = String::from_utf8_lossy(&out.stderr);
+    // Output to files, so that a script that hangs can be killed and its output still read.
+    let (out_path, err_path) = (
+        failure_dir.path().join("stdout"),
+        failure_dir.path().join("stderr"),
+    );
+    command
+        .stdout(std::fs::File::create(&out_path).expect("a stdout file"))
+        .stderr(std::fs::File::create(&err_path).expect("a stderr file"));
+    let mut child = command.spawn().expect("node runs");
+    let limit = script_limit();
+    let started = std::time::Instant::now();
+    let status = loop {
+        if let Some(status) = child.try_wait().expect("waiting for node") {
+            break Some(status);
+        }
+        if started.elapsed() > limit {
+            let _ = child.kill();
+            let _ = child.wait();
+            break None;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    };
+    let stdout = std::fs::read_to_string(&out_path).unwrap_or_default();
+    let stderr = std::fs::read_to_string(&err_path).unwrap_or_default();
+    let Some(status) = status else {
+        panic!(
+            "node tests/{script} did not finish within {} s and was killed\nstdout:\n{stdout}\nstderr:\n{stderr}",
+            limit.as_secs()
+        );
+    };
+    let out = std::process::Output {
+        status,
+        stdout: Vec::new(),
+        stderr: Vec::new(),
+    };
     let result = stdout
         .lines()
         .rev()

@@ -62,10 +62,20 @@ export async function shownCoefficients(page) {
   );
 }
 
-/** Runs `body`, and on failure reports the error with a screenshot path for the test. */
+/** The longest a script may run (SCRIPT_DEADLINE_S, default 240 s): a page stuck in a loop
+ * or a wait fails the script with a screenshot instead of hanging the suite. */
+const DEADLINE_MS = 1000 * Number(process.env.SCRIPT_DEADLINE_S || 240);
+
+/** Runs `body`, and on failure (or past the deadline) reports the error with a screenshot path
+ * for the test. */
 export async function main(body) {
+  let timer;
+  const deadline = new Promise((_, reject) => {
+    timer = setTimeout(() => reject(new Error(`the script did not finish within ${DEADLINE_MS / 1000} s`)), DEADLINE_MS);
+  });
   try {
-    await body();
+    await Promise.race([body(), deadline]);
+    clearTimeout(timer);
   } catch (e) {
     process.stderr.write(`${e.stack || e}\n`);
     const page = globalThis.lastPage;

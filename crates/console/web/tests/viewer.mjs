@@ -1,6 +1,8 @@
 // A viewer token on the console: asked for on the page, kept in the tab's session storage only;
 // the run shown live; every control that acts disabled with its reason; each forced anyway
-// (#...?force=1) refused by the daemon with PERMISSION_DENIED on the page. Env: CONSOLE_URL,
+// (#...?force=1; Resume, off for a waiting run by its state, switched on by hand) refused by the
+// daemon with PERMISSION_DENIED on the page: StartRun, RespondPrompt (accept and cancel),
+// PauseRun, ResumeRun, AbortRun, Approve and Resolve. Env: CONSOLE_URL,
 // TOKEN (the viewer's), RUN_ID (a run waiting at its mounting prompt), DONE_ID (a completed run).
 import { main, need, openWatchedPage, report, shownSeqs } from "./lib.mjs";
 
@@ -81,11 +83,26 @@ main(async () => {
   await page.fill('[data-testid="abort-reason"]', "viewer tries");
   await page.click('[data-testid="run-abort"]');
   refusals.abort = await errorOf("run-error");
+  await page.evaluate(() => { document.querySelector('[data-testid="run-error"]').textContent = ""; });
+  await page.click('[data-testid="prompt-cancel"]');
+  refusals.cancel = await errorOf("run-error");
+  // Resume is off for a run that waits (its state, not the role): switched on by hand, the
+  // daemon still refuses the viewer before it looks at the state.
+  await page.evaluate(() => {
+    document.querySelector('[data-testid="run-error"]').textContent = "";
+    document.querySelector('[data-testid="run-resume"]').disabled = false;
+  });
+  await page.click('[data-testid="run-resume"]');
+  refusals.resume = await errorOf("run-error");
   await page.goto(`${url}#/result/${encodeURIComponent(doneId)}?force=1`);
   await page.locator('[data-testid="coef"]').first().waitFor();
   await page.fill('[data-testid="approve-by"]', "A. Viewer");
   await page.click('[data-testid="result-approve"]');
   refusals.approve = await errorOf("result-error");
+  await page.evaluate(() => { document.querySelector('[data-testid="result-error"]').textContent = ""; });
+  await page.selectOption('[data-testid="resolve-solver"]', "closed-form");
+  await page.click('[data-testid="result-resolve"]');
+  refusals.resolve = await errorOf("result-error");
   const state = (await (async () => {
     await page.goto(`${url}#/run/${encodeURIComponent(runId)}`);
     await page.waitForFunction(() => document.querySelector('[data-testid="run-state"]')?.textContent?.trim() !== "–");
