@@ -13,7 +13,10 @@
 #     client (examples/python) is run against the daemon (crates/daemon/tests/binary.rs);
 #     prometheus_client: its parser reads the daemon's /metrics (crates/daemon/tests/thermal.rs);
 #   - Debian's lintian and cargo-deb 3.8.0 (cargo install): the Debian package is built, linted
-#     and installed into a throwaway root (scripts/test-deb.sh);
+#     and installed into a throwaway root (scripts/test-deb.sh); zsh and fish: its completions
+#     are parsed (zsh -n, fish -n);
+#   - gcc: the LD_PRELOAD shim that fails fsync and write at the system call is built by its
+#     test (crates/daemon/tests/syscall_faults.rs);
 #   - Debian's man-db (man): the generated man pages are rendered with `man -l`
 #     (crates/cli/tests/generate.rs);
 #   - Node.js and npm (Debian's nodejs, npm when missing), then `npm ci` in crates/console/web
@@ -44,6 +47,9 @@ command -v xmllint >/dev/null 2>&1 || missing+=(libxml2-utils)
 command -v systemd-analyze >/dev/null 2>&1 || missing+=(systemd)
 command -v man >/dev/null 2>&1 || missing+=(man-db)
 command -v lintian >/dev/null 2>&1 || missing+=(lintian)
+command -v zsh >/dev/null 2>&1 || missing+=(zsh)
+command -v fish >/dev/null 2>&1 || missing+=(fish)
+command -v gcc >/dev/null 2>&1 || missing+=(gcc)
 command -v node >/dev/null 2>&1 || missing+=(nodejs)
 command -v npm >/dev/null 2>&1 || missing+=(npm)
 

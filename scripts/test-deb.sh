@@ -1,11 +1,12 @@
 #!/usr/bin/env bash
 # The Debian package, tested as a lab PC would get it, in a throwaway root (never this
 # machine's own system): built (scripts/build-deb.sh, the debug binaries), checked by lintian
-# (no errors), installed with `dpkg --root` (maintainer scripts run with DPKG_ROOT, as dpkg's
+# (`--fail-on error`, its status checked), its Depends resolved against this machine
+# (`dpkg --dry-run`), installed with `dpkg --root` (maintainer scripts run with DPKG_ROOT, as dpkg's
 # --force-script-chrootless does); then the files, the user in dialout, the data directory, the
 # conffile, the unit enabled and verified, `tricald check` on the simulated bench; an upgrade
-# to a rebuilt package keeps a changed conffile and the data; remove keeps the data, purge
-# says what it removes. Part of the README's test command (after `cargo test`).
+# to a rebuilt package keeps a changed conffile and the data; the completions parse (bash -n,
+# zsh -n, fish -n); remove keeps the data, purge says what it removes and disables the unit. Part of the README's test command (after `cargo test`).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -19,12 +20,20 @@ bash scripts/build-deb.sh --profile dev --deb-version 0.1.0-1 >/dev/null
 first=target/debian/trical_0.1.0-1_amd64.deb
 [ -f "$first" ] || fail "no package at $first"
 
-lint="$(lintian --tag-display-limit 0 "$first" 2>&1 || true)"
-if grep -q '^E: ' <<<"$lint"; then
+lint_status=0
+lint="$(lintian --fail-on error --tag-display-limit 0 "$first" 2>&1)" || lint_status=$?
+if [ "$lint_status" -ne 0 ]; then
   echo "$lint" >&2
-  fail "lintian reports errors"
+  fail "lintian --fail-on error exited $lint_status"
 fi
-ok "lintian: no errors ($(grep -c '^W: ' <<<"$lint" || true) warnings)"
+ok "lintian --fail-on error: no errors ($(grep -c '^W: ' <<<"$lint" || true) warnings)"
+
+# The package's Depends resolved, as apt would on a lab PC: against this machine's installed
+# packages, changing nothing (--dry-run). The throwaway root below has no packages to resolve
+# them against, which is why only its install forces them.
+deps="$(dpkg-deb -f "$first" Depends)"
+dry="$(dpkg --dry-run -i "$first" 2>&1)" || { echo "$dry" >&2; fail "dpkg --dry-run -i: Depends ($deps) not resolved"; }
+ok "Depends resolved on this machine (dpkg --dry-run): $deps"
 
 root="$(mktemp -d /tmp/trical-deb-root.XXXXXX)"
 trap 'rm -rf "$root"' EXIT
@@ -45,6 +54,14 @@ for f in usr/bin/tricald usr/bin/trical usr/lib/systemd/system/tricald.service \
   [ -e "$root/$f" ] || fail "/$f is not installed"
 done
 ok "the files are in place"
+
+for tool in zsh fish; do
+  command -v "$tool" >/dev/null 2>&1 || fail "$tool is missing (bash scripts/install-test-deps.sh installs it)"
+done
+zsh -n "$root/usr/share/zsh/vendor-completions/_trical" || fail "zsh -n: the zsh completion does not parse"
+fish -n "$root/usr/share/fish/vendor_completions.d/trical.fish" || fail "fish -n: the fish completion does not parse"
+bash -n "$root/usr/share/bash-completion/completions/trical" || fail "bash -n: the bash completion does not parse"
+ok "the completions parse (bash -n, zsh -n, fish -n)"
 
 user_line="$(grep '^tricald:' "$root/etc/passwd")" || fail "no user tricald in /etc/passwd"
 uid="$(cut -d: -f3 <<<"$user_line")"
@@ -102,5 +119,7 @@ purged="$(dpkg_root -P trical 2>&1)"
 grep -q 'removed /etc/tricald' <<<"$purged" || { echo "$purged" >&2; fail "purge does not say what it removes"; }
 [ ! -e "$root/etc/tricald" ] || fail "purge left /etc/tricald"
 [ -e "$root/var/lib/tricald/runs/R1/run.json" ] || fail "purge deleted the calibration data"
+[ ! -e "$root/etc/systemd/system/multi-user.target.wants/tricald.service" ] \
+  || fail "purge left the unit enabled (/etc/systemd/system/multi-user.target.wants/tricald.service)"
 ok "purge: /etc/tricald removed, the calibration data kept, and it says so"
 echo "test-deb: all checks passed"
