@@ -485,7 +485,12 @@ pub(crate) fn verdict(report: &SolutionReport) -> bool {
 impl Certificate {
     /// The result's coefficients as comparisons need them (see [`crate::compared`]).
     pub fn compared_coefficients(&self) -> Vec<crate::ComparedCoefficient> {
-        let certificates = crate::compared::certificates_of(self);
+        let certificates: BTreeMap<String, String> = self
+            .admin
+            .traceability
+            .iter()
+            .map(|t| (t.role.clone(), t.certificate_id.clone()))
+            .collect();
         crate::compared::compared_coefficients(
             &self.report,
             &crate::SourceContext {

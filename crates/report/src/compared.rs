@@ -129,15 +129,6 @@ pub fn compared_coefficients(
         .collect()
 }
 
-/// The certificate ids of a certificate's traceability, by role.
-pub(crate) fn certificates_of(cert: &crate::Certificate) -> BTreeMap<String, String> {
-    cert.admin
-        .traceability
-        .iter()
-        .map(|t| (t.role.clone(), t.certificate_id.clone()))
-        .collect()
-}
-
 /// One coefficient of two results compared.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct CoefficientComparison {
