@@ -7,7 +7,8 @@
 //!
 //! - the shaft's tilt and zero are **normal**, one sigma half the stated bound;
 //! - each mounting's bracket rotation is **normal per axis, correlated between axes**
-//!   (correlation [`BRACKET_AXIS_CORRELATION`]: one machining error tilts it about two axes at
+//!   (correlation [`PhysicalSpread::bracket_correlation`], [`BRACKET_AXIS_CORRELATION`] by
+//!   default: one machining error tilts it about two axes at
 //!   once), one sigma half the bound;
 //! - each voltmeter's gain and offset error are **normal**, one sigma half its 1-year
 //!   specification (the specification as a 95 % bound);
@@ -26,7 +27,7 @@ use trical_solver::{BenchErrors, Coefficients, Mounting, Reading, TestPlan};
 
 use crate::physics::{specific_force, Attitude};
 
-/// Correlation of a bracket's rotation about its three axes.
+/// The usual correlation of a bracket's rotation about its three axes.
 pub const BRACKET_AXIS_CORRELATION: f64 = 0.5;
 
 /// How widely the physical bench's errors spread, from what a lab states.
@@ -36,6 +37,8 @@ pub struct PhysicalSpread {
     pub stated: BenchTolerances,
     /// One sigma of each channel's drift over a pass, volts.
     pub drift_v_per_pass: f64,
+    /// The correlation of a bracket's rotation between its axes (0 to 1).
+    pub bracket_correlation: f64,
     /// One sigma of the noise of an averaged reading, volts.
     pub noise_v: f64,
     /// Readings averaged per stop (their std is recorded as `noise_v * sqrt(samples)`).
@@ -74,7 +77,7 @@ impl PhysicalBench {
         let s = &spread.stated;
         let shaft_tilt_arcsec = normal(s.shaft_tilt_arcsec / 2.0, rng);
         let phi_zero_arcsec = normal(s.phi_zero_arcsec / 2.0, rng);
-        let rho = BRACKET_AXIS_CORRELATION;
+        let rho = spread.bracket_correlation.clamp(0.0, 1.0);
         let bracket_arcsec = mountings
             .iter()
             .map(|m| {
@@ -164,6 +167,7 @@ mod tests {
     fn the_bracket_axes_are_correlated_and_the_spreads_half_the_bounds() {
         let spread = PhysicalSpread {
             stated: BenchTolerances::seed(),
+            bracket_correlation: BRACKET_AXIS_CORRELATION,
             drift_v_per_pass: 0.0,
             noise_v: 0.0,
             samples: 1,

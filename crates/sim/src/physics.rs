@@ -2,13 +2,17 @@
 //! the simulator's extras (temperature, bias drift, second-order terms, white noise), and the
 //! attitudes the block can have on the stand (a mounting, or the gravity check's tilted attitude).
 //!
-//! Geometry is the solver's ([`trical_solver::geometry`]); nothing here re-derives it.
+//! The geometry is the simulator's own, written from method.md's description of the stand
+//! (see [`specific_force`]): the lab, the tilted shaft, the platform turned about it, the block
+//! in its mounting and its bracket error, each a rotation (quaternions), and gravity's reaction
+//! read in block axes. It uses nothing of `trical_solver::geometry` but the `BenchErrors` it
+//! is given, so a sign or frame error in the solver cannot hide in the simulator's truth
+//! (`crates/sim/tests/geometry.rs` compares the two on random attitudes).
 
-use nalgebra::{Matrix3, Vector3};
+use nalgebra::{Matrix3, UnitQuaternion, Vector3};
 use rand::Rng;
 use rand_distr::{Distribution, Normal};
 use serde::{Deserialize, Serialize};
-use trical_solver::geometry::{check_platform_to_block, platform_specific_force};
 use trical_solver::units::arcsec_to_rad;
 use trical_solver::{BenchErrors, Coefficients, Mounting};
 
@@ -32,18 +36,58 @@ pub enum Attitude {
 
 /// The specific force in block axes (units of g) for an attitude and a true shaft angle.
 ///
-/// A mounting uses [`BenchErrors::specific_force`] (alpha1, alpha2 and the mounting's alpha3);
-/// the check attitude uses `check_platform_to_block(beta) * platform_specific_force(phi + alpha2,
-/// alpha1)` (no bracket error).
+/// Built from the stand as method.md describes it, in the lab frame `(e1, e2, e3)`: `e3` up,
+/// `e2` along the shaft when it is level, `e1 = e2 x e3`. A block at rest feels `+e3` (it reads
+/// `+1` on an axis that points up).
+///
+/// - The shaft's tilt alpha1 (positive: the shaft's `+` end down) turns the shaft about `e1`
+///   by `-alpha1`.
+/// - The platform turns about the shaft by the true angle `phi + alpha2`, counted so that a
+///   block axis that is up at 0 reads `cos phi` and the axis across the shaft `sin phi`: a turn
+///   about the (tilted) shaft axis by `-(phi + alpha2)`.
+/// - The block sits in the platform as its mounting says (M1: X across, Y along the shaft, Z
+///   up; M2: a quarter turn about X, Y up and Z along the shaft's `-` end; M3: a quarter turn
+///   back about Z, X along the shaft's `-` end), then turned by its bracket error alpha3 (three
+///   small angles about block Z, Y and X in turn); the gravity check's attitude is M1 turned by
+///   `beta` about block X (no bracket error).
+///
+/// The force in block axes is the block's orientation's inverse applied to `e3`.
 pub fn specific_force(errors: &BenchErrors, attitude: Attitude, shaft_deg: f64) -> Vector3<f64> {
-    match attitude {
-        Attitude::Mounted(mounting) => errors.specific_force(mounting, shaft_deg),
-        Attitude::Check { beta_deg } => {
-            let phi_rad = shaft_deg.to_radians() + arcsec_to_rad(errors.phi_zero_arcsec);
-            let tilt_rad = arcsec_to_rad(errors.shaft_tilt_arcsec);
-            check_platform_to_block(beta_deg) * platform_specific_force(phi_rad, tilt_rad)
+    let arcsec = |v: f64| arcsec_to_rad(v);
+    let tilt =
+        UnitQuaternion::from_axis_angle(&Vector3::x_axis(), -arcsec(errors.shaft_tilt_arcsec));
+    let true_angle = shaft_deg.to_radians() + arcsec(errors.phi_zero_arcsec);
+    let turn = UnitQuaternion::from_axis_angle(&Vector3::y_axis(), -true_angle);
+    let platform = tilt * turn;
+    let quarter = std::f64::consts::FRAC_PI_2;
+    let in_platform = match attitude {
+        Attitude::Mounted(mounting) => {
+            let nominal = match mounting {
+                Mounting::M1 => UnitQuaternion::identity(),
+                Mounting::M2 => UnitQuaternion::from_axis_angle(&Vector3::x_axis(), quarter),
+                Mounting::M3 => UnitQuaternion::from_axis_angle(&Vector3::z_axis(), -quarter),
+            };
+            // Turned about block Z, then Y, then X (each small): the shared vectors'
+            // convention (they match it to their nine decimals; the solver's rotation vector
+            // differs from it by the square of the angles, 1e-7 g at the seed's 90").
+            let bracket = errors
+                .bracket_arcsec
+                .get(&mounting)
+                .map(|r| {
+                    let about = |axis, v: f64| UnitQuaternion::from_axis_angle(&axis, arcsec(v));
+                    about(Vector3::z_axis(), r[2])
+                        * about(Vector3::y_axis(), r[1])
+                        * about(Vector3::x_axis(), r[0])
+                })
+                .unwrap_or_else(UnitQuaternion::identity);
+            nominal * bracket
         }
-    }
+        Attitude::Check { beta_deg } => {
+            UnitQuaternion::from_axis_angle(&Vector3::x_axis(), beta_deg.to_radians())
+        }
+    };
+    let block = platform * in_platform;
+    block.inverse() * Vector3::z()
 }
 
 /// How the block's 12 coefficients depend on its temperature: for each, in the solver's order

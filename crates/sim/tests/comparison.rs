@@ -53,6 +53,7 @@ fn stated() -> BenchTolerances {
 fn en_numbers(gain_error: f64) -> Vec<[f64; 12]> {
     let spread = PhysicalSpread {
         stated: stated(),
+        bracket_correlation: trical_sim::physical::BRACKET_AXIS_CORRELATION,
         drift_v_per_pass: 0.5e-6,
         noise_v: 2e-6,
         samples: 20,

@@ -53,12 +53,29 @@ fn stated() -> BenchTolerances {
 /// 93-97 %) on [`BENCHES`] physical benches drawn with two-sigma bounds, solved by `solver` on
 /// `plan` with the lab's `stated` tolerances; each named with its plan, estimator and figures.
 fn band_failures(plan: &TestPlan, solver: SolverKind, stated: &BenchTolerances) -> Vec<String> {
-    let spread = PhysicalSpread {
+    band_failures_on(&usual_spread(), BENCHES, plan, solver, stated)
+}
+
+/// The physical benches of the honesty run: brackets correlated 0.5 between their axes, a
+/// drift of 0.5 uV a pass, 2 uV of noise.
+fn usual_spread() -> PhysicalSpread {
+    PhysicalSpread {
         stated: self::stated(),
         drift_v_per_pass: 0.5e-6,
+        bracket_correlation: trical_sim::physical::BRACKET_AXIS_CORRELATION,
         noise_v: 2e-6,
         samples: 20,
-    };
+    }
+}
+
+/// [`band_failures`] on `benches` benches drawn from `spread`.
+fn band_failures_on(
+    spread: &PhysicalSpread,
+    benches: u64,
+    plan: &TestPlan,
+    solver: SolverKind,
+    stated: &BenchTolerances,
+) -> Vec<String> {
     let truth = typical_block();
     let t = truth.to_array();
     let options = SolveOptions {
@@ -66,11 +83,11 @@ fn band_failures(plan: &TestPlan, solver: SolverKind, stated: &BenchTolerances) 
         ..SolveOptions::default()
     };
     let estimator = solver.estimator_for(stated);
-    let z: Vec<[(f64, f64); 12]> = (0..BENCHES)
+    let z: Vec<[(f64, f64); 12]> = (0..benches)
         .map(|b| {
             let mut rng = ChaCha8Rng::seed_from_u64(41);
             rng.set_stream(b);
-            let bench = PhysicalBench::draw(&spread, &plan.mountings(), &mut rng);
+            let bench = PhysicalBench::draw(spread, &plan.mountings(), &mut rng);
             let readings = bench.readings(&truth, plan, &mut rng);
             let solution = solve(estimator.as_ref(), &readings, &options).unwrap();
             let u = solution.uncertainty.as_ref().unwrap();
@@ -123,4 +140,47 @@ fn normal_bounds_stated_as_rectangular_fail_the_honesty_band() {
         &rectangular,
     );
     assert!(failures.len() >= 2, "{failures:#?}");
+}
+
+/// What the budget does not model, made large. A drift within each pass: the budget's type A
+/// part comes from the residuals, which a drift inflates, so the band holds at 10 uV a pass
+/// (five times the 2 uV noise, twenty times the honesty run's 0.5 uV; measured: U0y's U covers
+/// 93.9 %, the closest), it is at its edge at 20 uV (U0y 92.8 %), and at 50 uV the offsets and
+/// Kxx leave it (RMS z 1.29-1.42, U covering 84-89 %): the band does see a drift that
+/// matters. The brackets' correlation between their axes is not seen even at 0.9
+/// (measured: all 12 coefficients within the band): each coefficient's bracket error comes
+/// through its own axes, and the correlation changes only how coefficients co-vary, which the
+/// per-coefficient band does not look at; the README says so rather than calling it
+/// negligible.
+#[test]
+fn a_drift_of_25_times_the_noise_leaves_the_band_and_the_brackets_correlation_is_not_seen() {
+    let plan = TestPlan::standard();
+    let run = |spread: PhysicalSpread| {
+        band_failures_on(&spread, 1000, &plan, SolverKind::LeastSquares, &stated())
+    };
+    let large = run(PhysicalSpread {
+        drift_v_per_pass: 50e-6,
+        ..usual_spread()
+    });
+    assert!(
+        large.len() >= 2,
+        "a drift of 50 uV a pass: the band does not see it: {large:#?}"
+    );
+    let absorbed = run(PhysicalSpread {
+        drift_v_per_pass: 10e-6,
+        ..usual_spread()
+    });
+    assert!(
+        absorbed.is_empty(),
+        "a drift of 10 uV a pass (the README: absorbed by the type A part) leaves the band: {absorbed:#?}"
+    );
+    let correlated = run(PhysicalSpread {
+        bracket_correlation: 0.9,
+        ..usual_spread()
+    });
+    assert!(
+        correlated.is_empty(),
+        "brackets correlated 0.9 now leave the band ({correlated:#?}): the README's statement that \
+         the band does not see the correlation is out of date"
+    );
 }
