@@ -10,7 +10,8 @@
 mod common;
 
 use common::settling::{
-    adaptive_plan, calibrate, transient_bench, transient_in_mean, Finished, TIME_SCALE,
+    adaptive_plan, adaptive_plan_with_limit, calibrate, transient_bench, transient_in_mean,
+    Finished, TIME_SCALE,
 };
 use common::Stand;
 use trical_sim::Fault;
@@ -154,11 +155,52 @@ async fn the_motorised_stage_settles_each_stop_by_its_readings_too() {
             );
         }
     }
-    // Each stop as long as its own transient: the settle times differ from stop to stop.
-    let (min, max) = settle
+    // Each stop as long as its own transient: its settle time follows the time its move's
+    // slowest channel needs to decay to the target, `tau ln(|A| / target)`, from the
+    // simulator's record of that move (which the daemon never sees), by rank over the stops
+    // (load jitter alone would give a rank correlation near 0; measured 0.57-0.73 on a busy
+    // machine, the wall clock's jitter in every settle time; 0.4 over 54 stops is beyond
+    // chance at p < 0.003).
+    let moves = done.moves_with_readings();
+    assert_eq!(moves.len(), settle.len(), "one move per stop on the stage");
+    let needed: Vec<f64> = moves
         .iter()
-        .fold((f64::MAX, 0.0f64), |(lo, hi), s| (lo.min(*s), hi.max(*s)));
-    assert!(max > 1.5 * min, "settle times {min:.4}..{max:.4} s");
+        .map(|m| {
+            m.channels
+                .iter()
+                .map(|c| c.tau_s * (c.amplitude_v.abs() / 2e-7).max(1.0).ln())
+                .fold(0.0, f64::max)
+        })
+        .collect();
+    let rho = spearman(&settle, &needed);
+    eprintln!("settle time against the transient's decay: Spearman rho {rho:.2}");
+    assert!(
+        rho > 0.4,
+        "the settle times do not follow the transients (Spearman rho {rho:.2})"
+    );
+}
+
+/// Spearman's rank correlation of two samples (ties ranked by position).
+fn spearman(a: &[f64], b: &[f64]) -> f64 {
+    let ranks = |v: &[f64]| {
+        let mut order: Vec<usize> = (0..v.len()).collect();
+        order.sort_by(|&i, &j| v[i].total_cmp(&v[j]));
+        let mut r = vec![0.0; v.len()];
+        for (rank, &i) in order.iter().enumerate() {
+            r[i] = rank as f64;
+        }
+        r
+    };
+    let (ra, rb) = (ranks(a), ranks(b));
+    let n = ra.len() as f64;
+    let mean = (n - 1.0) / 2.0;
+    let cov: f64 = ra
+        .iter()
+        .zip(&rb)
+        .map(|(x, y)| (x - mean) * (y - mean))
+        .sum();
+    let var: f64 = ra.iter().map(|x| (x - mean).powi(2)).sum();
+    cov / var
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -177,7 +219,7 @@ async fn a_stop_that_never_settles_is_measured_again_then_flagged_and_the_run_co
         &bench,
         Stand::Manual,
         "standard",
-        &adaptive_plan(),
+        &adaptive_plan_with_limit(500.0),
     )
     .await;
     let flagged: Vec<(String, u32, u32)> = done

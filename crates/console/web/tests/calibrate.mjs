@@ -43,8 +43,11 @@ main(async () => {
     const kind = (await card.isVisible()) ? await card.getAttribute("data-kind") : null;
     if (kind === "mount" || kind === "wrong_mounting" || kind === "mount_check") {
       const text = (await page.textContent('[data-testid="prompt-text"]')).trim();
-      const drawing = page.locator('[data-testid="mounting-drawing"]');
-      const mounting = (await drawing.count()) ? await drawing.getAttribute("data-mounting") : null;
+      // The card and its drawing are drawn together; read the prompt the card shows now (it
+      // may have moved on since its kind was read) and give its drawing a moment.
+      const drawing = page.locator('[data-testid="prompt-card"] [data-testid="mounting-drawing"]');
+      await drawing.first().waitFor({ state: "attached", timeout: 5_000 }).catch(() => {});
+      const mounting = (await drawing.count()) ? await drawing.first().getAttribute("data-mounting") : null;
       if (!prompts.length) await shot(page, "run-prompt");
       prompts.push({ kind, text, mounting });
       const id = await card.getAttribute("data-prompt-id");

@@ -24,13 +24,25 @@ pub fn transient_bench(dir: &std::path::Path, stand: Stand, seed: u64) -> Arc<Ru
     Arc::new(SimBench::start(config).unwrap())
 }
 
+/// The settling limit of [`adaptive_plan`], simulated seconds: 2 wall seconds at
+/// [`TIME_SCALE`], so that a machine stalled for a second (the daemon times a stop by its wall
+/// clock) cannot flip a stop to NOT settled; the slowest transient (tau 30 s from 50 ug) needs
+/// under 300.
+pub const SETTLE_LIMIT_SIM_S: f64 = 4000.0;
+
 /// `[plan]` for adaptive settling, its durations the simulated ones at [`TIME_SCALE`]: a
-/// minimum of 1 s, a limit of 500 s, time constants credited up to 60 s.
+/// minimum of 1 s, a limit of [`SETTLE_LIMIT_SIM_S`], time constants credited up to 60 s.
 pub fn adaptive_plan() -> String {
+    adaptive_plan_with_limit(SETTLE_LIMIT_SIM_S)
+}
+
+/// [`adaptive_plan`] with another settling limit, simulated seconds (a test of a stop that
+/// never settles: a stall only makes its verdict, NOT settled, come sooner).
+pub fn adaptive_plan_with_limit(limit_sim_s: f64) -> String {
     format!(
         "[plan]\nsettling = \"adaptive\"\nsettle_s = {}\nsettle_limit_s = {}\nsettle_tau_max_s = {}\ntarget_std_v = 2e-7\n",
         1.0 * TIME_SCALE,
-        500.0 * TIME_SCALE,
+        limit_sim_s * TIME_SCALE,
         60.0 * TIME_SCALE
     )
 }
