@@ -33,6 +33,7 @@ main(async () => {
   const runId = decodeURIComponent(page.url().split("#/run/")[1].split("?")[0]);
 
   const prompts = [];
+  const answered = new Set();
   const state = page.locator('[data-testid="run-state"]');
   const card = page.locator('[data-testid="prompt-card"]');
   for (;;) {
@@ -40,22 +41,38 @@ main(async () => {
     if (["COMPLETED", "FAILED", "ABORTED"].includes(s)) break;
     // Turn prompts are the simulated operator's: it turns the head, the engine sees it still at
     // the target and moves on. Mounting prompts are the person's: click.
-    const kind = (await card.isVisible()) ? await card.getAttribute("data-kind") : null;
-    if (kind === "mount" || kind === "wrong_mounting" || kind === "mount_check") {
-      const text = (await page.textContent('[data-testid="prompt-text"]')).trim();
-      // The card and its drawing are drawn together; read the prompt the card shows now (it
-      // may have moved on since its kind was read) and give its drawing a moment.
-      const drawing = page.locator('[data-testid="prompt-card"] [data-testid="mounting-drawing"]');
-      await drawing.first().waitFor({ state: "attached", timeout: 5_000 }).catch(() => {});
-      const mounting = (await drawing.count()) ? await drawing.first().getAttribute("data-mounting") : null;
+    // One snapshot of the card (kind, prompt, text, drawing), taken in the page at once, so
+    // that a card moving on to the next prompt between two reads cannot mix them.
+    const shown = await card.evaluate((c) =>
+      c.hidden
+        ? null
+        : {
+            kind: c.dataset.kind,
+            id: c.dataset.promptId,
+            text: c.querySelector('[data-testid="prompt-text"]')?.textContent?.trim() ?? "",
+            mounting: c.querySelector('[data-testid="mounting-drawing"]')?.getAttribute("data-mounting") ?? null,
+          },
+    );
+    const kind = shown?.kind ?? null;
+    if ((kind === "mount" || kind === "wrong_mounting" || kind === "mount_check") && !answered.has(shown.id)) {
       if (!prompts.length) await shot(page, "run-prompt");
-      prompts.push({ kind, text, mounting });
-      const id = await card.getAttribute("data-prompt-id");
-      await page.click('[data-testid="prompt-accept"]');
-      // Answered: the card closes, or shows the next prompt.
-      await page.waitForFunction((answered) => {
+      const id = shown.id;
+      // Clicked in the page only if the card still shows this prompt (a click on a card that
+      // closed meanwhile would wait for it for ever).
+      const clicked = await page.evaluate((want) => {
         const c = document.querySelector('[data-testid="prompt-card"]');
-        return !c || c.hidden || c.dataset.promptId !== answered;
+        const accept = document.querySelector('[data-testid="prompt-accept"]');
+        if (!c || c.hidden || c.dataset.promptId !== want || !accept || accept.disabled) return false;
+        accept.click();
+        return true;
+      }, id);
+      if (!clicked) continue;
+      answered.add(id);
+      prompts.push({ kind, text: shown.text, mounting: shown.mounting });
+      // Answered: the card closes, or shows the next prompt.
+      await page.waitForFunction((done) => {
+        const c = document.querySelector('[data-testid="prompt-card"]');
+        return !c || c.hidden || c.dataset.promptId !== done;
       }, id);
       continue;
     }
