@@ -80,28 +80,14 @@ fn read_dcc(path: &PathBuf) -> Result<trical_report::DccComparison, CliError> {
         .map_err(|e| CliError::Input(format!("{}: {e}", path.display())))
 }
 
-/// A DCC's coefficients as a calibration of the API's comparison message.
+/// A DCC's coefficients as a calibration of the API's comparison message (the daemon's own
+/// mapping, `tricald::history::compare::to_pb`).
 fn calibration_of(read: &trical_report::DccComparison) -> pb::Calibration {
     pb::Calibration {
         compared: read
             .coefficients
             .iter()
-            .map(|c| pb::ComparedCoefficient {
-                name: c.name.clone(),
-                value: c.value.value,
-                unit: c.unit.clone(),
-                expanded_uncertainty: c.value.expanded_uncertainty,
-                coverage_factor: c.value.coverage_factor,
-                contributions: c
-                    .value
-                    .contributions
-                    .iter()
-                    .map(|(source, u)| pb::SharedContribution {
-                        source: source.clone(),
-                        standard_uncertainty: *u,
-                    })
-                    .collect(),
-            })
+            .map(tricald::history::compare::to_pb)
             .collect(),
         ..Default::default()
     }
@@ -111,22 +97,8 @@ fn calibration_of(read: &trical_report::DccComparison) -> pb::Calibration {
 fn from_files(a: &PathBuf, b: &PathBuf) -> Result<pb::UnitComparison, CliError> {
     let (ra, rb) = (read_dcc(a)?, read_dcc(b)?);
     let coefficients = trical_report::compare_coefficients(&ra.coefficients, &rb.coefficients)
-        .into_iter()
-        .map(|c| pb::CoefficientEn {
-            name: c.name,
-            unit: c.unit,
-            value_a: c.a.value,
-            expanded_uncertainty_a: c.a.expanded_uncertainty,
-            coverage_factor_a: c.a.coverage_factor,
-            value_b: c.b.value,
-            expanded_uncertainty_b: c.b.expanded_uncertainty,
-            coverage_factor_b: c.b.coverage_factor,
-            difference: c.en.difference,
-            denominator: c.en.denominator,
-            en: c.en.en,
-            signal: c.en.signal,
-            shared: c.en.shared,
-        })
+        .iter()
+        .map(tricald::history::compare::en_to_pb)
         .collect();
     Ok(pb::UnitComparison {
         coefficients,
