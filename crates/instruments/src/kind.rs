@@ -8,6 +8,8 @@ use serde::{Deserialize, Serialize};
 
 use crate::ascii_chamber::{AsciiChamber, AsciiChamberOptions};
 use crate::dmm34401a::{Dmm34401a, Dmm34401aOptions};
+use crate::dmm34465a::{Dmm34465a, Dmm34465aOptions};
+use crate::dmm3458a::{Dmm3458a, Dmm3458aOptions};
 use crate::error::Result;
 use crate::nd28x::{NdReadout, NdReadoutOptions};
 use crate::nd_reply::NdStyle;
@@ -23,6 +25,12 @@ pub enum InstrumentKind {
     /// HP/Agilent 34401A voltmeter: `dmm-34401a`.
     #[serde(rename = "dmm-34401a")]
     Dmm34401a,
+    /// Keysight Truevolt 34465A (also 34470A, 34461A) voltmeter, on LAN: `dmm-34465a`.
+    #[serde(rename = "dmm-34465a")]
+    Dmm34465a,
+    /// HP/Agilent/Keysight 3458A voltmeter (HP language), on GPIB: `dmm-3458a`.
+    #[serde(rename = "dmm-3458a")]
+    Dmm3458a,
     /// Agilent 34970A/34972A scanner: `scanner-34970a`.
     #[serde(rename = "scanner-34970a")]
     Scanner34970a,
@@ -45,8 +53,10 @@ pub enum InstrumentKind {
 
 impl InstrumentKind {
     /// Every kind, in a stable order.
-    pub const ALL: [InstrumentKind; 7] = [
+    pub const ALL: [InstrumentKind; 9] = [
         InstrumentKind::Dmm34401a,
+        InstrumentKind::Dmm34465a,
+        InstrumentKind::Dmm3458a,
         InstrumentKind::Scanner34970a,
         InstrumentKind::ReadoutNd28x,
         InstrumentKind::ReadoutNd1100,
@@ -59,6 +69,8 @@ impl InstrumentKind {
     pub fn name(self) -> &'static str {
         match self {
             InstrumentKind::Dmm34401a => "dmm-34401a",
+            InstrumentKind::Dmm34465a => "dmm-34465a",
+            InstrumentKind::Dmm3458a => "dmm-3458a",
             InstrumentKind::Scanner34970a => "scanner-34970a",
             InstrumentKind::ReadoutNd28x => "readout-nd28x",
             InstrumentKind::ReadoutNd1100 => "readout-nd1100",
@@ -72,6 +84,8 @@ impl InstrumentKind {
     pub fn default_settings(self) -> PortSettings {
         match self {
             InstrumentKind::Dmm34401a => Dmm34401a::default_settings(),
+            InstrumentKind::Dmm34465a => Dmm34465a::default_settings(),
+            InstrumentKind::Dmm3458a => Dmm3458a::default_settings(),
             InstrumentKind::Scanner34970a => Scanner34970a::default_settings(),
             InstrumentKind::ReadoutNd28x => NdReadout::default_settings(NdStyle::Nd28x),
             InstrumentKind::ReadoutNd1100 => NdReadout::default_settings(NdStyle::Nd1100),
@@ -81,14 +95,24 @@ impl InstrumentKind {
         }
     }
 
-    /// Opens an instrument of this kind at `path` with `settings` and the driver's default
-    /// options, running its set-up.
+    /// Opens an instrument of this kind at `path` (a serial path or a VISA resource name)
+    /// with `settings` and the driver's default options, running its set-up.
     pub fn open(self, path: &str, settings: PortSettings) -> Result<AnyInstrument> {
         Ok(match self {
             InstrumentKind::Dmm34401a => AnyInstrument::Voltmeter(Box::new(Dmm34401a::open(
                 path,
                 settings,
                 Dmm34401aOptions::default(),
+            )?)),
+            InstrumentKind::Dmm34465a => AnyInstrument::Voltmeter(Box::new(Dmm34465a::open(
+                path,
+                settings,
+                Dmm34465aOptions::default(),
+            )?)),
+            InstrumentKind::Dmm3458a => AnyInstrument::Voltmeter(Box::new(Dmm3458a::open(
+                path,
+                settings,
+                Dmm3458aOptions::default(),
             )?)),
             InstrumentKind::Scanner34970a => AnyInstrument::Voltmeter(Box::new(
                 Scanner34970a::open(path, settings, Scanner34970aOptions::default())?,

@@ -83,12 +83,17 @@
 
 pub mod ascii_chamber;
 pub mod dmm34401a;
+pub mod dmm34465a;
+pub mod dmm3458a;
 pub mod error;
 pub mod kind;
+pub mod link;
 pub mod modbus_master;
 pub mod modbus_rtu;
 pub mod nd28x;
 pub mod nd_reply;
+pub mod prologix;
+pub mod resource;
 pub mod scan_format;
 pub mod scanner34970a;
 pub mod scpi;
@@ -98,12 +103,15 @@ pub mod smc100;
 pub mod smc100_reply;
 pub mod traits;
 pub mod transport;
+pub mod vxi11;
 pub mod watlow_f4;
 
 pub use serialport;
 
 pub use ascii_chamber::{AsciiChamber, AsciiChamberOptions, CommandTemplate, ReplyPattern};
 pub use dmm34401a::{Dmm34401a, Dmm34401aOptions, DMM_34401A_MODELS};
+pub use dmm34465a::{DataFormat, Dmm34465a, Dmm34465aOptions, TriggerSource, DMM_TRUEVOLT_MODELS};
+pub use dmm3458a::{Dmm3458a, Dmm3458aOptions, OutputFormat, DMM_3458A_MODELS};
 pub use error::{
     escape_bytes, hex_bytes, quoted_bytes, EchoField, Error, InstrumentCode, ReplyError, Result,
 };
@@ -112,6 +120,7 @@ pub use modbus_master::ModbusMaster;
 pub use modbus_rtu::RtuFault;
 pub use nd28x::{NdReadout, NdReadoutOptions};
 pub use nd_reply::{normalize_deg, NdReading, NdStyle, Series, Sorting};
+pub use resource::{GpibAdapter, GpibAdapterKind, Resource, ResourceError};
 pub use scan_format::{ScanFormat, ScanReading, TimeStamp};
 pub use scanner34970a::{Scanner34970a, Scanner34970aOptions, SCANNER_34970A_MODELS};
 pub use scpi::{AutoZero, Identity};

@@ -194,6 +194,45 @@ pub fn parse_readings_v(reply: &[u8], expected: usize) -> Result<Vec<f64>, Reply
     Ok(values)
 }
 
+/// Decodes `FORM:DATA REAL,64` readings (the data bytes of a definite-length block, IEEE 754
+/// doubles, most significant byte first as `FORM:BORD NORM` sends them) in volts, by the rules
+/// of [`parse_readings_v`]: `expected` values, an overload is [`ReplyError::Overload`] with its
+/// index, NaN and infinities are garbled.
+pub fn decode_real64_v(data: &[u8], expected: usize) -> Result<Vec<f64>, ReplyError> {
+    if data.len() != expected * 8 {
+        return Err(ReplyError::garbled(format!(
+            "expected {expected} REAL,64 value(s) ({} bytes), got {} bytes",
+            expected * 8,
+            data.len()
+        )));
+    }
+    data.chunks_exact(8)
+        .enumerate()
+        .map(|(index, bytes)| {
+            let value = f64::from_be_bytes(bytes.try_into().unwrap_or([0; 8]));
+            check_reading(value, index)
+        })
+        .collect()
+}
+
+/// A decoded reading by the rules of [`parse_number`]: finite, an overload refused.
+pub(crate) fn check_reading(value: f64, index: usize) -> Result<f64, ReplyError> {
+    if !value.is_finite() {
+        return Err(ReplyError::garbled(format!(
+            "reading {index} is not finite ({value})"
+        )));
+    }
+    if (value.abs() - OVERLOAD_V).abs() <= OVERLOAD_V * 1e-6 {
+        return Err(ReplyError::Overload { index });
+    }
+    if value.abs() >= 1e37 {
+        return Err(ReplyError::garbled(format!(
+            "reading {index} ({value:e}) is an out-of-range or not-a-number marker"
+        )));
+    }
+    Ok(value)
+}
+
 /// Formats a scan list: `(@101:103)` when the channels are contiguous and ascending,
 /// otherwise `(@101,102,105)`. Returns `None` for an empty list.
 pub fn format_scan_list(channels: &[u16]) -> Option<String> {

@@ -272,6 +272,11 @@ pub struct PortSettings {
     /// How long a reconnect waits between closing and reopening, in milliseconds. Default 200.
     #[serde(default = "default_reconnect_delay_ms")]
     pub reconnect_delay_ms: u64,
+    /// For a `GPIB::ADDR::INSTR` resource: the adapter it goes through,
+    /// `prologix:<serial port>` or `ar488:<serial port>` (see [`crate::resource::GpibAdapter`]).
+    /// Unused by every other connection. Default none.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub gpib_adapter: Option<String>,
 }
 
 impl PortSettings {
@@ -284,6 +289,7 @@ impl PortSettings {
             timeout_ms: default_timeout_ms(),
             dsr_wait_ms: default_dsr_wait_ms(),
             reconnect_delay_ms: default_reconnect_delay_ms(),
+            gpib_adapter: None,
         }
     }
 

@@ -27,6 +27,25 @@ pub trait Voltmeter: Instrument {
     /// (34401A) or one value per channel in scan-list order (34970A). An overload is
     /// [`crate::Error::Overload`], never a number.
     fn read_volts(&mut self) -> Result<Vec<f64>>;
+
+    /// True when the host can arm and trigger the meter ([`Voltmeter::arm`] then
+    /// [`Voltmeter::trigger`] then [`Voltmeter::read_volts`]), so that several meters take
+    /// their readings at the same instants (a shared software trigger: `TRIG:SOUR BUS` and
+    /// `*TRG` on the Truevolt meters). False by default: `read_volts` triggers by itself.
+    fn shares_trigger(&self) -> bool {
+        false
+    }
+
+    /// Arms the next reading to wait for [`Voltmeter::trigger`] (`INIT` with a bus trigger);
+    /// a no-op without a shared trigger.
+    fn arm(&mut self) -> Result<()> {
+        Ok(())
+    }
+
+    /// Triggers an armed reading (`*TRG`); a no-op without a shared trigger.
+    fn trigger(&mut self) -> Result<()> {
+        Ok(())
+    }
 }
 
 /// An angle readout (encoder display) of the dividing head.

@@ -16,17 +16,17 @@
 //!
 //! DTR/DSR flow control is emulated, see [`FlowControl::DtrDsr`].
 
-use std::io::{self, Read, Write};
+use std::io;
 use std::time::{Duration, Instant};
 
-use serialport::{ClearBuffer, SerialPort};
-
 use crate::error::{hex_bytes, quoted_bytes, Error, Result};
+use crate::link::Link;
+use crate::resource::Resource;
 
 /// The tracing target of the wire trace: every chunk of bytes sent and received on every port,
 /// as text and hex, at `trace` level (`RUST_LOG=trical_wire=trace`, `trical probe --trace`).
 pub const WIRE: &str = "trical_wire";
-use crate::settings::{DataBits, FlowControl, LineFraming, Parity, PortSettings, StopBits};
+use crate::settings::{FlowControl, LineFraming, PortSettings};
 
 /// The longest reply line accepted, in bytes; a longer run of bytes without terminator is a
 /// garbled reply (a babbling or misconfigured peer).
@@ -35,6 +35,10 @@ pub const MAX_LINE_BYTES: usize = 4096;
 /// The longest binary frame accepted by [`Transport::read_frame_within`], in bytes (a Modbus
 /// RTU frame is at most 256 bytes); that many bytes end a frame whatever its announced length.
 pub const MAX_FRAME_BYTES: usize = 256;
+
+/// The longest block [`Transport::read_exact_within`] and [`Transport::read_block_within`]
+/// accept, bytes (a million `REAL,64` readings).
+pub const MAX_BLOCK_BYTES: usize = 8 << 20;
 
 /// How long a binary frame is, as far as its first bytes tell (see
 /// [`Transport::read_frame_within`]).
@@ -57,12 +61,14 @@ enum Dsr {
     Unsupported,
 }
 
-/// An open (or, after a failed reconnect, closed) serial port with line framing.
+/// An open (or, after a failed reconnect, closed) link with line framing.
 pub struct Transport {
+    /// How errors name the link: the resource (and for GPIB its adapter).
     path: String,
+    resource: Resource,
     settings: PortSettings,
     framing: LineFraming,
-    port: Option<Box<dyn SerialPort>>,
+    port: Option<Box<dyn Link>>,
     pending: Vec<u8>,
     dsr: Dsr,
 }
@@ -79,11 +85,21 @@ impl std::fmt::Debug for Transport {
 }
 
 impl Transport {
-    /// Opens the port at `path` (exclusively) with `settings`; lines are framed by `framing`.
+    /// Opens the connection `path` names with `settings`; lines are framed by `framing`.
+    /// `path` is a serial port's path or any VISA resource name ([`Resource`]: a raw socket,
+    /// VXI-11, GPIB through `settings.gpib_adapter`).
     ///
-    /// Fails with [`Error::Config`] for an empty read terminator and [`Error::Open`] when the
-    /// port cannot be opened (no such device, already open elsewhere, settings refused).
+    /// Fails with [`Error::Config`] for an empty read terminator or a resource that cannot be
+    /// parsed, and [`Error::Open`] when the link cannot be opened (no such device, already
+    /// open elsewhere, settings refused, connection refused).
     pub fn open(path: &str, settings: PortSettings, framing: LineFraming) -> Result<Self> {
+        let resource: Resource =
+            path.parse()
+                .map_err(|e: crate::resource::ResourceError| Error::Config {
+                    port: path.to_owned(),
+                    reason: e.reason,
+                })?;
+        let shown = crate::link::shown_name(&resource, &settings);
         if framing.read_terminator.is_empty() {
             return Err(Error::Config {
                 port: path.to_owned(),
@@ -91,7 +107,8 @@ impl Transport {
             });
         }
         let mut transport = Transport {
-            path: path.to_owned(),
+            path: shown,
+            resource,
             settings,
             framing,
             port: None,
@@ -102,7 +119,7 @@ impl Transport {
         Ok(transport)
     }
 
-    /// The port's path.
+    /// How the link is named: the serial port's path or the resource name.
     pub fn path(&self) -> &str {
         &self.path
     }
@@ -152,9 +169,9 @@ impl Transport {
         self.pending.clear();
         let path = &self.path;
         let port = self.port.as_mut().ok_or_else(|| closed(path, command))?;
-        match port.clear(ClearBuffer::Input) {
+        match port.clear_input() {
             Ok(()) => Ok(()),
-            Err(e) => Err(self.lost(command, &io::Error::from(e))),
+            Err(e) => Err(self.lost(command, &e)),
         }
     }
 
@@ -173,10 +190,7 @@ impl Transport {
         let path = &self.path;
         let port = self.port.as_mut().ok_or_else(|| closed(path, label))?;
         tracing::trace!(target: WIRE, port = %path, bytes = %quoted_bytes(bytes), "sent");
-        let outcome = port
-            .set_timeout(timeout)
-            .map_err(io::Error::from)
-            .and_then(|()| port.write_all(bytes));
+        let outcome = port.write_all(bytes, timeout);
         match outcome {
             Ok(()) => Ok(()),
             Err(e) if e.kind() == io::ErrorKind::TimedOut => Err(Error::Timeout {
@@ -218,10 +232,7 @@ impl Transport {
             }
             let path = &self.path;
             let port = self.port.as_mut().ok_or_else(|| closed(path, command))?;
-            let read = port
-                .set_timeout(deadline - now)
-                .map_err(io::Error::from)
-                .and_then(|()| port.read(&mut chunk));
+            let read = port.read(&mut chunk, deadline - now);
             match read {
                 Ok(0) => {
                     let eof = io::Error::new(io::ErrorKind::UnexpectedEof, "end of file");
@@ -317,10 +328,11 @@ impl Transport {
             }
             let path = &self.path;
             let port = self.port.as_mut().ok_or_else(|| closed(path, command))?;
-            let read = port
-                .set_timeout(wait)
-                .map_err(io::Error::from)
-                .and_then(|()| port.read(&mut chunk));
+            let want = match wanted {
+                FrameLength::Total(n) => n.saturating_sub(self.pending.len()).clamp(1, chunk.len()),
+                FrameLength::UntilSilence => chunk.len(),
+            };
+            let read = port.read(&mut chunk[..want], wait);
             match read {
                 Ok(0) => {
                     let eof = io::Error::new(io::ErrorKind::UnexpectedEof, "end of file");
@@ -344,6 +356,119 @@ impl Transport {
         }
     }
 
+    /// Reads exactly `n` bytes within `timeout` (binary readings of a known length, e.g. the
+    /// 3458A's `DREAL`). Nothing within the timeout is [`Error::Timeout`], fewer bytes
+    /// [`Error::ShortFrame`]; at most [`MAX_BLOCK_BYTES`].
+    pub fn read_exact_within(
+        &mut self,
+        command: &str,
+        n: usize,
+        timeout: Duration,
+    ) -> Result<Vec<u8>> {
+        if n > MAX_BLOCK_BYTES {
+            return Err(Error::Config {
+                port: self.path.clone(),
+                reason: format!("{command}: {n} bytes asked for, more than {MAX_BLOCK_BYTES}"),
+            });
+        }
+        let deadline = Instant::now() + timeout;
+        let mut chunk = vec![0u8; 4096];
+        while self.pending.len() < n {
+            let now = Instant::now();
+            if now >= deadline {
+                let bytes = std::mem::take(&mut self.pending);
+                let timeout_ms = timeout.as_millis().try_into().unwrap_or(u64::MAX);
+                return Err(if bytes.is_empty() {
+                    Error::Timeout {
+                        port: self.path.clone(),
+                        command: command.to_owned(),
+                        timeout_ms,
+                    }
+                } else {
+                    Error::ShortFrame {
+                        port: self.path.clone(),
+                        command: command.to_owned(),
+                        reply: hex_bytes(&bytes[..bytes.len().min(64)]),
+                        expected_len: n,
+                        received_len: bytes.len(),
+                    }
+                });
+            }
+            let want = (n - self.pending.len()).min(chunk.len());
+            let path = &self.path;
+            let port = self.port.as_mut().ok_or_else(|| closed(path, command))?;
+            match port.read(&mut chunk[..want], deadline - now) {
+                Ok(0) => {
+                    let eof = io::Error::new(io::ErrorKind::UnexpectedEof, "end of file");
+                    return Err(self.lost(command, &eof));
+                }
+                Ok(got) => {
+                    tracing::trace!(target: WIRE, port = %self.path,
+                        bytes = %hex_bytes(&chunk[..got.min(64)]), "received");
+                    self.pending.extend_from_slice(&chunk[..got]);
+                }
+                Err(e)
+                    if matches!(
+                        e.kind(),
+                        io::ErrorKind::TimedOut
+                            | io::ErrorKind::Interrupted
+                            | io::ErrorKind::WouldBlock
+                    ) => {}
+                Err(e) => return Err(self.lost(command, &e)),
+            }
+        }
+        Ok(self.pending.drain(..n).collect())
+    }
+
+    /// Reads an IEEE 488.2 definite-length arbitrary block (`#<d><length><bytes>`, as SCPI
+    /// instruments send `FORM:DATA REAL,64` readings) and the line terminator after it;
+    /// returns the block's bytes. A reply that is no such block is [`Error::Garbled`].
+    pub fn read_block_within(&mut self, command: &str, timeout: Duration) -> Result<Vec<u8>> {
+        let deadline = Instant::now() + timeout;
+        let left = |deadline: Instant| deadline.saturating_duration_since(Instant::now());
+        let head = self.read_exact_within(command, 2, left(deadline))?;
+        let garbled = |path: &str, bytes: &[u8], reason: String| Error::Garbled {
+            port: path.to_owned(),
+            command: command.to_owned(),
+            reply: quoted_bytes(bytes),
+            reason,
+        };
+        let digits = match head.as_slice() {
+            [b'#', d @ b'1'..=b'9'] => usize::from(d - b'0'),
+            _ => {
+                let mut shown = head.clone();
+                shown.extend(self.pending.drain(..self.pending.len().min(32)));
+                return Err(garbled(
+                    &self.path,
+                    &shown,
+                    "not a definite-length block (#<digit><length>...)".into(),
+                ));
+            }
+        };
+        let length_text = self.read_exact_within(command, digits, left(deadline))?;
+        let length: usize = std::str::from_utf8(&length_text)
+            .ok()
+            .filter(|t| t.bytes().all(|b| b.is_ascii_digit()))
+            .and_then(|t| t.parse().ok())
+            .ok_or_else(|| {
+                garbled(
+                    &self.path,
+                    &length_text,
+                    "the block's length is not a number".into(),
+                )
+            })?;
+        let data = self.read_exact_within(command, length, left(deadline))?;
+        let rest = self.read_line_within(command, left(deadline).max(Duration::from_millis(1)))?;
+        if !rest.is_empty() {
+            return Err(garbled(
+                &self.path,
+                &rest,
+                format!("{} bytes after the block's {length}", rest.len()),
+            ));
+        }
+        Ok(data)
+    }
+
     /// Discards stale input, writes `command` with the terminator and reads its reply line
     /// within the port's timeout.
     pub fn query(&mut self, command: &str) -> Result<Vec<u8>> {
@@ -358,50 +483,17 @@ impl Transport {
     }
 
     fn open_port(&mut self) -> Result<()> {
-        let settings = &self.settings;
-        let builder = serialport::new(&self.path, settings.baud)
-            .data_bits(match settings.framing.data_bits {
-                DataBits::Five => serialport::DataBits::Five,
-                DataBits::Six => serialport::DataBits::Six,
-                DataBits::Seven => serialport::DataBits::Seven,
-                DataBits::Eight => serialport::DataBits::Eight,
-            })
-            .parity(match settings.framing.parity {
-                Parity::None => serialport::Parity::None,
-                Parity::Even => serialport::Parity::Even,
-                Parity::Odd => serialport::Parity::Odd,
-            })
-            .stop_bits(match settings.framing.stop_bits {
-                StopBits::One => serialport::StopBits::One,
-                StopBits::Two => serialport::StopBits::Two,
-            })
-            .flow_control(match settings.flow {
-                FlowControl::None | FlowControl::DtrDsr => serialport::FlowControl::None,
-                FlowControl::RtsCts => serialport::FlowControl::Hardware,
-                FlowControl::XonXoff => serialport::FlowControl::Software,
-            })
-            .timeout(settings.timeout());
-        let mut port = builder.open().map_err(|e| Error::Open {
-            port: self.path.clone(),
-            reason: match e.kind {
-                serialport::ErrorKind::NoDevice => {
-                    format!("{} (busy: opened by another process?)", e.description)
-                }
-                _ => e.description,
-            },
-        })?;
+        let mut port = crate::link::open(&self.resource, &self.settings, &self.path)?;
         self.dsr = Dsr::Unknown;
-        if settings.flow == FlowControl::DtrDsr {
-            if let Err(e) = port.write_data_terminal_ready(true) {
+        if self.settings.flow == FlowControl::DtrDsr {
+            if let Err(e) = port.set_dtr(true) {
                 tracing::debug!(port = %self.path, error = %e, "cannot assert DTR: DTR/DSR not supported here");
                 self.dsr = Dsr::Unsupported;
             }
         }
-        // Bytes that arrived before we opened belong to nobody.
-        let _ = port.clear(ClearBuffer::Input);
         self.pending.clear();
         self.port = Some(port);
-        tracing::debug!(port = %self.path, baud = settings.baud, framing = %settings.framing, flow = %settings.flow, "opened");
+        tracing::debug!(port = %self.path, settings = ?self.settings, "opened");
         Ok(())
     }
 
@@ -414,7 +506,7 @@ impl Transport {
         let port = self.port.as_mut().ok_or_else(|| closed(path, label))?;
         let deadline = Instant::now() + Duration::from_millis(self.settings.dsr_wait_ms);
         loop {
-            match port.read_data_set_ready() {
+            match port.read_dsr() {
                 Ok(true) => {
                     self.dsr = Dsr::Supported;
                     return Ok(());

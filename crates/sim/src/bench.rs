@@ -18,6 +18,9 @@ use crate::config::{ReadoutKind, SimConfig, Voltmeters};
 use crate::dmm34401a::Dmm34401a;
 use crate::error::SimError;
 use crate::faults::{Fault, FaultState};
+use crate::gpib::PrologixAdapter;
+use crate::hp3458a::{GpibDevice, Hp3458a};
+use crate::lan::{LanHandle, LanPorts};
 use crate::physics::{Attitude, TemperatureModel, TrueBlock};
 use crate::ports_file::{ports_to_toml, write_ports_file};
 use crate::pty::{Emulator, PortHandle};
@@ -28,6 +31,7 @@ use crate::smc100::Smc100;
 use crate::stage::StageModel;
 use crate::stand::{manual_head, Head, Stand};
 use crate::thermal::ChamberModel;
+use crate::truevolt::Truevolt;
 use crate::world::{Shared, Truth, World};
 
 /// The simulated bench's entry point.
@@ -45,6 +49,11 @@ impl SimBench {
 pub struct RunningBench {
     shared: Arc<Shared>,
     ports: BTreeMap<Role, PortHandle>,
+    /// The LAN meters (`three_34465a`), by role.
+    lan: BTreeMap<Role, LanHandle>,
+    /// The GPIB meters' resource names (`three_3458a`), by role: they are behind the
+    /// `gpib_adapter` pty.
+    gpib: BTreeMap<Role, String>,
     config: SimConfig,
     ports_file: Mutex<Option<PathBuf>>,
 }
@@ -118,6 +127,8 @@ impl RunningBench {
         let mut bench = RunningBench {
             shared: Arc::clone(&shared),
             ports: BTreeMap::new(),
+            lan: BTreeMap::new(),
+            gpib: BTreeMap::new(),
             ports_file: Mutex::new(config.ports_file.clone()),
             config,
         };
@@ -126,6 +137,7 @@ impl RunningBench {
             let handle = PortHandle::spawn(role, emulator, Arc::clone(&shared))?;
             bench.ports.insert(role, handle);
         }
+        bench.start_lan_and_gpib()?;
         for role in bench.ports.keys().copied().collect::<Vec<_>>() {
             bench.update_link(role)?;
         }
@@ -155,7 +167,21 @@ impl RunningBench {
                     Arc::clone(shared),
                 )),
             )),
-            Voltmeters::None => {}
+            Voltmeters::Three3458a => {
+                let mut devices: BTreeMap<u8, Box<dyn GpibDevice>> = BTreeMap::new();
+                for (channel, address) in instruments.gpib_addresses.into_iter().enumerate() {
+                    let role = Role::dmm(channel).unwrap_or(Role::DmmX);
+                    devices.insert(
+                        address,
+                        Box::new(Hp3458a::new(role, channel, Arc::clone(shared))),
+                    );
+                }
+                out.push((
+                    Role::GpibAdapter,
+                    Box::new(PrologixAdapter::new(Arc::clone(shared), devices)),
+                ));
+            }
+            Voltmeters::Three34465a | Voltmeters::None => {}
         }
         let first = |text: &str| text.chars().next().unwrap_or(' ');
         let display = match instruments.readout {
@@ -191,17 +217,80 @@ impl RunningBench {
         out
     }
 
-    /// The path a driver should open for each role: the stable link when `links_dir` is set,
-    /// else the pseudo-terminal (a vanished port is then absent).
+    /// Starts the LAN meters (`three_34465a`) and names the GPIB ones (`three_3458a`).
+    fn start_lan_and_gpib(&mut self) -> Result<(), SimError> {
+        let instruments = &self.config.instruments;
+        match instruments.voltmeters {
+            Voltmeters::Three34465a => {
+                for channel in 0..3 {
+                    let role = Role::dmm(channel).unwrap_or(Role::DmmX);
+                    let handle = LanHandle::spawn(
+                        role,
+                        Box::new(Truevolt::new(role, channel, Arc::clone(&self.shared))),
+                        Arc::clone(&self.shared),
+                        &instruments.lan_hosts[channel],
+                        instruments.lan_socket_port,
+                        instruments
+                            .vxi11_portmapper
+                            .then_some(trical_vxi11_portmapper_port()),
+                    )?;
+                    self.lan.insert(role, handle);
+                }
+            }
+            Voltmeters::Three3458a => {
+                for (channel, address) in instruments.gpib_addresses.into_iter().enumerate() {
+                    let role = Role::dmm(channel).unwrap_or(Role::DmmX);
+                    self.gpib.insert(role, format!("GPIB::{address}::INSTR"));
+                }
+            }
+            _ => {}
+        }
+        Ok(())
+    }
+
+    /// The ports a LAN meter listens on (`three_34465a`).
+    pub fn lan_ports(&self, role: Role) -> Option<LanPorts> {
+        self.lan.get(&role).map(LanHandle::ports)
+    }
+
+    /// The resource name a driver should open for a LAN meter: its raw socket, or VXI-11
+    /// when `lan_resource = "vxi11"`.
+    fn lan_resource(&self, role: Role) -> Option<String> {
+        let handle = self.lan.get(&role)?;
+        if !handle.is_up() {
+            return None;
+        }
+        let ports = handle.ports();
+        Some(if self.config.instruments.lan_resource == "vxi11" {
+            format!("TCPIP::{}::inst0::INSTR", ports.vxi11_core.ip())
+        } else {
+            format!(
+                "TCPIP::{}::{}::SOCKET",
+                ports.socket.ip(),
+                ports.socket.port()
+            )
+        })
+    }
+
+    /// What a driver should open for each role: the stable link when `links_dir` is set, else
+    /// the pseudo-terminal (a vanished port is then absent); for a LAN meter its resource name
+    /// (`TCPIP::127.0.0.1::PORT::SOCKET`), for a GPIB meter `GPIB::ADDR::INSTR` (behind the
+    /// `gpib_adapter` port).
     pub fn ports(&self) -> BTreeMap<Role, String> {
-        self.ports
-            .keys()
-            .filter_map(|role| self.port(*role).map(|p| (*role, p)))
+        self.roles()
+            .into_iter()
+            .filter_map(|role| self.port(role).map(|p| (role, p)))
             .collect()
     }
 
-    /// The path a driver should open for `role` (see [`RunningBench::ports`]).
+    /// What a driver should open for `role` (see [`RunningBench::ports`]).
     pub fn port(&self, role: Role) -> Option<String> {
+        if self.lan.contains_key(&role) {
+            return self.lan_resource(role);
+        }
+        if let Some(resource) = self.gpib.get(&role) {
+            return Some(resource.clone());
+        }
         let handle = self.ports.get(&role)?;
         match self.link_path(role) {
             Some(link) => Some(link.to_string_lossy().into_owned()),
@@ -219,7 +308,15 @@ impl RunningBench {
 
     /// The roles this bench runs.
     pub fn roles(&self) -> Vec<Role> {
-        self.ports.keys().copied().collect()
+        let mut roles: Vec<Role> = self
+            .ports
+            .keys()
+            .chain(self.lan.keys())
+            .chain(self.gpib.keys())
+            .copied()
+            .collect();
+        roles.sort();
+        roles
     }
 
     /// The ports as the ports file's TOML text.
@@ -431,6 +528,18 @@ impl RunningBench {
         self.ports.get(&role).ok_or(SimError::NoSuchRole(role))
     }
 
+    /// Checks that the bench runs `role` in any way (pty, LAN or GPIB).
+    fn require_any(&self, role: Role) -> Result<(), SimError> {
+        if self.ports.contains_key(&role)
+            || self.lan.contains_key(&role)
+            || self.gpib.contains_key(&role)
+        {
+            Ok(())
+        } else {
+            Err(SimError::NoSuchRole(role))
+        }
+    }
+
     /// How many replies of `role` the injected reply faults have still to spoil.
     pub fn remaining_faults(&self, role: Role) -> crate::faults::RemainingFaults {
         self.shared.world().faults.remaining(role)
@@ -439,6 +548,14 @@ impl RunningBench {
     /// Injects a fault (see [`Fault`] for each kind's effect).
     pub fn inject(&self, fault: Fault) -> Result<(), SimError> {
         match &fault {
+            Fault::Vanish { role } if self.lan.contains_key(role) => {
+                self.lan[role].vanish()?;
+                return self.rewrite_ports_file();
+            }
+            Fault::Reappear { role } if self.lan.contains_key(role) => {
+                self.lan[role].reappear()?;
+                return self.rewrite_ports_file();
+            }
             Fault::Vanish { role } => {
                 self.require(*role)?.vanish()?;
                 self.update_link(*role)?;
@@ -479,7 +596,7 @@ impl RunningBench {
             Fault::DelayReplies {
                 role, wall_delay_s, ..
             } => {
-                self.require(*role)?;
+                self.require_any(*role)?;
                 if !(wall_delay_s.is_finite() && *wall_delay_s >= 0.0) {
                     return Err(SimError::InvalidValue(format!(
                         "wall_delay_s must be finite and >= 0, got {wall_delay_s}"
@@ -489,10 +606,10 @@ impl RunningBench {
             Fault::DropReplies { role, .. }
             | Fault::GarbleReplies { role, .. }
             | Fault::CorruptCrc { role, .. } => {
-                self.require(*role)?;
+                self.require_any(*role)?;
             }
             Fault::Overload { role, .. } => {
-                self.require(*role)?;
+                self.require_any(*role)?;
                 if matches!(role, Role::Readout | Role::Stage | Role::Chamber) {
                     return Err(SimError::InvalidValue(format!(
                         "{role} has no readings to overload"
@@ -534,6 +651,15 @@ impl RunningBench {
     }
 }
 
+/// The port of the simulated meters' VXI-11 portmapper: 111 (as pyvisa and NI-VISA expect),
+/// or `TRICAL_SIM_PORTMAPPER_PORT` (for a machine where 111 is taken or not allowed).
+fn trical_vxi11_portmapper_port() -> u16 {
+    std::env::var("TRICAL_SIM_PORTMAPPER_PORT")
+        .ok()
+        .and_then(|p| p.parse().ok())
+        .unwrap_or(111)
+}
+
 fn finite(name: &str, value: f64) -> Result<(), SimError> {
     if value.is_finite() {
         Ok(())
@@ -548,6 +674,9 @@ impl Drop for RunningBench {
     fn drop(&mut self) {
         self.shared.shutdown.stop();
         for handle in self.ports.values_mut() {
+            handle.join();
+        }
+        for handle in self.lan.values_mut() {
             handle.join();
         }
         for role in self.ports.keys() {

@@ -221,6 +221,14 @@ pub enum Voltmeters {
     /// One 34970A scanner with three channels (role `scanner`).
     #[serde(rename = "scanner_34970a")]
     Scanner34970a,
+    /// Three Keysight 34465A on the LAN (roles `dmm_x`, `dmm_y`, `dmm_z`: each a raw socket
+    /// and VXI-11 at `lan_hosts`).
+    #[serde(rename = "three_34465a")]
+    Three34465a,
+    /// Three HP 3458A on GPIB at `gpib_addresses`, behind one Prologix adapter on a pty
+    /// (role `gpib_adapter`).
+    #[serde(rename = "three_3458a")]
+    Three3458a,
     /// No voltmeter.
     #[serde(rename = "none")]
     None,
@@ -246,6 +254,21 @@ pub struct InstrumentsConfig {
     pub voltmeters: Voltmeters,
     /// The scanner's channels reading `Ux`, `Uy`, `Uz` (in that order).
     pub scanner_channels: [u16; 3],
+    /// With `three_34465a`: each meter's address (x, y, z). Default 127.0.0.1 for all three.
+    pub lan_hosts: [String; 3],
+    /// With `three_34465a`: the raw socket's port (5025 on a real meter); 0 (the default):
+    /// a free port each (the meters may then share one address).
+    pub lan_socket_port: u16,
+    /// With `three_34465a`: serve a VXI-11 portmapper on port 111 of each meter's address
+    /// (needs distinct `lan_hosts`, e.g. 127.0.0.11..13, and the right to bind port 111).
+    /// Default false.
+    pub vxi11_portmapper: bool,
+    /// With `three_34465a`: which resource the bench reports for each meter: `"socket"`
+    /// (`TCPIP::HOST::PORT::SOCKET`, the default) or `"vxi11"` (`TCPIP::HOST::inst0::INSTR`,
+    /// needs `vxi11_portmapper`).
+    pub lan_resource: String,
+    /// With `three_3458a`: the meters' GPIB addresses (x, y, z). Default 22, 23, 24.
+    pub gpib_addresses: [u8; 3],
     /// The encoder's readout.
     pub readout: ReadoutKind,
     /// Decimal places of the ND 28x display (1..=6; 4 = 0.0001 deg).
@@ -273,6 +296,11 @@ impl Default for InstrumentsConfig {
         InstrumentsConfig {
             voltmeters: Voltmeters::Three34401a,
             scanner_channels: [101, 102, 103],
+            lan_hosts: std::array::from_fn(|_| "127.0.0.1".to_string()),
+            lan_socket_port: 0,
+            vxi11_portmapper: false,
+            lan_resource: "socket".to_string(),
+            gpib_addresses: [22, 23, 24],
             readout: ReadoutKind::Nd28x,
             readout_decimals: 4,
             readout_sorting: " ".to_string(),
@@ -551,6 +579,33 @@ impl SimConfig {
         {
             return bad(format!(
                 "instruments.scanner_channels must be three distinct channels in 101..=399, got {ch:?}"
+            ));
+        }
+        let g = i.gpib_addresses;
+        if g.iter().any(|a| *a > 30) || g[0] == g[1] || g[1] == g[2] || g[0] == g[2] {
+            return bad(format!(
+                "instruments.gpib_addresses must be three distinct addresses in 0..=30, got {g:?}"
+            ));
+        }
+        if !matches!(i.lan_resource.as_str(), "socket" | "vxi11") {
+            return bad(format!(
+                "instruments.lan_resource must be \"socket\" or \"vxi11\", got {:?}",
+                i.lan_resource
+            ));
+        }
+        if i.lan_resource == "vxi11" && !i.vxi11_portmapper {
+            return bad(
+                "instruments.lan_resource = \"vxi11\" needs vxi11_portmapper = true".into(),
+            );
+        }
+        let distinct_hosts = i.lan_hosts[0] != i.lan_hosts[1]
+            && i.lan_hosts[1] != i.lan_hosts[2]
+            && i.lan_hosts[0] != i.lan_hosts[2];
+        if (i.vxi11_portmapper || i.lan_socket_port != 0) && !distinct_hosts {
+            return bad(format!(
+                "instruments.lan_hosts must be three distinct addresses with a fixed lan_socket_port or \
+                 vxi11_portmapper (each meter listens on its own), got {:?}",
+                i.lan_hosts
             ));
         }
         if !matches!(i.readout_sorting.as_str(), " " | "<" | "=" | ">" | "?") {

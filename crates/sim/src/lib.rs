@@ -44,6 +44,9 @@ pub mod console;
 pub mod dmm34401a;
 pub mod error;
 pub mod faults;
+pub mod gpib;
+pub mod hp3458a;
+pub mod lan;
 pub mod physical;
 pub mod physics;
 pub mod ports_file;
@@ -58,6 +61,7 @@ pub mod stand;
 mod sync;
 pub mod thermal;
 pub mod transient;
+pub mod truevolt;
 pub mod world;
 
 pub use bench::{RunningBench, SimBench};
@@ -69,6 +73,7 @@ pub use config::{
 pub use console::{parse_console_line, run_console_command, ConsoleCommand, CONSOLE_HELP};
 pub use error::SimError;
 pub use faults::{Fault, RemainingFaults};
+pub use lan::LanPorts;
 pub use physics::{Attitude, TemperatureModel, TrueBlock};
 pub use ports_file::{ports_from_toml, ports_to_toml, read_ports_file, write_ports_file};
 pub use role::Role;

@@ -174,14 +174,17 @@ impl Drop for PortHandle {
     }
 }
 
-/// Writes replies to the master through the reply faults.
-struct PtySink<'a> {
-    master: &'a mut TTYPort,
-    role: Role,
-    shared: &'a Shared,
+/// Writes replies to the master (or any writer: a LAN connection) through the reply faults.
+pub(crate) struct PtySink<'a, W: Write> {
+    /// Where the replies go.
+    pub(crate) master: &'a mut W,
+    /// Whose faults apply.
+    pub(crate) role: Role,
+    /// The bench (its faults and clock).
+    pub(crate) shared: &'a Shared,
 }
 
-impl ReplySink for PtySink<'_> {
+impl<W: Write> ReplySink for PtySink<'_, W> {
     fn send(&mut self, reply: &[u8]) {
         let action = self.shared.world().faults.take_reply_action(self.role);
         if let Some(delay) = action.delay {

@@ -24,11 +24,13 @@ pub enum Role {
     Stage,
     /// The thermal chamber's Watlow F4 controller (Modbus RTU).
     Chamber,
+    /// The Prologix GPIB-USB adapter the 3458A meters are behind.
+    GpibAdapter,
 }
 
 impl Role {
     /// Every role, in report order.
-    pub const ALL: [Role; 7] = [
+    pub const ALL: [Role; 8] = [
         Role::DmmX,
         Role::DmmY,
         Role::DmmZ,
@@ -36,6 +38,7 @@ impl Role {
         Role::Readout,
         Role::Stage,
         Role::Chamber,
+        Role::GpibAdapter,
     ];
 
     /// The role's name as used in ports files and commands (`dmm_x`, ...).
@@ -48,6 +51,7 @@ impl Role {
             Role::Readout => "readout",
             Role::Stage => "stage",
             Role::Chamber => "chamber",
+            Role::GpibAdapter => "gpib_adapter",
         }
     }
 
@@ -71,7 +75,7 @@ impl fmt::Display for UnknownRole {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         write!(
             f,
-            "unknown role {:?}: expected dmm_x, dmm_y, dmm_z, scanner, readout, stage or chamber",
+            "unknown role {:?}: expected dmm_x, dmm_y, dmm_z, scanner, readout, stage, chamber or gpib_adapter",
             self.0
         )
     }
