@@ -5,14 +5,20 @@
 //! trical probe KIND --port PATH [--baud N] [--framing 7E2|8N1|...]
 //!              [--flow none|rts-cts|dtr-dsr|xon-xoff] [--count N] [--timeout-ms N] [--json]
 //!              [--trace]
+//! trical probe KIND --resource VISA-NAME [--gpib-adapter prologix:PORT] [--count N] ...
 //! ```
+//!
+//! `--resource` takes a VISA resource name: `TCPIP::HOST::5025::SOCKET` (raw socket),
+//! `TCPIP::HOST::inst0::INSTR` (VXI-11), `GPIB::22::INSTR` (with `--gpib-adapter
+//! prologix:/dev/ttyUSB0` or `ar488:...`), or a serial path.
 //!
 //! With `--trace`, every chunk of bytes sent and received is printed to stderr with a UTC
 //! timestamp, as text and in hex (the instruments crate's wire trace, target `trical_wire`).
 //!
 //! Readings are volts for the voltmeter and the scanner (one value per channel), degrees for
 //! the readouts and for the stage's position, degrees Celsius for a chamber's process value. With `--json`, exactly one object:
-//! `{"kind": ..., "port": ..., "identity": string or null, "readings": [numbers]}`.
+//! `{"kind": ..., "port": ..., "identity": string or null, "readings": [numbers]}` (and
+//! `"gpib_adapter"` for a GPIB resource; `port` is the resource name when one was given).
 //! Any instrument failure (no such port, timeout, wrong identity, instrument error) exits
 //! with code 5 and a message naming the port.
 
@@ -23,12 +29,23 @@ use crate::exit::CliError;
 /// Arguments of `trical probe`.
 #[derive(clap::Args, Debug)]
 pub struct Args {
-    /// The instrument: dmm-34401a, scanner-34970a, readout-nd28x, readout-nd1100,
-    /// stage-smc100, chamber-watlow-f4 or chamber-ascii.
+    /// The instrument: dmm-34401a, dmm-34465a, dmm-3458a, scanner-34970a, readout-nd28x,
+    /// readout-nd1100, stage-smc100, chamber-watlow-f4 or chamber-ascii.
     pub kind: InstrumentKind,
     /// The serial port's path, e.g. /dev/ttyUSB0.
+    #[arg(
+        long,
+        required_unless_present = "resource",
+        conflicts_with = "resource"
+    )]
+    pub port: Option<String>,
+    /// A VISA resource name: TCPIP::HOST::5025::SOCKET, TCPIP::HOST::inst0::INSTR,
+    /// GPIB::22::INSTR (with --gpib-adapter), or a serial path.
     #[arg(long)]
-    pub port: String,
+    pub resource: Option<String>,
+    /// The GPIB adapter of a GPIB resource: prologix:/dev/ttyUSB0 or ar488:/dev/ttyACM0.
+    #[arg(long, requires = "resource")]
+    pub gpib_adapter: Option<String>,
     /// Baud rate (default: the kind's, e.g. 9600 for the 34401A).
     #[arg(long)]
     pub baud: Option<u32>,
@@ -83,24 +100,39 @@ pub fn run(args: Args) -> Result<(), CliError> {
     if let Some(timeout_ms) = args.timeout_ms {
         settings.timeout_ms = timeout_ms;
     }
+    settings.gpib_adapter = args.gpib_adapter.clone();
+    let port = args
+        .resource
+        .clone()
+        .or_else(|| args.port.clone())
+        .unwrap_or_default();
     let instrument_error = |e: trical_instruments::Error| CliError::Instrument(e.to_string());
     let mut instrument = args
         .kind
-        .open(&args.port, settings.clone())
+        .open(&port, settings.clone())
         .map_err(instrument_error)?;
     let identity = instrument.instrument().identity().map(str::to_owned);
     if !args.json {
-        println!(
-            "{} on {} ({} {} {})",
-            args.kind, args.port, settings.baud, settings.framing, settings.flow
-        );
+        match (&args.resource, &settings.gpib_adapter) {
+            (Some(resource), Some(adapter)) => {
+                println!("{} on {resource} via {adapter}", args.kind)
+            }
+            (Some(resource), None) => println!("{} on {resource}", args.kind),
+            _ => println!(
+                "{} on {port} ({} {} {})",
+                args.kind, settings.baud, settings.framing, settings.flow
+            ),
+        }
         println!(
             "identity: {}",
             identity.as_deref().unwrap_or("(none reported)")
         );
     }
     let unit = match args.kind {
-        InstrumentKind::Dmm34401a | InstrumentKind::Scanner34970a => "V",
+        InstrumentKind::Dmm34401a
+        | InstrumentKind::Dmm34465a
+        | InstrumentKind::Dmm3458a
+        | InstrumentKind::Scanner34970a => "V",
         InstrumentKind::ChamberWatlowF4 | InstrumentKind::ChamberAscii => "C",
         _ => "deg",
     };
@@ -114,12 +146,15 @@ pub fn run(args: Args) -> Result<(), CliError> {
         readings.extend(values);
     }
     if args.json {
-        let object = serde_json::json!({
+        let mut object = serde_json::json!({
             "kind": args.kind.name(),
-            "port": args.port,
+            "port": port,
             "identity": identity,
             "readings": readings,
         });
+        if let (Some(adapter), Some(map)) = (&settings.gpib_adapter, object.as_object_mut()) {
+            map.insert("gpib_adapter".into(), adapter.clone().into());
+        }
         println!("{object}");
     }
     Ok(())

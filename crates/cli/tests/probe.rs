@@ -218,7 +218,7 @@ fn probe_instrument_error_and_timeout_exit_5() {
 #[test]
 fn probe_rejects_unknown_kinds_and_framings() {
     trical()
-        .args(["probe", "dmm-3458a", "--port", "/dev/null"])
+        .args(["probe", "dmm-3457a", "--port", "/dev/null"])
         .assert()
         .code(2)
         .stderr(predicate::str::contains("dmm-34401a"));
@@ -325,4 +325,92 @@ fn probe_trace_shows_every_byte_sent_and_received() {
         "the status characters are shown: {received}"
     );
     assert!(String::from_utf8_lossy(&out.stdout).contains("reading 1: +45.000100000 deg"));
+}
+
+/// `trical probe` on the instruments a lab has today, emulated by the simulated bench: a
+/// 34465A on a raw LAN socket, and a 3458A at GPIB address 23 behind a Prologix adapter.
+#[test]
+fn probe_lan_and_gpib_meters_by_resource() {
+    use trical_sim::{Role, SimBench, SimConfig, Voltmeters};
+    let probe = |args: &[&str]| -> serde_json::Value {
+        let out = trical().args(args).output().unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        serde_json::from_slice(&out.stdout).unwrap()
+    };
+    let mut config = SimConfig::for_tests(0.001);
+    config.instruments.voltmeters = Voltmeters::Three34465a;
+    let lan = SimBench::start(config).unwrap();
+    lan.turn_head_to(90.0).unwrap();
+    let resource = lan.port(Role::DmmX).unwrap();
+    let json = probe(&[
+        "probe",
+        "dmm-34465a",
+        "--resource",
+        &resource,
+        "--count",
+        "4",
+        "--json",
+    ]);
+    assert_eq!(json["port"], resource.as_str());
+    assert!(json["identity"]
+        .as_str()
+        .unwrap()
+        .starts_with("Keysight Technologies,34465A,"));
+    let truth = lan.truth().voltages_v[0];
+    let readings = json["readings"].as_array().unwrap();
+    assert_eq!(readings.len(), 4);
+    assert!(
+        readings
+            .iter()
+            .all(|v| (v.as_f64().unwrap() - truth).abs() < 1e-4),
+        "{readings:?} vs {truth}"
+    );
+
+    let mut config = SimConfig::for_tests(0.001);
+    config.instruments.voltmeters = Voltmeters::Three3458a;
+    let gpib = SimBench::start(config).unwrap();
+    gpib.turn_head_to(180.0).unwrap();
+    let adapter = format!("prologix:{}", gpib.port(Role::GpibAdapter).unwrap());
+    let json = probe(&[
+        "probe",
+        "dmm-3458a",
+        "--resource",
+        "GPIB::23::INSTR",
+        "--gpib-adapter",
+        &adapter,
+        "--count",
+        "3",
+        "--json",
+    ]);
+    assert_eq!(json["identity"], "HP3458A");
+    assert_eq!(json["gpib_adapter"], adapter.as_str());
+    let truth = gpib.truth().voltages_v[1];
+    let readings = json["readings"].as_array().unwrap();
+    assert_eq!(readings.len(), 3);
+    assert!(
+        readings
+            .iter()
+            .all(|v| (v.as_f64().unwrap() - truth).abs() < 1e-4),
+        "{readings:?} vs {truth}"
+    );
+
+    // Nothing at that address: the error names the resource and the adapter, exit code 5.
+    trical()
+        .args([
+            "probe",
+            "dmm-3458a",
+            "--resource",
+            "GPIB::7::INSTR",
+            "--gpib-adapter",
+            &adapter,
+            "--timeout-ms",
+            "300",
+        ])
+        .assert()
+        .code(5)
+        .stderr(predicate::str::contains("GPIB::7::INSTR via prologix:"));
 }

@@ -134,7 +134,7 @@ fn the_three_34401a_lab_example_loads() {
         assert_eq!(dmm.settings.framing, Framing::SEVEN_EVEN_TWO);
         assert_eq!(dmm.settings.flow, FlowControl::DtrDsr);
         assert_eq!(dmm.settings.timeout_ms, 2000);
-        assert_eq!(dmm.options.nplc, 10.0, "[instruments] nplc applies");
+        assert_eq!(dmm.driver.nplc(), 10.0, "[instruments] nplc applies");
     }
     assert_eq!(
         config.instruments.readout.port.device(),
@@ -267,7 +267,7 @@ fn defaults_fill_every_optional_key() {
     assert_eq!(config.instruments.samples_per_stop, 5);
     let [x, _, _] = config.instruments.dmms().unwrap();
     assert_eq!(x.settings, Dmm34401a::default_settings());
-    assert_eq!(x.options.nplc, 1.0);
+    assert_eq!(x.driver.nplc(), 1.0);
     assert_eq!(config.plan, PlanDefaults::default());
     assert_eq!(config.plan.mountings, vec![Mounting::M1, Mounting::M2]);
     assert_eq!(config.plan.passes, 3);

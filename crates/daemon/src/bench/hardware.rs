@@ -95,10 +95,28 @@ impl Hardware {
     pub fn measure(&self, samples: usize) -> Result<[Vec<f64>; 3], Error> {
         match &self.voltmeters {
             Voltmeters::Three(meters) => {
-                // The meters were set up to take `samples` readings per READ?.
+                // The meters were set up to take `samples` readings per reading. Those with a
+                // shared trigger (Truevolt, TRIG:SOUR BUS) are armed first, all three, then
+                // triggered together, so that their readings are simultaneous; for the others
+                // arming and triggering do nothing and the reading triggers itself.
+                let armed: Vec<_> = meters.iter().map(|m| m.submit(|v| v.arm())).collect();
+                let mut arm_error = None;
+                for (answer, meter) in armed.into_iter().zip(meters.iter()) {
+                    if let Err(e) = wait(meter.label(), answer) {
+                        arm_error.get_or_insert(e);
+                    }
+                }
+                if let Some(e) = arm_error {
+                    return Err(e);
+                }
                 let pending: Vec<_> = meters
                     .iter()
-                    .map(|m| m.submit(|v| v.read_volts()))
+                    .map(|m| {
+                        m.submit(|v| {
+                            v.trigger()?;
+                            v.read_volts()
+                        })
+                    })
                     .collect();
                 let mut out: [Vec<f64>; 3] = Default::default();
                 let mut first_error = None;

@@ -5,15 +5,15 @@
 use std::sync::Arc;
 
 use trical_instruments::{
-    AngleReadout, AsciiChamber, Chamber, Dmm34401a, NdReadout, RotaryStage, Scanner34970a, Smc100,
-    Voltmeter, WatlowF4,
+    AngleReadout, AsciiChamber, Chamber, Dmm34401a, Dmm34465a, Dmm3458a, NdReadout, RotaryStage,
+    Scanner34970a, Smc100, Voltmeter, WatlowF4,
 };
 use trical_sim::{RunningBench, SimBench};
 
 use crate::bench::actor::Actor;
 use crate::bench::hardware::{Hardware, Voltmeters};
 use crate::config::StandKind;
-use crate::config::{Config, PortRef, VoltmeterMode};
+use crate::config::{Config, DmmDriver, PortRef, VoltmeterMode};
 
 /// A port that cannot be resolved (a `sim:` port without a simulated bench).
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -59,19 +59,23 @@ pub fn hardware(config: &Config, sim: Option<&RunningBench>) -> Result<Hardware,
             let mut actors = Vec::new();
             for (dmm, name) in dmms.iter().zip(names) {
                 let path = resolve(&dmm.port, sim)?;
-                let settings = dmm.settings.clone();
-                let mut options = dmm.options.clone();
-                options.nplc = instruments.nplc;
-                options.samples = instruments.samples_per_stop;
+                let mut settings = dmm.settings.clone();
+                if let Some(adapter) = &dmm.gpib_adapter {
+                    settings.gpib_adapter = Some(adapter.with_path(&resolve(&adapter.port, sim)?));
+                }
+                let driver = dmm
+                    .driver
+                    .with_integration(instruments.nplc, instruments.samples_per_stop);
+                let shown = match &settings.gpib_adapter {
+                    Some(adapter) => format!("{path} via {adapter}"),
+                    None => path.clone(),
+                };
                 let open_path = path.clone();
                 actors.push(Actor::spawn(
                     name,
-                    "dmm-34401a",
-                    &path,
-                    Box::new(move || {
-                        Dmm34401a::open(&open_path, settings.clone(), options.clone())
-                            .map(|d| Box::new(d) as Box<dyn Voltmeter>)
-                    }),
+                    driver.kind().name(),
+                    &shown,
+                    Box::new(move || open_dmm(&open_path, &settings, &driver)),
                 ));
             }
             let [x, y, z]: [Actor<Box<dyn Voltmeter>>; 3] = actors
@@ -146,6 +150,25 @@ pub fn hardware(config: &Config, sim: Option<&RunningBench>) -> Result<Hardware,
         stage,
         chamber,
         last_chamber: Default::default(),
+    })
+}
+
+/// Opens a voltmeter with its driver.
+fn open_dmm(
+    path: &str,
+    settings: &trical_instruments::PortSettings,
+    driver: &DmmDriver,
+) -> Result<Box<dyn Voltmeter>, trical_instruments::Error> {
+    Ok(match driver {
+        DmmDriver::Dmm34401a(options) => {
+            Box::new(Dmm34401a::open(path, settings.clone(), options.clone())?)
+        }
+        DmmDriver::Dmm34465a(options) => {
+            Box::new(Dmm34465a::open(path, settings.clone(), options.clone())?)
+        }
+        DmmDriver::Dmm3458a(options) => {
+            Box::new(Dmm3458a::open(path, settings.clone(), options.clone())?)
+        }
     })
 }
 

@@ -4,8 +4,8 @@
 
 use super::error::ConfigError;
 use super::instruments::{
-    ChamberConfig, ChamberDriver, DmmConfig, InstrumentsConfig, PortRef, RawInstruments,
-    RawSettings, ReadoutConfig, ScannerConfig, StageConfig, VoltmeterMode,
+    ChamberConfig, ChamberDriver, DmmConfig, DmmDriver, GpibAdapterRef, InstrumentsConfig, PortRef,
+    RawDmm, RawInstruments, RawSettings, ReadoutConfig, ScannerConfig, StageConfig, VoltmeterMode,
 };
 use super::prelude::*;
 use super::sim::{sim_roles, SimSettings};
@@ -50,7 +50,6 @@ pub(super) fn build_instruments(
         let dmm = match entry {
             None => None,
             Some(r) => {
-                let port = ctx.port(name, &r.port, &[Role::DmmX, Role::DmmY, Role::DmmZ])?;
                 if ctx.has_option(name, "nplc") {
                     return Err(src.invalid(
                         &format!("instruments.{name}.options.nplc"),
@@ -60,14 +59,7 @@ pub(super) fn build_instruments(
                         ),
                     ));
                 }
-                let mut options = r.options.unwrap_or_default();
-                options.nplc = raw.nplc;
-                ctx.validated(name, options.validate())?;
-                Some(DmmConfig {
-                    port,
-                    settings: overlay(r.settings, Dmm34401a::default_settings()),
-                    options,
-                })
+                Some(ctx.dmm(name, r, raw.nplc, raw.samples_per_stop)?)
             }
         };
         dmms.push(dmm);
@@ -383,17 +375,35 @@ impl InstrumentCtx<'_> {
         text: &str,
         allowed: &[Role],
     ) -> Result<PortRef, ConfigError> {
-        let field = format!("instruments.{name}.port");
+        self.port_at(name, "port", text, allowed)
+    }
+
+    /// [`InstrumentCtx::port`] for the key `key` (`port`, `resource`, `gpib_adapter`).
+    pub(super) fn port_at(
+        &self,
+        name: &str,
+        key: &str,
+        text: &str,
+        allowed: &[Role],
+    ) -> Result<PortRef, ConfigError> {
+        let field = format!("instruments.{name}.{key}");
         let port = PortRef::parse(text).map_err(|e| {
             self.src
-                .invalid(&field, format!("[instruments.{name}] port: {e}"))
+                .invalid(&field, format!("[instruments.{name}] {key}: {e}"))
         })?;
+        if let PortRef::Device(text) = &port {
+            if let Err(e) = text.parse::<trical_instruments::Resource>() {
+                return Err(self
+                    .src
+                    .invalid(&field, format!("[instruments.{name}] {key}: {e}")));
+            }
+        }
         if let PortRef::Sim(role) = port {
             let Some(sim) = self.sim else {
                 return Err(self.src.invalid(
                     &field,
                     format!(
-                        "[instruments.{name}] port = \"{port}\" is a simulated port, which \
+                        "[instruments.{name}] {key} = \"{port}\" is a simulated port, which \
                          needs a [sim] section"
                     ),
                 ));
@@ -402,7 +412,7 @@ impl InstrumentCtx<'_> {
                 return Err(self.src.invalid(
                     &field,
                     format!(
-                        "[instruments.{name}] port = \"{port}\" is the simulated {role}, not \
+                        "[instruments.{name}] {key} = \"{port}\" is the simulated {role}, not \
                          a {name}"
                     ),
                 ));
@@ -411,7 +421,7 @@ impl InstrumentCtx<'_> {
                 return Err(self.src.invalid(
                     &field,
                     format!(
-                        "[instruments.{name}] port = \"{port}\": the simulated bench has no \
+                        "[instruments.{name}] {key} = \"{port}\": the simulated bench has no \
                          {role} (its instruments: {})",
                         sim_roles(&sim.bench)
                             .iter()
@@ -423,6 +433,133 @@ impl InstrumentCtx<'_> {
             }
         }
         Ok(port)
+    }
+
+    /// One voltmeter's table: its kind, where it is (`port` or `resource`, and for GPIB the
+    /// adapter), its settings over the kind's defaults, its options with `nplc` and `samples`.
+    pub(super) fn dmm(
+        &self,
+        name: &str,
+        raw: RawDmm,
+        nplc: f64,
+        samples: u32,
+    ) -> Result<DmmConfig, ConfigError> {
+        let field = |key: &str| format!("instruments.{name}.{key}");
+        let kind_text = raw.kind.as_deref().unwrap_or("dmm-34401a");
+        let kind = match kind_text.parse::<InstrumentKind>() {
+            Ok(
+                k @ (InstrumentKind::Dmm34401a
+                | InstrumentKind::Dmm34465a
+                | InstrumentKind::Dmm3458a),
+            ) => k,
+            _ => {
+                return Err(self.src.invalid(
+                    &field("kind"),
+                    format!(
+                        "[instruments.{name}] kind = \"{kind_text}\": a voltmeter is \
+                         dmm-34401a, dmm-34465a (also 34470A, 34461A) or dmm-3458a"
+                    ),
+                ))
+            }
+        };
+        let (key, text) = match (&raw.port, &raw.resource) {
+            (Some(port), None) => ("port", port),
+            (None, Some(resource)) => ("resource", resource),
+            (Some(_), Some(_)) => {
+                return Err(self.src.invalid(
+                    &field("resource"),
+                    format!("[instruments.{name}] has both port and resource: give one"),
+                ))
+            }
+            (None, None) => {
+                return Err(self.src.invalid(
+                    &field("port"),
+                    format!(
+                        "[instruments.{name}] needs port = \"/dev/ttyUSB0\" or a resource such \
+                         as resource = \"TCPIP::192.168.1.20::5025::SOCKET\""
+                    ),
+                ))
+            }
+        };
+        let port = self.port_at(name, key, text, &[Role::DmmX, Role::DmmY, Role::DmmZ])?;
+        let is_gpib = match &port {
+            PortRef::Device(text) => matches!(
+                text.parse::<trical_instruments::Resource>(),
+                Ok(trical_instruments::Resource::Gpib { .. })
+            ),
+            PortRef::Sim(_) => self
+                .sim
+                .is_some_and(|sim| sim.bench.instruments.voltmeters == Voltmeters::Three3458a),
+        };
+        let gpib_adapter = match (&raw.gpib_adapter, is_gpib) {
+            (Some(text), true) => {
+                let (kind_name, adapter_port) = text.split_once(':').unwrap_or(("", ""));
+                let adapter_kind = match kind_name.to_ascii_lowercase().as_str() {
+                    "prologix" => GpibAdapterKind::Prologix,
+                    "ar488" => GpibAdapterKind::Ar488,
+                    _ => {
+                        return Err(self.src.invalid(
+                            &field("gpib_adapter"),
+                            format!(
+                                "[instruments.{name}] gpib_adapter = \"{text}\": expected \
+                                 prologix:<serial port> or ar488:<serial port>"
+                            ),
+                        ))
+                    }
+                };
+                Some(GpibAdapterRef {
+                    kind: adapter_kind,
+                    port: self.port_at(name, "gpib_adapter", adapter_port, &[Role::GpibAdapter])?,
+                })
+            }
+            (None, true) => {
+                return Err(self.src.invalid(
+                    &field("gpib_adapter"),
+                    format!(
+                        "[instruments.{name}] {key} = \"{text}\" is on GPIB: it needs \
+                         gpib_adapter = \"prologix:/dev/ttyUSB0\" (or ar488:)"
+                    ),
+                ))
+            }
+            (Some(_), false) => {
+                return Err(self.src.invalid(
+                    &field("gpib_adapter"),
+                    format!(
+                        "[instruments.{name}] gpib_adapter is only for a GPIB::ADDR::INSTR resource"
+                    ),
+                ))
+            }
+            (None, false) => None,
+        };
+        let options = toml::Value::Table(raw.options.unwrap_or_default());
+        let options_error = |e: toml::de::Error| {
+            self.src.invalid(
+                &field("options"),
+                format!("[instruments.{name}] options for {kind}: {}", e.message()),
+            )
+        };
+        let driver = match kind {
+            InstrumentKind::Dmm34465a => {
+                DmmDriver::Dmm34465a(options.try_into().map_err(options_error)?)
+            }
+            InstrumentKind::Dmm3458a => {
+                DmmDriver::Dmm3458a(options.try_into().map_err(options_error)?)
+            }
+            _ => DmmDriver::Dmm34401a(options.try_into().map_err(options_error)?),
+        }
+        .with_integration(nplc, samples);
+        let validated = match &driver {
+            DmmDriver::Dmm34401a(o) => o.validate(),
+            DmmDriver::Dmm34465a(o) => o.validate(),
+            DmmDriver::Dmm3458a(o) => o.validate(),
+        };
+        self.validated(name, validated)?;
+        Ok(DmmConfig {
+            port,
+            gpib_adapter,
+            settings: overlay(raw.settings, driver.default_settings()),
+            driver,
+        })
     }
 
     /// True when `[instruments.<name>] options.<key>` is written in the file.

@@ -41,7 +41,8 @@ impl PortRef {
     /// The prefix of a simulated port.
     pub const SIM_PREFIX: &'static str = "sim:";
 
-    /// Parses a `port` value: `sim:<role>` or a device path.
+    /// Parses a `port` (or `resource`) value: `sim:<role>`, or a device path or VISA resource
+    /// name.
     pub fn parse(text: &str) -> Result<PortRef, String> {
         let text = text.trim();
         if text.is_empty() {
@@ -90,15 +91,91 @@ impl Serialize for PortRef {
     }
 }
 
-/// A 34401A voltmeter (`[instruments] dmm_x`, `dmm_y`, `dmm_z`).
+/// A voltmeter's driver and its options (`[instruments.dmm_x] kind = ...`).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+#[serde(tag = "kind", content = "options", rename_all = "kebab-case")]
+pub enum DmmDriver {
+    /// The HP/Agilent 34401A (RS-232): `kind = "dmm-34401a"`, the default.
+    #[serde(rename = "dmm-34401a")]
+    Dmm34401a(Dmm34401aOptions),
+    /// A Keysight Truevolt 34465A / 34470A / 34461A (LAN): `kind = "dmm-34465a"`.
+    #[serde(rename = "dmm-34465a")]
+    Dmm34465a(Dmm34465aOptions),
+    /// The 3458A (GPIB, HP language): `kind = "dmm-3458a"`.
+    #[serde(rename = "dmm-3458a")]
+    Dmm3458a(Dmm3458aOptions),
+}
+
+impl DmmDriver {
+    /// The driver kind.
+    pub fn kind(&self) -> InstrumentKind {
+        match self {
+            DmmDriver::Dmm34401a(_) => InstrumentKind::Dmm34401a,
+            DmmDriver::Dmm34465a(_) => InstrumentKind::Dmm34465a,
+            DmmDriver::Dmm3458a(_) => InstrumentKind::Dmm3458a,
+        }
+    }
+
+    /// The integration time the options hold, power-line cycles.
+    pub fn nplc(&self) -> f64 {
+        match self {
+            DmmDriver::Dmm34401a(o) => o.nplc,
+            DmmDriver::Dmm34465a(o) => o.nplc,
+            DmmDriver::Dmm3458a(o) => o.nplc,
+        }
+    }
+
+    /// The same driver with `[instruments] nplc` and `samples_per_stop` applied.
+    pub fn with_integration(&self, nplc: f64, samples: u32) -> DmmDriver {
+        let mut driver = self.clone();
+        match &mut driver {
+            DmmDriver::Dmm34401a(o) => (o.nplc, o.samples) = (nplc, samples),
+            DmmDriver::Dmm34465a(o) => (o.nplc, o.samples) = (nplc, samples),
+            DmmDriver::Dmm3458a(o) => (o.nplc, o.samples) = (nplc, samples),
+        }
+        driver
+    }
+
+    /// The driver's default port settings.
+    pub fn default_settings(&self) -> PortSettings {
+        self.kind().default_settings()
+    }
+}
+
+/// The GPIB adapter a `GPIB::ADDR::INSTR` voltmeter is behind (`gpib_adapter =
+/// "prologix:/dev/ttyUSB0"`, or `"prologix:sim:gpib_adapter"` on the simulated bench).
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+pub struct GpibAdapterRef {
+    /// Prologix or AR488.
+    #[serde(skip)]
+    pub kind: GpibAdapterKind,
+    /// The adapter's serial port.
+    pub port: PortRef,
+}
+
+impl GpibAdapterRef {
+    /// The adapter's text for the driver (`prologix:<path>`), with its port resolved to `path`.
+    pub fn with_path(&self, path: &str) -> String {
+        let kind = match self.kind {
+            GpibAdapterKind::Prologix => "prologix",
+            GpibAdapterKind::Ar488 => "ar488",
+        };
+        format!("{kind}:{path}")
+    }
+}
+
+/// A voltmeter (`[instruments] dmm_x`, `dmm_y`, `dmm_z`).
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct DmmConfig {
-    /// Its port.
+    /// Its serial port (`port = "/dev/ttyUSB0"`) or VISA resource name (`resource =
+    /// "TCPIP::10.0.0.5::5025::SOCKET"`), or `sim:<role>`.
     pub port: PortRef,
-    /// Serial settings: the driver's defaults (9600, 7E2, DTR/DSR) overlaid with `settings`.
+    /// The GPIB adapter of a `GPIB::` resource.
+    pub gpib_adapter: Option<GpibAdapterRef>,
+    /// Link settings: the driver's defaults overlaid with `settings`.
     pub settings: PortSettings,
-    /// Driver options; `nplc` is `[instruments] nplc`.
-    pub options: Dmm34401aOptions,
+    /// Driver and options; `nplc` and `samples` come from `[instruments]`.
+    pub driver: DmmDriver,
 }
 
 /// The 34970A scanner (`[instruments] scanner`).
@@ -259,13 +336,26 @@ pub(super) struct RawInstruments {
     pub(super) nplc: f64,
     #[serde(default = "default_samples_per_stop")]
     pub(super) samples_per_stop: u32,
-    pub(super) dmm_x: Option<RawInstrument<Dmm34401aOptions>>,
-    pub(super) dmm_y: Option<RawInstrument<Dmm34401aOptions>>,
-    pub(super) dmm_z: Option<RawInstrument<Dmm34401aOptions>>,
+    pub(super) dmm_x: Option<RawDmm>,
+    pub(super) dmm_y: Option<RawDmm>,
+    pub(super) dmm_z: Option<RawDmm>,
     pub(super) scanner: Option<RawInstrument<Scanner34970aOptions>>,
     pub(super) readout: Option<RawReadout>,
     pub(super) stage: Option<RawInstrument<Smc100Options>>,
     pub(super) chamber: Option<RawChamber>,
+}
+
+/// `[instruments.dmm_x]`: `kind` (default `dmm-34401a`), `port` or `resource`,
+/// `gpib_adapter` for GPIB, `settings`, `options` (the kind's).
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawDmm {
+    pub(super) kind: Option<String>,
+    pub(super) port: Option<String>,
+    pub(super) resource: Option<String>,
+    pub(super) gpib_adapter: Option<String>,
+    pub(super) settings: Option<RawSettings>,
+    pub(super) options: Option<toml::Table>,
 }
 
 #[derive(Deserialize)]

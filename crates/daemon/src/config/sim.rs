@@ -70,7 +70,12 @@ pub(super) fn sim_roles(bench: &SimConfig) -> Vec<Role> {
     let i = &bench.instruments;
     let mut roles = Vec::new();
     match i.voltmeters {
-        Voltmeters::Three34401a => roles.extend([Role::DmmX, Role::DmmY, Role::DmmZ]),
+        Voltmeters::Three34401a | Voltmeters::Three34465a => {
+            roles.extend([Role::DmmX, Role::DmmY, Role::DmmZ])
+        }
+        Voltmeters::Three3458a => {
+            roles.extend([Role::DmmX, Role::DmmY, Role::DmmZ, Role::GpibAdapter])
+        }
         Voltmeters::Scanner34970a => roles.push(Role::Scanner),
         Voltmeters::None => {}
     }
