@@ -9,6 +9,8 @@
 #     (crates/daemon/tests/binary.rs);
 #   - Debian's libxml2-utils (xmllint): every DCC the tests write is validated against the
 #     PTB's DCC schema and read back with XPath (crates/report/tests/dcc.rs);
+#   - the Python packages pyvisa and pyvisa-py (pip): an independent VISA client reads the
+#     simulated 34465A over SOCKET and VXI-11 (crates/sim/tests/pyvisa_client.rs);
 #   - the Python packages grpcio and grpcio-tools (pip, for python3): the Python example
 #     client (examples/python) is run against the daemon (crates/daemon/tests/binary.rs);
 #     prometheus_client: its parser reads the daemon's /metrics (crates/daemon/tests/thermal.rs);
@@ -61,6 +63,11 @@ fi
 if ! python3 -c "import prometheus_client" >/dev/null 2>&1; then
   echo "== installing the Python package for the tests: prometheus_client"
   python3 -m pip install --quiet --disable-pip-version-check "prometheus_client==0.21.1"
+fi
+
+if ! python3 -c "import pyvisa, pyvisa_py" >/dev/null 2>&1; then
+  echo "== installing the Python packages for the tests: pyvisa pyvisa-py"
+  python3 -m pip install --quiet --disable-pip-version-check "pyvisa==1.16.2" "pyvisa-py==0.8.1"
 fi
 
 grpcurl_present() {

@@ -1028,3 +1028,57 @@ fn uncertainty_and_model_load_and_bad_values_are_named_with_file_and_line() {
         parse_err(&text.replace("[uncertainty]", "[plan]\nmodel = \"cubic\"\n[uncertainty]"));
     assert!(message.contains("cubic"), "{message}");
 }
+
+#[test]
+fn the_lan_and_gpib_lab_examples_load() {
+    let lan = load_file_with_env(&repo_config("examples/lab-three-34465a-lan.toml"), &lab_env);
+    let [x, _, z] = lan.instruments.dmms().unwrap();
+    assert_eq!(x.driver.kind().name(), "dmm-34465a");
+    assert_eq!(
+        x.port,
+        PortRef::Device("TCPIP::10.0.10.21::5025::SOCKET".into())
+    );
+    assert_eq!(z.driver.nplc(), 10.0, "[instruments] nplc applies");
+    assert!(x.gpib_adapter.is_none());
+    let gpib = load_file_with_env(&repo_config("examples/lab-three-3458a-gpib.toml"), &lab_env);
+    let [x, y, _] = gpib.instruments.dmms().unwrap();
+    assert_eq!(x.driver.kind().name(), "dmm-3458a");
+    assert_eq!(y.port, PortRef::Device("GPIB::23::INSTR".into()));
+    let adapter = y.gpib_adapter.as_ref().unwrap();
+    assert!(adapter.with_path("/dev/ttyUSB9").starts_with("prologix:"));
+    assert_eq!(gpib.uncertainty.voltmeter_reading_ppm, 8.0);
+}
+
+#[test]
+fn a_voltmeter_table_names_what_is_wrong_with_its_resource() {
+    for (line, says) in [
+        (
+            r#"dmm_x = { kind = "dmm-34465a", resource = "TCPIP::h::99999::SOCKET" }"#,
+            "[instruments.dmm_x] resource: resource \"TCPIP::h::99999::SOCKET\": port",
+        ),
+        (
+            r#"dmm_x = { kind = "dmm-3458a", resource = "GPIB::22::INSTR" }"#,
+            "needs gpib_adapter",
+        ),
+        (
+            r#"dmm_x = { kind = "dmm-34465a", resource = "TCPIP::h::5025::SOCKET", gpib_adapter = "prologix:/dev/x" }"#,
+            "only for a GPIB",
+        ),
+        (
+            r#"dmm_x = { kind = "dmm-9999", port = "/dev/ttyUSB0" }"#,
+            "dmm-34465a",
+        ),
+        (
+            r#"dmm_x = { kind = "dmm-34465a", resource = "TCPIP::h::5025::SOCKET", options = { format = "real32" } }"#,
+            "options for dmm-34465a",
+        ),
+        (
+            r#"dmm_x = { port = "/dev/ttyUSB0", resource = "TCPIP::h::5025::SOCKET" }"#,
+            "both port and resource",
+        ),
+    ] {
+        let text = MINIMAL.replace(r#"dmm_x = { port = "/dev/ttyUSB0" }"#, line);
+        let error = parse(&text).unwrap_err().to_string();
+        assert!(error.contains(says), "{line}: {error}");
+    }
+}

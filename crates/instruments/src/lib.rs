@@ -82,6 +82,7 @@
 //! version, e.g. `trical_instruments::serialport::TTYPort::pair()` for a pseudo-terminal.
 
 pub mod ascii_chamber;
+pub mod connect;
 pub mod dmm34401a;
 pub mod dmm34465a;
 pub mod dmm3458a;

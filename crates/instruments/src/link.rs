@@ -1,6 +1,6 @@
-//! The byte links under a [`crate::Transport`]: one trait, [`Link`], and how a
-//! [`Resource`] becomes one (serial port, raw TCP socket, VXI-11, GPIB through an adapter; USBTMC
-//! resources parse but are refused). A link moves bytes with a timeout on every call; framing (lines, binary frames)
+//! The byte links under a [`crate::Transport`]: one trait, [`Link`], with the serial port and
+//! the raw TCP socket (VXI-11 in [`crate::vxi11`], GPIB in [`crate::prologix`]; how a
+//! resource name becomes one of them is [`crate::connect`]). A link moves bytes with a timeout on every call; framing (lines, binary frames)
 //! is the transport's business, the instrument's language the driver's.
 //!
 //! Errors are `io::Error`s: `TimedOut` (nothing within the timeout), `UnexpectedEof` or any
@@ -13,8 +13,11 @@ use std::time::Duration;
 use serialport::{ClearBuffer, SerialPort};
 
 use crate::error::{Error, Result};
-use crate::resource::{GpibAdapter, Resource};
 use crate::settings::{DataBits, FlowControl, Parity, PortSettings, StopBits};
+
+/// The tracing target of the wire trace: every chunk of bytes sent and received on every link,
+/// as text and hex, at `trace` level (`RUST_LOG=trical_wire=trace`, `trical probe --trace`).
+pub const WIRE: &str = "trical_wire";
 
 /// A bidirectional byte link with timeouts.
 pub trait Link: Send {
@@ -37,54 +40,6 @@ pub trait Link: Send {
     /// Reads the DSR line (serial ports only).
     fn read_dsr(&mut self) -> io::Result<bool> {
         Err(io::ErrorKind::Unsupported.into())
-    }
-}
-
-/// Opens the link `resource` names with `settings` (serial line settings, timeouts, the GPIB
-/// adapter). `shown` is how errors name it.
-pub fn open(resource: &Resource, settings: &PortSettings, shown: &str) -> Result<Box<dyn Link>> {
-    let open_error = |reason: String| Error::Open {
-        port: shown.to_owned(),
-        reason,
-    };
-    match resource {
-        Resource::Serial { path } => Ok(Box::new(SerialLink(open_serial(path, settings, shown)?))),
-        Resource::Socket { host, port } => {
-            let stream = connect_tcp(host, *port, settings.timeout()).map_err(open_error)?;
-            Ok(Box::new(SocketLink { stream }))
-        }
-        Resource::Vxi11 { host, device } => {
-            crate::vxi11::Vxi11Link::open(host, device, settings.timeout())
-                .map(|link| Box::new(link) as Box<dyn Link>)
-                .map_err(|e| open_error(e.to_string()))
-        }
-        Resource::Usbtmc { .. } => Err(Error::Config {
-            port: shown.to_owned(),
-            reason: "USBTMC is not supported yet: connect the meter's LAN port and use \
-                     TCPIP::HOST::5025::SOCKET or TCPIP::HOST::inst0::INSTR"
-                .into(),
-        }),
-        Resource::Gpib { address, secondary } => {
-            let adapter_text = settings.gpib_adapter.as_deref().ok_or_else(|| Error::Config {
-                port: shown.to_owned(),
-                reason: "a GPIB resource needs gpib_adapter = \"prologix:<serial port>\" (or ar488:)"
-                    .into(),
-            })?;
-            let adapter: GpibAdapter = adapter_text.parse().map_err(|e| Error::Config {
-                port: shown.to_owned(),
-                reason: format!("{e}"),
-            })?;
-            crate::prologix::PrologixLink::open(&adapter, *address, *secondary, settings, shown)
-                .map(|link| Box::new(link) as Box<dyn Link>)
-        }
-    }
-}
-
-/// How a resource is named in errors: the resource, and for GPIB the adapter it goes through.
-pub fn shown_name(resource: &Resource, settings: &PortSettings) -> String {
-    match (resource, &settings.gpib_adapter) {
-        (Resource::Gpib { .. }, Some(adapter)) => format!("{resource} via {adapter}"),
-        _ => resource.to_string(),
     }
 }
 
@@ -131,7 +86,14 @@ pub(crate) fn open_serial(
 }
 
 /// A serial port.
-struct SerialLink(Box<dyn SerialPort>);
+pub(crate) struct SerialLink(Box<dyn SerialPort>);
+
+impl SerialLink {
+    /// The link over an open port.
+    pub(crate) fn new(port: Box<dyn SerialPort>) -> Self {
+        SerialLink(port)
+    }
+}
 
 impl Link for SerialLink {
     fn read(&mut self, buf: &mut [u8], timeout: Duration) -> io::Result<usize> {
@@ -190,8 +152,15 @@ pub(crate) fn timed_out_kind(error: io::Error) -> io::Error {
 }
 
 /// SCPI over a raw TCP socket: a byte stream.
-struct SocketLink {
+pub(crate) struct SocketLink {
     stream: TcpStream,
+}
+
+impl SocketLink {
+    /// The link over a connected stream.
+    pub(crate) fn new(stream: TcpStream) -> Self {
+        SocketLink { stream }
+    }
 }
 
 impl Link for SocketLink {

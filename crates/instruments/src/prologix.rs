@@ -25,10 +25,9 @@ use std::time::{Duration, Instant};
 use serialport::{ClearBuffer, SerialPort};
 
 use crate::error::{quoted_bytes, Error, Result};
-use crate::link::{open_serial, Link};
+use crate::link::{open_serial, Link, WIRE};
 use crate::resource::{GpibAdapter, GpibAdapterKind};
 use crate::settings::PortSettings;
-use crate::transport::WIRE;
 
 /// How long the bytes of one GPIB message may pause before the message is taken as complete.
 pub const SILENCE: Duration = Duration::from_millis(20);

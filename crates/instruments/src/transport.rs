@@ -23,9 +23,7 @@ use crate::error::{hex_bytes, quoted_bytes, Error, Result};
 use crate::link::Link;
 use crate::resource::Resource;
 
-/// The tracing target of the wire trace: every chunk of bytes sent and received on every port,
-/// as text and hex, at `trace` level (`RUST_LOG=trical_wire=trace`, `trical probe --trace`).
-pub const WIRE: &str = "trical_wire";
+pub use crate::link::WIRE;
 use crate::settings::{FlowControl, LineFraming, PortSettings};
 
 /// The longest reply line accepted, in bytes; a longer run of bytes without terminator is a
@@ -99,7 +97,7 @@ impl Transport {
                     port: path.to_owned(),
                     reason: e.reason,
                 })?;
-        let shown = crate::link::shown_name(&resource, &settings);
+        let shown = crate::connect::shown_name(&resource, &settings);
         if framing.read_terminator.is_empty() {
             return Err(Error::Config {
                 port: path.to_owned(),
@@ -483,7 +481,7 @@ impl Transport {
     }
 
     fn open_port(&mut self) -> Result<()> {
-        let mut port = crate::link::open(&self.resource, &self.settings, &self.path)?;
+        let mut port = crate::connect::open(&self.resource, &self.settings, &self.path)?;
         self.dsr = Dsr::Unknown;
         if self.settings.flow == FlowControl::DtrDsr {
             if let Err(e) = port.set_dtr(true) {
