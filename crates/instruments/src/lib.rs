@@ -1,8 +1,9 @@
 //! # trical-instruments
 //!
-//! Serial transport and drivers of the bench's instruments: blocking, one owner per port
-//! (thread-per-instrument friendly: every driver is `Send`), built on `serialport` with its
-//! default features off. The daemon programs against the traits; protocol details stay in
+//! Links, transport and drivers of the bench's instruments: blocking, one owner per link
+//! (thread-per-instrument friendly: every driver is `Send`), on serial ports (`serialport` with
+//! its default features off), raw TCP sockets, VXI-11 and GPIB through a Prologix adapter, each
+//! named by a VISA resource name. The daemon programs against the traits; protocol details stay in
 //! the driver modules.
 //!
 //! ## Modules
@@ -11,11 +12,18 @@
 //! |---|---|
 //! | [`error`] | the crate's one [`Error`] (every message names the port) and the parsers' [`ReplyError`] |
 //! | [`settings`] | [`PortSettings`] (serde), [`Framing`] (`8N1`, `7E2`), [`FlowControl`] (`none`, `rts-cts`, `dtr-dsr`, `xon-xoff`), [`LineFraming`] |
-//! | [`transport`] | [`Transport`]: open by path, write framed lines, read lines with a timeout, read binary frames by length or silence ([`FrameLength`]), reopen |
+//! | [`resource`] | [`Resource`]: VISA resource names (`TCPIP::H::5025::SOCKET`, `TCPIP::H::inst0::INSTR`, `GPIB::22::INSTR`, `USB::...`, serial paths), [`GpibAdapter`] |
+//! | [`link`] | the [`link::Link`] trait under the transport, the serial and TCP socket links, [`link::WIRE`] |
+//! | [`vxi11`] | VXI-11 client: ONC RPC, XDR, portmapper, core channel |
+//! | [`prologix`] | GPIB through a Prologix/AR488 adapter, a bus shared by the meters behind it |
+//! | [`connect`] | a [`Resource`] to an open link (the one place that knows them all) |
+//! | [`transport`] | [`Transport`]: open by path or resource, write framed lines, read lines with a timeout, binary frames by length or silence ([`FrameLength`]), exact bytes and definite-length blocks, reopen |
 //! | [`traits`] | [`Instrument`], [`Voltmeter`], [`AngleReadout`], [`RotaryStage`], [`Chamber`], [`StageState`], [`StageStatus`] |
 //! | [`scpi`] | pure SCPI parsers: `*IDN?`, `SYST:ERR?`, `READ?` (overloads), scan lists |
 //! | `scpi_session` (private) | the SCPI set-up and `READ?` conversation shared by the two SCPI drivers |
 //! | [`dmm34401a`] | [`Dmm34401a`], the HP/Agilent 34401A voltmeter |
+//! | [`dmm34465a`] | [`Dmm34465a`], Keysight's Truevolt 34465A/34470A/34461A on LAN (REAL,64, bus trigger) |
+//! | [`dmm3458a`] | [`Dmm3458a`], the 3458A in its HP language (DREAL, `TARM SGL`) |
 //! | [`scanner34970a`] | [`Scanner34970a`], the Agilent 34970A/34972A with a multiplexer |
 //! | [`nd_reply`] | pure parsers of Heidenhain ND 28x / ND 1100 replies, [`normalize_deg`] |
 //! | [`nd28x`] | [`NdReadout`], the Heidenhain angle readout (both styles) |
@@ -31,7 +39,8 @@
 //!
 //! - [`Instrument`]: `port()`, `identity() -> Option<&str>`, `reconnect()` (close, wait,
 //!   reopen, re-run the set-up). Supertrait of the three below.
-//! - [`Voltmeter`]: `read_volts() -> Result<Vec<f64>>`.
+//! - [`Voltmeter`]: `read_volts() -> Result<Vec<f64>>`; `arm()` and `trigger()` for meters
+//!   triggered together by the host (`shares_trigger()`).
 //! - [`AngleReadout`]: `read_deg() -> Result<f64>`, in `[0, 360)`.
 //! - [`RotaryStage`]: `home()`, `move_to_deg(target_deg)`, `position_deg()`, `state()`,
 //!   `stop()`.
