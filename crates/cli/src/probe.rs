@@ -31,14 +31,19 @@ use crate::exit::CliError;
 pub struct Args {
     /// The instrument: dmm-34401a, dmm-34465a, dmm-3458a, scanner-34970a, readout-nd28x,
     /// readout-nd1100, stage-smc100, chamber-watlow-f4 or chamber-ascii.
-    pub kind: InstrumentKind,
+    #[arg(required_unless_present = "discover")]
+    pub kind: Option<InstrumentKind>,
     /// The serial port's path, e.g. /dev/ttyUSB0.
     #[arg(
         long,
-        required_unless_present = "resource",
+        required_unless_present_any = ["resource", "discover"],
         conflicts_with = "resource"
     )]
     pub port: Option<String>,
+    /// Find LAN instruments on a subnet (10.0.10.0/24, or one address): a VXI-11 portmapper
+    /// query to each address over UDP, then *IDN?; prints each one's resource names.
+    #[arg(long, value_name = "SUBNET", conflicts_with_all = ["port", "resource", "kind"])]
+    pub discover: Option<String>,
     /// A VISA resource name: TCPIP::HOST::5025::SOCKET, TCPIP::HOST::inst0::INSTR,
     /// GPIB::22::INSTR (with --gpib-adapter), or a serial path.
     #[arg(long)]
@@ -82,12 +87,54 @@ fn start_wire_trace() {
         .try_init();
 }
 
+/// `trical probe --discover SUBNET`: the LAN instruments that answer, one per line (or a
+/// JSON array of `{host, resource, socket_resource, identity}`).
+fn discover(subnet: &str, timeout_ms: Option<u64>, json: bool) -> Result<(), CliError> {
+    let targets = trical_instruments::discover::addresses(subnet).map_err(CliError::Input)?;
+    let port = std::env::var("TRICAL_PORTMAPPER_PORT")
+        .ok()
+        .and_then(|p| p.parse().ok())
+        .unwrap_or(trical_instruments::vxi11::PORTMAPPER_PORT);
+    let timeout = std::time::Duration::from_millis(timeout_ms.unwrap_or(1000));
+    let found = trical_instruments::discover::discover(&targets, port, timeout)
+        .map_err(|e| CliError::Instrument(format!("searching {subnet}: {e}")))?;
+    if json {
+        println!("{}", serde_json::to_string(&found).unwrap_or_default());
+        return Ok(());
+    }
+    if found.is_empty() {
+        println!("no VXI-11 instrument answered on {subnet}");
+    }
+    for instrument in &found {
+        println!(
+            "{}  {}{}",
+            instrument.resource,
+            instrument
+                .identity
+                .as_deref()
+                .unwrap_or("(no *IDN? answer)"),
+            instrument
+                .socket_resource
+                .as_ref()
+                .map(|s| format!("  (also {s})"))
+                .unwrap_or_default()
+        );
+    }
+    Ok(())
+}
+
 /// Runs `trical probe`.
 pub fn run(args: Args) -> Result<(), CliError> {
     if args.trace {
         start_wire_trace();
     }
-    let mut settings = args.kind.default_settings();
+    if let Some(subnet) = &args.discover {
+        return discover(subnet, args.timeout_ms, args.json);
+    }
+    let kind = args
+        .kind
+        .ok_or_else(|| CliError::Input("give an instrument kind or --discover".into()))?;
+    let mut settings = kind.default_settings();
     if let Some(baud) = args.baud {
         settings.baud = baud;
     }
@@ -107,20 +154,19 @@ pub fn run(args: Args) -> Result<(), CliError> {
         .or_else(|| args.port.clone())
         .unwrap_or_default();
     let instrument_error = |e: trical_instruments::Error| CliError::Instrument(e.to_string());
-    let mut instrument = args
-        .kind
+    let mut instrument = kind
         .open(&port, settings.clone())
         .map_err(instrument_error)?;
     let identity = instrument.instrument().identity().map(str::to_owned);
     if !args.json {
         match (&args.resource, &settings.gpib_adapter) {
             (Some(resource), Some(adapter)) => {
-                println!("{} on {resource} via {adapter}", args.kind)
+                println!("{} on {resource} via {adapter}", kind)
             }
-            (Some(resource), None) => println!("{} on {resource}", args.kind),
+            (Some(resource), None) => println!("{} on {resource}", kind),
             _ => println!(
                 "{} on {port} ({} {} {})",
-                args.kind, settings.baud, settings.framing, settings.flow
+                kind, settings.baud, settings.framing, settings.flow
             ),
         }
         println!(
@@ -128,7 +174,7 @@ pub fn run(args: Args) -> Result<(), CliError> {
             identity.as_deref().unwrap_or("(none reported)")
         );
     }
-    let unit = match args.kind {
+    let unit = match kind {
         InstrumentKind::Dmm34401a
         | InstrumentKind::Dmm34465a
         | InstrumentKind::Dmm3458a
@@ -147,7 +193,7 @@ pub fn run(args: Args) -> Result<(), CliError> {
     }
     if args.json {
         let mut object = serde_json::json!({
-            "kind": args.kind.name(),
+            "kind": kind.name(),
             "port": port,
             "identity": identity,
             "readings": readings,

@@ -414,3 +414,64 @@ fn probe_lan_and_gpib_meters_by_resource() {
         .code(5)
         .stderr(predicate::str::contains("GPIB::7::INSTR via prologix:"));
 }
+
+/// `trical probe --discover` finds the simulated LAN meters on their loopback subnet by the
+/// VXI-11 portmapper over UDP and names each by its resources and `*IDN?`.
+#[test]
+fn probe_discovers_lan_meters_on_a_subnet() {
+    use trical_sim::{SimBench, SimConfig, Voltmeters};
+    let mut config = SimConfig::for_tests(0.001);
+    config.instruments.voltmeters = Voltmeters::Three34465a;
+    config.instruments.vxi11_portmapper = true;
+    config.instruments.lan_socket_port = 5025;
+    config.instruments.lan_hosts = ["127.0.0.51", "127.0.0.52", "127.0.0.53"].map(String::from);
+    let _bench = SimBench::start(config)
+        .unwrap_or_else(|e| panic!("the emulated portmapper binds port 111 (run as root): {e}"));
+    let out = trical()
+        .args([
+            "probe",
+            "--discover",
+            "127.0.0.48/29",
+            "--timeout-ms",
+            "500",
+            "--json",
+        ])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let found: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let found = found.as_array().unwrap();
+    assert_eq!(found.len(), 3, "{found:?}");
+    for (i, meter) in found.iter().enumerate() {
+        let host = format!("127.0.0.{}", 51 + i);
+        assert_eq!(meter["resource"], format!("TCPIP::{host}::inst0::INSTR"));
+        assert_eq!(
+            meter["socket_resource"],
+            format!("TCPIP::{host}::5025::SOCKET")
+        );
+        assert!(meter["identity"]
+            .as_str()
+            .unwrap()
+            .starts_with("Keysight Technologies,34465A,"));
+    }
+    trical()
+        .args([
+            "probe",
+            "--discover",
+            "127.0.0.60/30",
+            "--timeout-ms",
+            "200",
+        ])
+        .assert()
+        .success()
+        .stdout(predicate::str::contains("no VXI-11 instrument answered"));
+    trical()
+        .args(["probe", "--discover", "10.0.0.0/8"])
+        .assert()
+        .failure()
+        .stderr(predicate::str::contains("/20"));
+}

@@ -17,6 +17,7 @@
 //! | [`vxi11`] | VXI-11 client: ONC RPC, XDR, portmapper, core channel |
 //! | [`prologix`] | GPIB through a Prologix/AR488 adapter, a bus shared by the meters behind it |
 //! | [`connect`] | a [`Resource`] to an open link (the one place that knows them all) |
+//! | [`discover`] | LAN instruments on a subnet: the VXI-11 portmapper over UDP, then `*IDN?` |
 //! | [`transport`] | [`Transport`]: open by path or resource, write framed lines, read lines with a timeout, binary frames by length or silence ([`FrameLength`]), exact bytes and definite-length blocks, reopen |
 //! | [`traits`] | [`Instrument`], [`Voltmeter`], [`AngleReadout`], [`RotaryStage`], [`Chamber`], [`StageState`], [`StageStatus`] |
 //! | [`scpi`] | pure SCPI parsers: `*IDN?`, `SYST:ERR?`, `READ?` (overloads), scan lists |
@@ -92,6 +93,7 @@
 
 pub mod ascii_chamber;
 pub mod connect;
+pub mod discover;
 pub mod dmm34401a;
 pub mod dmm34465a;
 pub mod dmm3458a;

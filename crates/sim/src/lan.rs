@@ -134,6 +134,18 @@ impl LanHandle {
             format!("sim-{role}-vxi11"),
             Box::new(move || listen(s, core, serve_core)),
         )?);
+        if let Some(port) = portmapper_port {
+            let udp = std::net::UdpSocket::bind((host, port)).map_err(|source| SimError::Io {
+                path: format!("{role}'s portmapper on {host}:{port}/udp").into(),
+                source,
+            })?;
+            let s = Arc::clone(&state);
+            let core_port = u32::from(core_addr.port());
+            threads.push(spawn(
+                format!("sim-{role}-portmap-udp"),
+                Box::new(move || serve_portmapper_udp(&s, &udp, core_port)),
+            )?);
+        }
         if let Some(listener) = portmapper {
             let s = Arc::clone(&state);
             let core_port = u32::from(core_addr.port());
@@ -412,6 +424,41 @@ fn serve_portmapper(state: &LanState, mut stream: TcpStream, generation: u64, co
         if !ok {
             return;
         }
+    }
+}
+
+/// The portmapper over UDP (how VISA libraries find instruments: `GETPORT` sent to every
+/// address of a subnet or its broadcast address); silent while the instrument is vanished.
+fn serve_portmapper_udp(state: &LanState, socket: &std::net::UdpSocket, core_port: u32) {
+    let _ = socket.set_read_timeout(Some(POLL));
+    let mut buf = [0u8; 1024];
+    while !state.shared.shutdown.is_stopped() {
+        let Ok((n, from)) = socket.recv_from(&mut buf) else {
+            continue;
+        };
+        if !state.up.load(Ordering::SeqCst) {
+            continue;
+        }
+        let Some((xid, program, _version, procedure, mut args)) = parse_call(&buf[..n]) else {
+            continue;
+        };
+        if program != 100_000 || procedure != 3 {
+            continue;
+        }
+        let wanted = args.u32();
+        let mut reply = Vec::new();
+        for word in [xid, 1, 0, 0, 0, 0] {
+            push_u32(&mut reply, word);
+        }
+        push_u32(
+            &mut reply,
+            if wanted == Some(0x0607AF) {
+                core_port
+            } else {
+                0
+            },
+        );
+        let _ = socket.send_to(&reply, from);
     }
 }
 
