@@ -202,7 +202,9 @@ impl Dmm34465a {
             port: resource.to_owned(),
             reason,
         })?;
-        let transport = Transport::open(resource, settings, options.line.clone())?;
+        let mut transport = Transport::open(resource, settings, options.line.clone())?;
+        // An ASCII reading is at most 16 bytes and a comma.
+        transport.set_max_line_bytes(options.samples as usize * 17 + 64);
         let mut dmm = Dmm34465a {
             transport,
             options,

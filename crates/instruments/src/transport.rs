@@ -6,7 +6,8 @@
 //!
 //! - no complete line within the timeout: [`Error::Timeout`] when nothing came,
 //!   [`Error::Garbled`] when a partial line came (its bytes are kept in the error);
-//! - a line longer than [`MAX_LINE_BYTES`] without terminator: [`Error::Garbled`];
+//! - a line longer than [`MAX_LINE_BYTES`] (or [`Transport::set_max_line_bytes`]) without
+//!   terminator: [`Error::Garbled`];
 //! - any other I/O error (EIO, ENXIO, broken pipe, end of file): [`Error::Disconnected`],
 //!   after which the port is closed and [`Transport::reopen`] is the remedy.
 //!
@@ -69,6 +70,7 @@ pub struct Transport {
     port: Option<Box<dyn Link>>,
     pending: Vec<u8>,
     dsr: Dsr,
+    max_line_bytes: usize,
 }
 
 impl std::fmt::Debug for Transport {
@@ -112,6 +114,7 @@ impl Transport {
             port: None,
             pending: Vec::new(),
             dsr: Dsr::Unknown,
+            max_line_bytes: MAX_LINE_BYTES,
         };
         transport.open_port()?;
         Ok(transport)
@@ -120,6 +123,12 @@ impl Transport {
     /// How the link is named: the serial port's path or the resource name.
     pub fn path(&self) -> &str {
         &self.path
+    }
+
+    /// Allows reply lines up to `max_bytes` (default [`MAX_LINE_BYTES`]), for an instrument
+    /// that sends thousands of ASCII readings on one line; at most [`MAX_BLOCK_BYTES`].
+    pub fn set_max_line_bytes(&mut self, max_bytes: usize) {
+        self.max_line_bytes = max_bytes.clamp(MAX_LINE_BYTES, MAX_BLOCK_BYTES);
     }
 
     /// The settings the port was opened with.
@@ -215,13 +224,14 @@ impl Transport {
             if let Some(line) = self.take_line(&mut searched) {
                 return Ok(line);
             }
-            if self.pending.len() > MAX_LINE_BYTES {
+            let max_line = self.max_line_bytes;
+            if self.pending.len() > max_line {
                 let bytes = std::mem::take(&mut self.pending);
                 return Err(Error::Garbled {
                     port: self.path.clone(),
                     command: command.to_owned(),
                     reply: quoted_bytes(&bytes[..MAX_LINE_BYTES.min(bytes.len())]),
-                    reason: format!("more than {MAX_LINE_BYTES} bytes without a line terminator"),
+                    reason: format!("more than {max_line} bytes without a line terminator"),
                 });
             }
             let now = Instant::now();
