@@ -1,6 +1,5 @@
 //! From a [`Resource`] to an open [`Link`]: the one place that knows every kind of link
-//! (serial port, raw TCP socket, VXI-11, GPIB through an adapter; USBTMC resources parse but are
-//! refused for now).
+//! (serial port, raw TCP socket, VXI-11, USBTMC, GPIB through an adapter).
 
 use crate::error::{Error, Result};
 use crate::link::{connect_tcp, open_serial, Link, SerialLink, SocketLink};
@@ -27,12 +26,13 @@ pub fn open(resource: &Resource, settings: &PortSettings, shown: &str) -> Result
                 .map(|link| Box::new(link) as Box<dyn Link>)
                 .map_err(|e| open_error(e.to_string()))
         }
-        Resource::Usbtmc { .. } => Err(Error::Config {
-            port: shown.to_owned(),
-            reason: "USBTMC is not supported yet: connect the meter's LAN port and use \
-                     TCPIP::HOST::5025::SOCKET or TCPIP::HOST::inst0::INSTR"
-                .into(),
-        }),
+        Resource::Usbtmc {
+            vendor_id,
+            product_id,
+            serial,
+        } => crate::usbtmc::UsbtmcLink::open(*vendor_id, *product_id, serial)
+            .map(|link| Box::new(link) as Box<dyn Link>)
+            .map_err(|e| open_error(e.to_string())),
         Resource::Gpib { address, secondary } => {
             let adapter_text = settings.gpib_adapter.as_deref().ok_or_else(|| Error::Config {
                 port: shown.to_owned(),

@@ -15,6 +15,7 @@
 //! | [`resource`] | [`Resource`]: VISA resource names (`TCPIP::H::5025::SOCKET`, `TCPIP::H::inst0::INSTR`, `GPIB::22::INSTR`, `USB::...`, serial paths), [`GpibAdapter`] |
 //! | [`link`] | the [`link::Link`] trait under the transport, the serial and TCP socket links, [`link::WIRE`] |
 //! | [`vxi11`] | VXI-11 client: ONC RPC, XDR, portmapper, core channel |
+//! | [`usbtmc`] | USBTMC messages and a link over `nusb` (no libusb) |
 //! | [`prologix`] | GPIB through a Prologix/AR488 adapter, a bus shared by the meters behind it |
 //! | [`connect`] | a [`Resource`] to an open link (the one place that knows them all) |
 //! | [`discover`] | LAN instruments on a subnet: the VXI-11 portmapper over UDP, then `*IDN?` |
@@ -115,6 +116,7 @@ pub mod smc100;
 pub mod smc100_reply;
 pub mod traits;
 pub mod transport;
+pub mod usbtmc;
 pub mod vxi11;
 pub mod watlow_f4;
 

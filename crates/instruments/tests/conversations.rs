@@ -174,3 +174,25 @@ fn the_3458a_driver_and_the_prologix_link_speak_the_manuals_conversation() {
         assert_eq!(outcome.unwrap(), conversation.volts, "{what}");
     }
 }
+
+/// A USBTMC meter that is not plugged in: an open error naming the resource and what USB
+/// devices there are (none on a CI machine), never a panic.
+#[test]
+fn a_usbtmc_meter_that_is_absent_is_an_open_error_naming_it() {
+    let resource = "USB0::0x2A8D::0x0101::MY57500123::0::INSTR";
+    let error = Dmm34465a::open(
+        resource,
+        Dmm34465a::default_settings(),
+        Dmm34465aOptions::default(),
+    )
+    .unwrap_err();
+    assert!(
+        matches!(error, trical_instruments::Error::Open { .. }),
+        "{error:?}"
+    );
+    let text = error.to_string();
+    assert!(
+        text.contains("USB::0x2A8D::0x0101::MY57500123::INSTR"),
+        "{text}"
+    );
+}
