@@ -155,17 +155,26 @@ fn main() {
                 continue;
             }
             match page.get(&seq.to_string()).and_then(|v| v.as_f64()) {
-                Some(on_screen) => latencies_s.push(((on_screen - at) / 1e3).max(0.0)),
+                // Raw: a page may see an event before the daemon's own client does (two
+                // clients of one stream), which is a negative latency; it is counted and
+                // kept, not clamped.
+                Some(on_screen) => latencies_s.push((on_screen - at) / 1e3),
                 None => missing += 1,
             }
         }
     }
     latencies_s.sort_by(f64::total_cmp);
+    let negative = latencies_s.iter().filter(|l| **l < 0.0).count();
+    let most_negative = latencies_s.first().copied().unwrap_or(0.0).min(0.0);
+    // A missing event never reached the screen: it counts as slower than every sample.
+    let mut with_missing = latencies_s.clone();
+    with_missing.extend(std::iter::repeat_n(f64::INFINITY, missing));
     let (p50, p95, max) = (
         percentile(&latencies_s, 0.5),
         percentile(&latencies_s, 0.95),
         *latencies_s.last().unwrap(),
     );
+    let p95_with_missing = percentile(&with_missing, 0.95);
     let first_load = shown["firstLoad"].as_object().unwrap();
     let page_bytes: f64 = ["/", "/console.js", "/console.css"]
         .iter()
@@ -178,11 +187,18 @@ fn main() {
         latencies_s.len()
     );
     println!(
-        "event to screen: p50 {:.3} s, p95 {:.3} s ({:.2}x the 0.5 s target), max {:.3} s",
+        "event to screen: p50 {:.3} s, p95 {:.3} s ({:.2}x the 0.5 s target), max {:.3} s; \
+         {negative} negative samples (down to {most_negative:.3} s, the page ahead of the \
+         daemon's own client); p95 counting the {missing} missing as never shown: {}",
         p50,
         p95,
         p95 / TARGET_P95_S,
-        max
+        max,
+        if p95_with_missing.is_finite() {
+            format!("{p95_with_missing:.3} s")
+        } else {
+            "infinite".to_owned()
+        }
     );
     println!(
         "first load: {:.0} kB (page, script, style; {:.2}x the 500 kB target), {:.0} kB with the \

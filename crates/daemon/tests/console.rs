@@ -107,6 +107,7 @@ async fn kill_and_restart_under_the_page() {
     })
     .await
     .expect("20 stops within 30 s");
+    let killed_ms = epoch_ms();
     let status = daemon_a.kill();
     assert_eq!(status.signal(), Some(9), "daemon A was killed by SIGKILL");
     let _ = timeout(Duration::from_secs(5), operator_a).await;
@@ -125,6 +126,7 @@ async fn kill_and_restart_under_the_page() {
     let mut api = timeout(Duration::from_secs(25), daemon_b.connect())
         .await
         .expect("daemon B answers");
+    let restarted_ms = epoch_ms();
     let seen_b = Arc::new(Mutex::new(Vec::new()));
     let operator_b = tokio::spawn(operate(
         api.clone(),
@@ -188,14 +190,46 @@ async fn kill_and_restart_under_the_page() {
         reconnecting.is_some_and(|i| states[i + 1..].contains(&"live")),
         "the page says it reconnects, then is live again: {states:?}"
     );
-    // While the daemon is down Chromium logs each refused retry; nothing else may appear.
+    // While the daemon is down Chromium logs each refused retry, and at the kill itself the
+    // streams the kill cut (the run's event stream: Chromium says
+    // ERR_INCOMPLETE_CHUNKED_ENCODING, at most one per open stream). Nothing else may appear:
+    // a refused connection only between the kill and the restart (a retry sent just before
+    // daemon B listened may be logged up to a second after it answers), a cut stream only
+    // within a second of the kill.
+    let mut cut_streams = 0;
     for problem in shown["problems"].as_array().unwrap() {
         let text = problem.as_str().unwrap();
+        let at_ms: u64 = text
+            .strip_prefix("[t=")
+            .and_then(|rest| rest.split(']').next())
+            .and_then(|t| t.parse().ok())
+            .unwrap_or_else(|| panic!("a problem without its time: {text}"));
+        if text.contains("net::ERR_INCOMPLETE_CHUNKED_ENCODING") {
+            cut_streams += 1;
+            assert!(
+                (killed_ms..=killed_ms + 1000).contains(&at_ms),
+                "a cut stream {} ms after the kill: {text}",
+                at_ms as i64 - killed_ms as i64
+            );
+            continue;
+        }
         assert!(
-            text.contains("ERR_CONNECTION_REFUSED") || text.contains("Failed to load resource"),
+            text.contains("net::ERR_CONNECTION_REFUSED"),
             "an unexpected console problem: {text}"
         );
+        assert!(
+            (killed_ms..=restarted_ms + 1000).contains(&at_ms),
+            "a refused connection outside the outage ({killed_ms}..{restarted_ms} ms): {text}"
+        );
     }
+    assert!(cut_streams <= 2, "{cut_streams} streams cut by one kill");
+}
+
+/// Milliseconds since the Unix epoch (the browser's `Date.now()` clock).
+fn epoch_ms() -> u64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_millis() as u64)
 }
 
 /// Sends `request` to `addr` and reads what comes back until the peer closes (5 s at most).

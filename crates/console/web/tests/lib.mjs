@@ -10,16 +10,17 @@ export async function launch() {
   return chromium.launch({ executablePath: CHROMIUM, args: ["--no-sandbox"] });
 }
 
-/** A page whose console warnings/errors and uncaught errors land in `problems`. */
+/** A page whose console warnings/errors and uncaught errors land in `problems`, each marked
+ * `[t=<ms since the epoch>]` (so a test can tell when it happened). */
 export async function watchedPage(context, problems, label = "page") {
   const page = await context.newPage();
   globalThis.lastPage = page;
   page.on("console", (m) => {
     if (m.type() === "error" || m.type() === "warning") {
-      problems.push(`${label} console ${m.type()}: ${m.text()}`);
+      problems.push(`[t=${Date.now()}] ${label} console ${m.type()}: ${m.text()}`);
     }
   });
-  page.on("pageerror", (e) => problems.push(`${label} page error: ${e.message}`));
+  page.on("pageerror", (e) => problems.push(`[t=${Date.now()}] ${label} page error: ${e.message}`));
   return page;
 }
 
