@@ -480,3 +480,117 @@ async fn a_read_only_data_directory_is_refused_at_start_naming_the_path() {
         "{err}"
     );
 }
+
+/// A disk fault is seen where an operator looks (`/metrics`, the index's list of runs, the
+/// `[notify]` hook) and, past `[faults] suspend_limit_s`, fails the run with the reason; what
+/// was recorded stays on disk.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_disk_fault_reaches_metrics_index_and_notify_and_past_the_limit_fails_the_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("data");
+    let _tmpfs = Tmpfs::mount(&data, 16 * 1024);
+    let notified = dir.path().join("notified.jsonl");
+    let hook = dir.path().join("notify.sh");
+    std::fs::write(
+        &hook,
+        format!(
+            "#!/bin/sh\ncat >> '{}'\necho >> '{}'\n",
+            notified.display(),
+            notified.display()
+        ),
+    )
+    .unwrap();
+    std::fs::set_permissions(&hook, std::os::unix::fs::PermissionsExt::from_mode(0o755)).unwrap();
+    let bench = bench(dir.path(), Stand::Manual);
+    let text = format!(
+        "{}\n[metrics]\nlisten = \"127.0.0.1:0\"\n[notify]\ncommand = [\"{}\"]\n",
+        config_text(Stand::Manual, ""),
+        hook.display()
+    );
+    let config = config(dir.path(), &text);
+    assert_eq!(config.faults.suspend_limit_s, 3.0);
+    let running = daemon(&config, &bench).await;
+    let mut api = client(&running).await;
+    let run = start_standard(&mut api, "SN-LIMIT").await;
+    let _watcher = tokio::spawn(operate(
+        client(&running).await,
+        Arc::clone(&bench),
+        run.id.clone(),
+    ));
+    wait_for_stops(&mut api, &run.id, 5, Duration::from_secs(60)).await;
+    let filler = data.join("filler.bin");
+    fill(&filler);
+    let suspended = wait_suspended(&mut api, &run.id).await;
+    assert!(
+        suspended.last_fault.contains("data disk full"),
+        "{}",
+        suspended.last_fault
+    );
+
+    // /metrics: the run's state is suspended, and the suspension is counted.
+    let metrics = scrape(running.metrics_addr.unwrap()).await;
+    assert!(
+        metrics.contains("trical_run_state{state=\"suspended\"} 1"),
+        "{}",
+        metrics
+            .lines()
+            .filter(|l| l.starts_with("trical_run_state"))
+            .collect::<Vec<_>>()
+            .join("\n")
+    );
+    // The index (ListRuns) lists the run as suspended.
+    let listed = api
+        .list_runs(pb::ListRunsRequest::default())
+        .await
+        .unwrap()
+        .into_inner();
+    let entry = listed
+        .runs
+        .iter()
+        .find(|r| r.id == run.id)
+        .expect("the run is listed");
+    assert_eq!(entry.state(), pb::RunState::Suspended, "{entry:?}");
+
+    // Past the limit (3 s), still full: the run fails, naming the limit and the disk.
+    let failed = wait_for_state(
+        &mut api,
+        &run.id,
+        pb::RunState::Failed,
+        Duration::from_secs(30),
+    )
+    .await;
+    assert!(
+        failed.last_fault.contains("suspend limit") && failed.last_fault.contains("data disk full"),
+        "{}",
+        failed.last_fault
+    );
+    std::fs::remove_file(&filler).unwrap();
+    // The hook heard the suspension and the failure (it runs outside the full disk).
+    let deadline = std::time::Instant::now() + Duration::from_secs(20);
+    let heard = loop {
+        let heard = std::fs::read_to_string(&notified).unwrap_or_default();
+        if heard.contains("FAILED")
+            || heard.contains("failed")
+            || std::time::Instant::now() > deadline
+        {
+            break heard;
+        }
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    };
+    assert!(
+        heard.contains("data disk full"),
+        "the hook's events: {heard}"
+    );
+    assert!(
+        heard.to_lowercase().contains("suspend"),
+        "the hook's events: {heard}"
+    );
+    assert!(
+        heard.to_lowercase().contains("failed"),
+        "the hook's events: {heard}"
+    );
+    // Every stop recorded before the fault is still in readings.csv.
+    let rows = readings_rows(&data, &run.id);
+    assert_eq!(rows.len() as u32, failed.stops_done, "{rows:?}");
+    assert!(rows.len() >= 5);
+}
