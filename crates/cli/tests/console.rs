@@ -6,6 +6,8 @@
 
 mod common;
 
+use std::time::Duration;
+
 use common::Lab;
 use trical_testkit::browser::run_script;
 
@@ -442,4 +444,97 @@ fn the_comparison_view_and_the_check_standards_charts_show_the_daemons_judgement
             .count();
         assert_eq!(page["marked"], marked as u64, "{page} vs {cli}");
     }
+}
+
+/// A run suspended by a vanished voltmeter: the run view's banner says SUSPENDED with the
+/// daemon's own fault text, its "remaining" is the daemon's ETA, and the Bench view's disk
+/// cell is the data disk's free and total bytes as GetBench gives them.
+#[test]
+fn the_run_views_banner_and_eta_and_the_bench_views_disk_are_the_daemons() {
+    let dir = tempfile::tempdir().unwrap();
+    let lab = Lab::start_patient(dir.path());
+    let started = lab.json(&["run", "start", "--unit", "BANNER-1"]);
+    let id = started["id"].as_str().unwrap().to_string();
+    let mut watch = lab.trical();
+    watch.args(["watch", &id, "--yes", "--plain"]);
+    let watcher = std::thread::spawn(move || watch.output().unwrap());
+    let run_of = |lab: &Lab| -> serde_json::Value {
+        lab.json(&["runs"])["runs"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|r| r["id"] == id.as_str())
+            .cloned()
+            .unwrap()
+    };
+    let deadline = std::time::Instant::now() + Duration::from_secs(60);
+    while run_of(&lab)["stopsDone"].as_u64().unwrap_or(0) < 4 {
+        assert!(std::time::Instant::now() < deadline, "no progress");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let sim = lab.sim();
+    sim.inject(trical_sim::Fault::Vanish {
+        role: trical_sim::Role::DmmY,
+    })
+    .unwrap();
+    let suspended = lab.wait_for(&id, "suspended");
+    let env = [
+        ("CONSOLE_URL", lab.web_url.as_str()),
+        ("RUN_ID", id.as_str()),
+    ];
+    let shown = run_script("banner.mjs", &env);
+    let now = run_of(&lab);
+    let bench = lab.json(&["bench"]);
+    sim.reappear(trical_sim::Role::DmmY).unwrap();
+    let out = watcher.join().unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+
+    // The fault's text may move on while suspended (a timeout, then the port gone): the
+    // banner is the daemon's text of a moment before or after the page read it.
+    let before = suspended["lastFault"].as_str().unwrap();
+    let after = now["lastFault"].as_str().unwrap();
+    assert!(before.starts_with("dmm_y (dmm-34401a on "), "{before}");
+    let banner = shown["banner"].as_str().unwrap();
+    assert!(
+        banner == format!("SUSPENDED: {before}") || banner == format!("SUSPENDED: {after}"),
+        "the banner {banner:?}, the daemon's fault {before:?} then {after:?}"
+    );
+    assert_eq!(shown["bannerClass"], "banner banner-fault");
+    assert_eq!(shown["state"], "SUSPENDED");
+    // h:mm:ss on the page; the daemon's eta_s a moment later (it may move while suspended).
+    let eta_text = shown["eta"].as_str().unwrap();
+    let parts: Vec<f64> = eta_text.split(':').map(|p| p.parse().unwrap()).collect();
+    assert_eq!(parts.len(), 3, "{eta_text}");
+    let page_eta_s = parts[0] * 3600.0 + parts[1] * 60.0 + parts[2];
+    let eta_s = now["etaS"].as_f64().unwrap();
+    assert!(
+        (page_eta_s - eta_s).abs() <= 2.0_f64.max(0.1 * eta_s),
+        "page {eta_text} ({page_eta_s} s) vs the daemon's {eta_s} s"
+    );
+    let bytes = |key: &str| -> f64 {
+        let value = &bench[key];
+        value
+            .as_f64()
+            .or_else(|| value.as_str().and_then(|s| s.parse().ok()))
+            .unwrap_or_else(|| panic!("{key} in {bench}"))
+    };
+    let (free, total) = (bytes("dataDiskFreeBytes"), bytes("dataDiskTotalBytes"));
+    let disk = shown["disk"].as_str().unwrap();
+    let (page_free, page_total) = disk
+        .split_once(" / ")
+        .map(|(f, t)| {
+            let mb = |s: &str| s.trim_end_matches(" MB").parse::<f64>().unwrap();
+            (mb(f), mb(t))
+        })
+        .unwrap();
+    assert_eq!(page_total, (total / 1e6).round(), "{disk} vs {total} bytes");
+    assert!(
+        (page_free - free / 1e6).abs() <= 2.0,
+        "{disk} vs {free} bytes free"
+    );
+    assert_no_console_problems(&shown);
 }

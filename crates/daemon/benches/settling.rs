@@ -15,7 +15,7 @@
 //! Bench time is simulated seconds from the run's start to its end. Accuracy: the gravity
 //! check's worst |g_p - g| and the worst coefficient error, medians over the seeds.
 //!
-//! `cargo bench -p tricald --bench settling` (`-- seeds N`, default 6).
+//! `cargo bench -p tricald --bench settling` (`-- seeds N`, default 8).
 
 #[path = "../tests/common/mod.rs"]
 mod common;
@@ -34,7 +34,7 @@ fn main() {
         .skip_while(|a| a != "seeds")
         .nth(1)
         .and_then(|n| n.parse().ok())
-        .unwrap_or(6);
+        .unwrap_or(8);
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
         .enable_all()

@@ -116,6 +116,15 @@ impl Lab {
         Self::start_with_bench_and_plan(dir, "", &bench, &plan, 1.0 * 0.0005)
     }
 
+    /// Starts a daemon in `dir` that waits up to two minutes for a lost instrument (the
+    /// others fail a run after 3 s), so a test can look at a suspended run.
+    pub fn start_patient(dir: &Path) -> Lab {
+        std::fs::write(dir.join("sim-bench.toml"), bench_config_text(U0_V)).unwrap();
+        let text =
+            daemon_config_text("").replace("suspend_limit_s = 3.0", "suspend_limit_s = 120.0");
+        Self::start_from_text(dir, &text)
+    }
+
     /// The simulated bench the daemon runs on (to inject faults).
     pub fn sim(&self) -> std::sync::Arc<trical_sim::RunningBench> {
         let daemon = self.daemon.as_ref().expect("the daemon runs");
@@ -140,6 +149,13 @@ impl Lab {
             "[plan]\nsettle_s = 0.0\n",
             &format!("[plan]\nsettle_s = {settle_s}\n{plan}"),
         );
+        std::fs::write(&path, &text).unwrap();
+        Self::start_from_text(dir, &text)
+    }
+
+    /// Starts a daemon in `dir` with the config `text` (the sim's file already written).
+    fn start_from_text(dir: &Path, text: &str) -> Lab {
+        let path = dir.join("tricald.toml");
         std::fs::write(&path, text).unwrap();
         let config = Config::load(&path).unwrap();
         let runtime = tokio::runtime::Builder::new_multi_thread()
