@@ -44,6 +44,15 @@ fn script_limit() -> std::time::Duration {
 /// Runs `tests/<script>` with `env`; returns its `RESULT` JSON, or panics with its output
 /// (also when it runs past [`script_limit`], killed).
 pub fn run_script(script: &str, env: &[(&str, &str)]) -> serde_json::Value {
+    run_script_within(script, env, script_limit())
+}
+
+/// [`run_script`], killing the script after `limit`.
+pub fn run_script_within(
+    script: &str,
+    env: &[(&str, &str)],
+    limit: std::time::Duration,
+) -> serde_json::Value {
     require_browser_tools();
     let web = console_web_dir();
     let failure_dir = tempfile::tempdir().expect("a temporary directory");
@@ -64,7 +73,6 @@ pub fn run_script(script: &str, env: &[(&str, &str)]) -> serde_json::Value {
         .stdout(std::fs::File::create(&out_path).expect("a stdout file"))
         .stderr(std::fs::File::create(&err_path).expect("a stderr file"));
     let mut child = command.spawn().expect("node runs");
-    let limit = script_limit();
     let started = std::time::Instant::now();
     let status = loop {
         if let Some(status) = child.try_wait().expect("waiting for node") {
