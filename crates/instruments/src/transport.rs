@@ -219,7 +219,6 @@ impl Transport {
     pub fn read_line_within(&mut self, command: &str, timeout: Duration) -> Result<Vec<u8>> {
         let deadline = Instant::now() + timeout;
         let mut searched = 0;
-        let mut chunk = [0u8; 256];
         loop {
             if let Some(line) = self.take_line(&mut searched) {
                 return Ok(line);
@@ -238,29 +237,7 @@ impl Transport {
             if now >= deadline {
                 return Err(self.timed_out(command, timeout));
             }
-            let path = &self.path;
-            let port = self.port.as_mut().ok_or_else(|| closed(path, command))?;
-            let read = port.read(&mut chunk, deadline - now);
-            match read {
-                Ok(0) => {
-                    let eof = io::Error::new(io::ErrorKind::UnexpectedEof, "end of file");
-                    return Err(self.lost(command, &eof));
-                }
-                Ok(n) => {
-                    tracing::trace!(target: WIRE, port = %self.path,
-                        bytes = %quoted_bytes(&chunk[..n]), "received");
-                    self.pending.extend_from_slice(&chunk[..n]);
-                }
-                Err(e) if e.kind() == io::ErrorKind::TimedOut => {
-                    return Err(self.timed_out(command, timeout))
-                }
-                Err(e)
-                    if matches!(
-                        e.kind(),
-                        io::ErrorKind::Interrupted | io::ErrorKind::WouldBlock
-                    ) => {}
-                Err(e) => return Err(self.lost(command, &e)),
-            }
+            self.receive(command, 256, deadline - now)?;
         }
     }
 
@@ -282,7 +259,6 @@ impl Transport {
     ) -> Result<Vec<u8>> {
         let deadline = Instant::now() + timeout;
         let mut last_byte = (!self.pending.is_empty()).then(Instant::now);
-        let mut chunk = [0u8; 256];
         loop {
             let wanted = length(&self.pending);
             let complete = match wanted {
@@ -334,32 +310,12 @@ impl Transport {
                         .max(Duration::from_micros(100)),
                 );
             }
-            let path = &self.path;
-            let port = self.port.as_mut().ok_or_else(|| closed(path, command))?;
             let want = match wanted {
-                FrameLength::Total(n) => n.saturating_sub(self.pending.len()).clamp(1, chunk.len()),
-                FrameLength::UntilSilence => chunk.len(),
+                FrameLength::Total(n) => n.saturating_sub(self.pending.len()).clamp(1, 256),
+                FrameLength::UntilSilence => 256,
             };
-            let read = port.read(&mut chunk[..want], wait);
-            match read {
-                Ok(0) => {
-                    let eof = io::Error::new(io::ErrorKind::UnexpectedEof, "end of file");
-                    return Err(self.lost(command, &eof));
-                }
-                Ok(n) => {
-                    tracing::trace!(target: WIRE, port = %self.path,
-                        bytes = %quoted_bytes(&chunk[..n]), "received");
-                    self.pending.extend_from_slice(&chunk[..n]);
-                    last_byte = Some(Instant::now());
-                }
-                Err(e)
-                    if matches!(
-                        e.kind(),
-                        io::ErrorKind::TimedOut
-                            | io::ErrorKind::Interrupted
-                            | io::ErrorKind::WouldBlock
-                    ) => {}
-                Err(e) => return Err(self.lost(command, &e)),
+            if self.receive(command, want, wait)? > 0 {
+                last_byte = Some(Instant::now());
             }
         }
     }
@@ -380,7 +336,6 @@ impl Transport {
             });
         }
         let deadline = Instant::now() + timeout;
-        let mut chunk = vec![0u8; 4096];
         while self.pending.len() < n {
             let now = Instant::now();
             if now >= deadline {
@@ -402,28 +357,7 @@ impl Transport {
                     }
                 });
             }
-            let want = (n - self.pending.len()).min(chunk.len());
-            let path = &self.path;
-            let port = self.port.as_mut().ok_or_else(|| closed(path, command))?;
-            match port.read(&mut chunk[..want], deadline - now) {
-                Ok(0) => {
-                    let eof = io::Error::new(io::ErrorKind::UnexpectedEof, "end of file");
-                    return Err(self.lost(command, &eof));
-                }
-                Ok(got) => {
-                    tracing::trace!(target: WIRE, port = %self.path,
-                        bytes = %hex_bytes(&chunk[..got.min(64)]), "received");
-                    self.pending.extend_from_slice(&chunk[..got]);
-                }
-                Err(e)
-                    if matches!(
-                        e.kind(),
-                        io::ErrorKind::TimedOut
-                            | io::ErrorKind::Interrupted
-                            | io::ErrorKind::WouldBlock
-                    ) => {}
-                Err(e) => return Err(self.lost(command, &e)),
-            }
+            self.receive(command, n - self.pending.len(), deadline - now)?;
         }
         Ok(self.pending.drain(..n).collect())
     }
@@ -488,6 +422,39 @@ impl Transport {
         self.discard_input_before(command)?;
         self.write_line(command)?;
         self.read_line_within(command, timeout)
+    }
+
+    /// Reads at most `want` bytes (up to 4096) within `wait` onto the pending bytes; the
+    /// number received, 0 when nothing came in time. The end of the link or an I/O error
+    /// loses it ([`Error::Disconnected`]).
+    fn receive(&mut self, command: &str, want: usize, wait: Duration) -> Result<usize> {
+        let mut chunk = [0u8; 4096];
+        let want = want.clamp(1, chunk.len());
+        let path = &self.path;
+        let port = self.port.as_mut().ok_or_else(|| closed(path, command))?;
+        match port.read(&mut chunk[..want], wait) {
+            Ok(0) => {
+                let eof = io::Error::new(io::ErrorKind::UnexpectedEof, "end of file");
+                Err(self.lost(command, &eof))
+            }
+            Ok(n) => {
+                tracing::trace!(target: WIRE, port = %self.path,
+                    bytes = %quoted_bytes(&chunk[..n]), "received");
+                self.pending.extend_from_slice(&chunk[..n]);
+                Ok(n)
+            }
+            Err(e)
+                if matches!(
+                    e.kind(),
+                    io::ErrorKind::TimedOut
+                        | io::ErrorKind::Interrupted
+                        | io::ErrorKind::WouldBlock
+                ) =>
+            {
+                Ok(0)
+            }
+            Err(e) => Err(self.lost(command, &e)),
+        }
     }
 
     fn open_port(&mut self) -> Result<()> {
