@@ -173,3 +173,67 @@ async fn a_lan_meter_dropped_mid_run_suspends_it_until_it_answers_again() {
         );
     }
 }
+
+/// A LAN cable pulled looks like a meter that hears and never answers (its replies lost): the
+/// reads time out, the run is SUSPENDED naming the meter and its resource, and once replies
+/// flow again it resumes by itself and completes 54/54.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_lan_meter_that_stops_answering_suspends_the_run_until_it_answers() {
+    let dir = tempfile::tempdir().unwrap();
+    let bench = bench_with(dir.path(), Voltmeters::Three34465a);
+    std::fs::write(
+        dir.path().join("sim-meters.toml"),
+        "time_scale = 0.0005\n[instruments]\nvoltmeters = \"three_34465a\"\n",
+    )
+    .unwrap();
+    let text = config_text(Stand::Manual, "config = \"sim-meters.toml\"")
+        .replace(
+            &dmm_lines(Voltmeters::Three34401a),
+            &dmm_lines(Voltmeters::Three34465a),
+        )
+        .replace("suspend_limit_s = 3.0", "suspend_limit_s = 60.0");
+    let config = config(dir.path(), &text);
+    let daemon = daemon(&config, &bench).await;
+    let mut api = client(&daemon).await;
+    let run = api.start_run(request()).await.unwrap().into_inner();
+    let operator = tokio::spawn(operate(
+        client(&daemon).await,
+        bench.clone(),
+        run.id.clone(),
+    ));
+    let resource = bench.port(Role::DmmZ).unwrap();
+    wait_for_stops(&mut api, &run.id, 5, Duration::from_secs(60)).await;
+    bench
+        .inject(Fault::DropReplies {
+            role: Role::DmmZ,
+            count: 12,
+        })
+        .unwrap();
+    let suspended = wait_for_state(
+        &mut api,
+        &run.id,
+        pb::RunState::Suspended,
+        Duration::from_secs(60),
+    )
+    .await;
+    assert!(
+        suspended.last_fault.starts_with("dmm_z (dmm-34465a on ")
+            && suspended.last_fault.contains(&resource)
+            && suspended.last_fault.contains("timed out"),
+        "{}",
+        suspended.last_fault
+    );
+    tokio::time::timeout(Duration::from_secs(180), operator)
+        .await
+        .expect("the run ends once the meter answers")
+        .unwrap();
+    let done = common::get_run(&mut api, run.id.clone()).await;
+    assert_eq!(done.state(), pb::RunState::Completed, "{}", done.last_fault);
+    assert_eq!(done.stops_done, 54);
+    assert_eq!(
+        bench.remaining_faults(Role::DmmZ).drop,
+        0,
+        "every dropped reply was asked for"
+    );
+    daemon.shutdown().await;
+}
