@@ -538,3 +538,129 @@ fn the_run_views_banner_and_eta_and_the_bench_views_disk_are_the_daemons() {
     );
     assert_no_console_problems(&shown);
 }
+
+/// Milliseconds since the Unix epoch (the browser's `Date.now()` clock).
+fn epoch_ms() -> u64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_millis() as u64)
+}
+
+/// A waiting run is seen from every view: the page on Bench, a run started from the CLI shows
+/// its prompt in the attention bar within a second, the tab's title says what it waits for,
+/// Accept there does the mounting; on History a fault injected mid-run shows, and the second
+/// mounting is accepted there too; the run completes.
+#[test]
+fn a_waiting_run_is_seen_and_answered_from_the_bench_and_history_views() {
+    let dir = tempfile::tempdir().unwrap();
+    let lab = Lab::start_patient(dir.path());
+    let ready = dir.path().join("page-ready");
+    let fault_seen = dir.path().join("fault-seen");
+    let (url, ready_s, fault_s) = (
+        lab.web_url.clone(),
+        ready.display().to_string(),
+        fault_seen.display().to_string(),
+    );
+    let page = std::thread::spawn(move || {
+        run_script(
+            "waiting.mjs",
+            &[
+                ("CONSOLE_URL", url.as_str()),
+                ("UNIT", "WAIT-1"),
+                ("READY_FILE", ready_s.as_str()),
+                ("FAULT_SEEN_FILE", fault_s.as_str()),
+            ],
+        )
+    });
+    let deadline = std::time::Instant::now() + Duration::from_secs(60);
+    while !ready.exists() {
+        assert!(
+            std::time::Instant::now() < deadline,
+            "the page never opened"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let started_ms = epoch_ms();
+    let started = lab.json(&["run", "start", "--unit", "WAIT-1"]);
+    let id = started["id"].as_str().unwrap().to_string();
+    let stops = |lab: &Lab| -> u64 {
+        lab.json(&["runs"])["runs"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|r| r["id"] == id.as_str())
+            .map_or(0, |r| r["stopsDone"].as_u64().unwrap_or(0))
+    };
+    while stops(&lab) < 4 {
+        assert!(
+            std::time::Instant::now() < deadline + Duration::from_secs(60),
+            "no progress"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let sim = lab.sim();
+    sim.inject(trical_sim::Fault::Vanish {
+        role: trical_sim::Role::DmmY,
+    })
+    .unwrap();
+    let seen_deadline = std::time::Instant::now() + Duration::from_secs(60);
+    while !fault_seen.exists() {
+        assert!(
+            std::time::Instant::now() < seen_deadline,
+            "the page never showed the fault"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    sim.reappear(trical_sim::Role::DmmY).unwrap();
+    let shown = page.join().unwrap();
+    let done = lab.wait_for(&id, "completed");
+    assert_eq!(done["stopsDone"], 54);
+
+    let mountings = shown["mountings"].as_array().unwrap();
+    assert_eq!(mountings.len(), 2, "{shown}");
+    let first = &mountings[0];
+    assert!(
+        first["view"].as_str().unwrap().starts_with("#/bench"),
+        "{first}"
+    );
+    assert_eq!(first["title"], "Waiting: mount M1 - trical", "{first}");
+    assert!(
+        first["text"].as_str().unwrap().starts_with("Waiting: "),
+        "{first}"
+    );
+    let shown_after_ms = first["at"].as_u64().unwrap() - started_ms;
+    eprintln!("the first prompt showed on the Bench view {shown_after_ms} ms after StartRun");
+    assert!(
+        shown_after_ms <= 1000,
+        "the prompt showed {shown_after_ms} ms after the run started"
+    );
+    let second = &mountings[1];
+    assert!(
+        second["view"]
+            .as_str()
+            .unwrap()
+            .starts_with("#/history/WAIT-1"),
+        "{second}"
+    );
+    assert_eq!(second["title"], "Waiting: mount M2 - trical", "{second}");
+    let fault = &shown["fault"];
+    assert!(
+        fault["view"].as_str().unwrap().starts_with("#/history/"),
+        "{fault}"
+    );
+    assert!(
+        fault["text"]
+            .as_str()
+            .unwrap()
+            .starts_with("SUSPENDED: dmm_y (dmm-34401a on "),
+        "{fault}"
+    );
+    assert!(
+        fault["title"]
+            .as_str()
+            .unwrap()
+            .starts_with("SUSPENDED: dmm_y"),
+        "{fault}"
+    );
+    assert_no_console_problems(&shown);
+}

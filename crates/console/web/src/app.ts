@@ -3,6 +3,7 @@ import { Code } from "@connectrpc/connect";
 import type { BenchInfo } from "../gen/trical/v1/bench_pb";
 import { setRole } from "./access";
 import { clearToken, client, errorCode, errorText, getToken, isAbort, setToken } from "./api";
+import { startAttention } from "./attention";
 import { bindConnection } from "./conn";
 import { h, setText, sleep } from "./dom";
 import { startRouter, type Route, type View } from "./router";
@@ -172,14 +173,20 @@ export async function startApp(): Promise<void> {
     nav,
   );
   const main = h("main", { id: "view" });
+  const attention = h("div", { testid: "attention", class: "attention", role: "alert", hidden: true });
   const loading = h("p", { class: "error", testid: "connect-error", role: "alert" });
-  document.getElementById("app")!.replaceChildren(bar, main);
+  document.getElementById("app")!.replaceChildren(bar, attention, main);
   main.appendChild(loading);
   bindConnection(connEl);
   updateNav();
 
   const info = await connect((t) => setText(loading, `cannot reach the daemon: ${t}`));
   showInfo(info);
+  // The landing view is the active run when there is one.
+  if ((location.hash === "" || location.hash === "#" || location.hash === "#/") && info.activeRunId) {
+    history.replaceState(null, "", `#/run/${encodeURIComponent(info.activeRunId)}`);
+  }
+  startAttention(attention);
   const views: Record<string, View> = {
     bench: benchView,
     start: startView,
