@@ -275,6 +275,13 @@ fn every_view_of_a_temperature_run_is_free_of_console_errors_on_a_laptop_and_a_t
             facts["overflow"].as_f64().unwrap() <= 0.0,
             "{view}: the page is wider than the screen: {facts}"
         );
+        for plot in facts["plots"].as_array().unwrap() {
+            assert!(
+                plot["computerTicks"].as_array().unwrap().is_empty(),
+                "{view}: tick labels in computer notation: {plot}"
+            );
+            assert_eq!(plot["legendOnData"], 0, "{view}: a legend on the data: {plot}");
+        }
     }
 }
 

@@ -61,11 +61,22 @@ export function niceTicks(lo: number, hi: number, n = 5): { ticks: number[]; ste
   return { ticks, step };
 }
 
-/** A tick label with just the decimals its step needs. */
+const SUPERSCRIPT: Record<string, string> = { "-": "⁻", "0": "⁰", "1": "¹", "2": "²", "3": "³", "4": "⁴", "5": "⁵", "6": "⁶", "7": "⁷", "8": "⁸", "9": "⁹" };
+
+/**
+ * A tick label as a person writes it, with just the digits its step needs: "0.25", "1200";
+ * beyond five decimals or 10⁷, a mantissa times a power of ten ("2×10⁻⁷", "-1.5×10⁻⁶"), and
+ * zero as "0".
+ */
 export function tickLabel(v: number, step: number): string {
   const dec = Math.max(0, -Math.floor(Math.log10(step) + 1e-9));
-  if (dec > 8 || Math.abs(v) >= 1e7) return v.toExponential(Math.min(6, Math.max(1, Math.round(Math.log10(Math.abs(v) || 1) - Math.log10(step)))));
-  return v.toFixed(dec);
+  if (dec <= 5 && Math.abs(v) < 1e7) return v.toFixed(dec);
+  if (v === 0) return "0";
+  const exponent = Math.floor(Math.log10(Math.abs(v)) + 1e-9);
+  const digits = Math.max(0, Math.min(6, exponent - Math.floor(Math.log10(step) + 1e-9)));
+  const mantissa = (v / Math.pow(10, exponent)).toFixed(digits).replace(/\.?0+$/, "");
+  const power = String(exponent).replace(/[-0-9]/g, (c) => SUPERSCRIPT[c]);
+  return mantissa === "1" ? `10${power}` : mantissa === "-1" ? `-10${power}` : `${mantissa}×10${power}`;
 }
 
 function extent(vals: number[], pad: number): [number, number] {
@@ -91,7 +102,9 @@ export function drawPlot(svg: SVGElement, opt: PlotOptions, series: Series[]): v
   const H = opt.height ?? 260;
   const L = 74;
   const R = 12;
-  const T = opt.title ? 22 : 10;
+  // The title, then (with several series) the legend's strip, then the frame: nothing on the data.
+  const legendH = series.length > 1 ? 18 : 0;
+  const T = (opt.title ? 22 : 10) + legendH;
   const B = 40;
   svg.setAttribute("viewBox", `0 0 ${W} ${H}`);
   svg.setAttribute("role", "img");
@@ -179,10 +192,11 @@ export function drawPlot(svg: SVGElement, opt: PlotOptions, series: Series[]): v
 
   if (series.length > 1) {
     const legend = s("g", { class: "legend" });
-    let x = L + 8;
+    let x = L;
+    const y = T - legendH + 4;
     for (const se of series) {
-      legend.appendChild(s("line", { x1: x, x2: x + 16, y1: T + 10, y2: T + 10, class: ["series", se.cls, "legend-line", se.dashed && "dashed"] }));
-      legend.appendChild(s("text", { x: x + 20, y: T + 14, class: "legend-text" }, se.name));
+      legend.appendChild(s("line", { x1: x, x2: x + 16, y1: y, y2: y, class: ["series", se.cls, "legend-line", se.dashed && "dashed"] }));
+      legend.appendChild(s("text", { x: x + 20, y: y + 4, class: "legend-text" }, se.name));
       x += 28 + se.name.length * 7;
     }
     svg.appendChild(legend);

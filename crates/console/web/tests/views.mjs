@@ -37,7 +37,21 @@ main(async () => {
         Math.min(...[...document.querySelectorAll("button")].filter((b) => b.offsetParent).map((b) => b.getBoundingClientRect().height)),
       );
       const overflow = await page.evaluate(() => document.documentElement.scrollWidth - window.innerWidth);
-      seen[`${name}@${viewport.width}`] = { narrowest, overflow };
+      // Plots: no tick in computer notation ("1e-7", "0.000000e+0"), no legend on the data.
+      const plots = await page.evaluate(() =>
+        [...document.querySelectorAll("svg.plot")].map((svg) => {
+          const frame = svg.querySelector("rect.frame")?.getBBox();
+          const computerTicks = [...svg.querySelectorAll("text.tick")]
+            .map((t) => t.textContent ?? "")
+            .filter((t) => /\d[eE][+-]?\d/.test(t));
+          const onData = [...svg.querySelectorAll(".legend text, .legend line")].filter((el) => {
+            const b = el.getBBox();
+            return frame && b.y + b.height > frame.y + 0.5 && b.y < frame.y + frame.height;
+          }).length;
+          return { computerTicks, legendOnData: onData };
+        }),
+      );
+      seen[`${name}@${viewport.width}`] = { narrowest, overflow, plots };
       if (viewport.width === 1366 && name === "sweep") await shot(page, "sweep");
     }
     await context.close();
