@@ -56,11 +56,21 @@ pub struct LiveView {
     mode: ViewMode,
     bar: Option<ProgressBar>,
     status: Status,
+    /// Wall seconds per bench second (BenchInfo.time_scale): durations are shown in the bench's
+    /// own seconds.
+    time_scale: f64,
 }
 
 impl LiveView {
-    /// A view of `run` (its progress so far) drawn in `mode`.
-    pub fn new(mode: ViewMode, run: &pb::Run) -> LiveView {
+    /// A view of `run` (its progress so far) drawn in `mode`, its durations in the bench's own
+    /// seconds (`time_scale`: BenchInfo's wall seconds per bench second; 0 or 1 for a real
+    /// bench).
+    pub fn new(mode: ViewMode, run: &pb::Run, time_scale: f64) -> LiveView {
+        let time_scale = if time_scale.is_finite() && time_scale > 0.0 {
+            time_scale
+        } else {
+            1.0
+        };
         let status = Status {
             stops_done: u64::from(run.stops_done),
             stops_total: u64::from(run.stops_total),
@@ -85,7 +95,12 @@ impl LiveView {
             bar.enable_steady_tick(Duration::from_millis(200));
             bar
         });
-        let view = LiveView { mode, bar, status };
+        let view = LiveView {
+            mode,
+            bar,
+            status,
+            time_scale,
+        };
         if mode == ViewMode::Plain {
             view.line(&format!(
                 "watching run {} of unit {}: {} of {} stops done, {}",
@@ -95,6 +110,11 @@ impl LiveView {
                 run.stops_total,
                 state_name(run.state)
             ));
+            if time_scale != 1.0 {
+                view.line(&format!(
+                    "simulated bench: durations in simulated seconds (time scale {time_scale})"
+                ));
+            }
         }
         view
     }
@@ -123,7 +143,7 @@ impl LiveView {
                     let settling = recorded
                         .settling
                         .as_ref()
-                        .map(|s| format!("; {}", settling_text(s)))
+                        .map(|s| format!("; {}", settling_text(s, self.time_scale)))
                         .unwrap_or_default();
                     self.line(&format!(
                         "recorded {} ({}/{}): phi {:.4} deg, U = {} V{settling}; ETA {}",
@@ -132,7 +152,7 @@ impl LiveView {
                         self.status.stops_total,
                         recorded.phi_read_deg,
                         volts_text(&recorded.u_v),
-                        duration_text(recorded.run_eta_s)
+                        duration_text(recorded.run_eta_s / self.time_scale)
                     ));
                 }
                 self.refresh();
@@ -233,7 +253,7 @@ impl LiveView {
             None => String::new(),
         };
         // The daemon's ETA (it counts the soaks ahead; a rate of stops alone would not).
-        let eta = duration_text(self.status.eta_s);
+        let eta = duration_text(self.status.eta_s / self.time_scale);
         bar.set_message(format!(
             "ETA {eta}\n  {stop}  angle {angle}  U {volts} V{temperature}"
         ));
@@ -261,14 +281,18 @@ pub fn stop_text(stop: &pb::StopRef) -> String {
 /// `3 h 25 min`, `12 min`, `40 s`: the daemon's own wording of durations.
 pub use tricald::run::eta::duration_text;
 
-/// A stop's adaptive settling: `settled in 41.5 s`, or `NOT settled in 300 s`.
-pub fn settling_text(settling: &pb::StopSettling) -> String {
+/// A stop's adaptive settling in the bench's own seconds (the API's wall seconds over
+/// `time_scale`): `settled in 41.5 s`, or `NOT settled in 300 s`.
+pub fn settling_text(settling: &pb::StopSettling, time_scale: f64) -> String {
     let verdict = if settling.settled {
         "settled"
     } else {
         "NOT settled"
     };
-    format!("{verdict} in {}", seconds_text(settling.settle_s))
+    format!(
+        "{verdict} in {}",
+        seconds_text(settling.settle_s / time_scale)
+    )
 }
 
 /// Seconds to three significant digits (`0.0912 s`, `41.5 s`), whole from 100 s (`182 s`).
@@ -323,6 +347,12 @@ mod tests {
             residual_v: vec![0.0; 3],
             settled: false,
         };
-        assert_eq!(settling_text(&not), "NOT settled in 300 s");
+        assert_eq!(settling_text(&not, 1.0), "NOT settled in 300 s");
+        // 0.15 wall seconds on a clock 2000 times fast: 300 s of the bench.
+        let fast = pb::StopSettling {
+            settle_s: 0.15,
+            ..not.clone()
+        };
+        assert_eq!(settling_text(&fast, 0.0005), "NOT settled in 300 s");
     }
 }

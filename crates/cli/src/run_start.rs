@@ -141,16 +141,30 @@ async fn start(args: StartArgs) -> Result<(), CliError> {
             run.id, run.unit_serial, run.plan, run.solver, run.stops_total
         );
         if !run.set_points_c.is_empty() {
+            // In the bench's own time (a simulated bench's clock runs time_scale times fast).
+            let time_scale = remote
+                .client
+                .get_bench(pb::GetBenchRequest {})
+                .await
+                .map(|b| b.into_inner().time_scale)
+                .ok()
+                .filter(|t| *t > 0.0)
+                .unwrap_or(1.0);
+            let simulated = if time_scale == 1.0 {
+                String::new()
+            } else {
+                format!(" (simulated; time scale {time_scale})")
+            };
             println!("  {}", checkable_degree_text(run.set_points_c.len()));
             println!(
-                "  at {} C ({}); estimated duration {}",
+                "  at {} C ({}); estimated duration {}{simulated}",
                 run.set_points_c
                     .iter()
                     .map(|t| format!("{t}"))
                     .collect::<Vec<_>>()
                     .join(", "),
                 run.order,
-                crate::live::duration_text(run.estimated_duration_s)
+                crate::live::duration_text(run.estimated_duration_s / time_scale)
             );
         }
     }

@@ -127,7 +127,13 @@ pub async fn follow(
     answering: Answering,
 ) -> Result<pb::Run, CliError> {
     let run = get_run(remote, run_id).await?;
-    let mut view = LiveView::new(mode, &run);
+    // The bench's clock: a simulated one runs faster, and durations are shown in its seconds.
+    let time_scale = remote
+        .client
+        .get_bench(pb::GetBenchRequest {})
+        .await
+        .map_or(1.0, |b| b.into_inner().time_scale);
+    let mut view = LiveView::new(mode, &run, time_scale);
     let mut samples = bench_samples(remote, mode);
     let mut lines = match answering {
         Answering::Terminal => terminal_lines(),

@@ -280,7 +280,10 @@ fn every_view_of_a_temperature_run_is_free_of_console_errors_on_a_laptop_and_a_t
                 plot["computerTicks"].as_array().unwrap().is_empty(),
                 "{view}: tick labels in computer notation: {plot}"
             );
-            assert_eq!(plot["legendOnData"], 0, "{view}: a legend on the data: {plot}");
+            assert_eq!(
+                plot["legendOnData"], 0,
+                "{view}: a legend on the data: {plot}"
+            );
         }
     }
 }
@@ -326,6 +329,27 @@ fn the_run_view_and_the_terminal_show_each_stops_settling_as_readings_csv_record
     let csv = std::fs::read(dir.path().join("data/runs").join(&id).join("readings.csv")).unwrap();
     let recorded = trical_readings::parse(csv.as_slice()).unwrap().readings;
     assert_eq!(recorded.len(), 54);
+    // Each line's settle time in the bench's own seconds: readings.csv's wall seconds over the
+    // time scale, said once at the top.
+    assert!(
+        watched.contains("simulated bench: durations in simulated seconds (time scale 0.0005)"),
+        "{watched}"
+    );
+    let number_after = |text: &str, marker: &str| -> f64 {
+        text.split(marker)
+            .nth(1)
+            .and_then(|rest| rest.split(" s").next())
+            .and_then(|n| n.parse().ok())
+            .unwrap_or_else(|| panic!("no number after {marker:?} in {text}"))
+    };
+    for (line, reading) in lines.iter().zip(&recorded) {
+        let wall_s = reading.settling.as_ref().unwrap().settle_s;
+        let shown_s = number_after(line, "settled in ");
+        assert!(
+            (shown_s / (wall_s / 0.0005) - 1.0).abs() < 5e-3,
+            "{line}: readings.csv has {wall_s} wall s"
+        );
+    }
     let shown = run_script(
         "settling.mjs",
         &[("CONSOLE_URL", &lab.web_url), ("RUN_ID", &id)],
@@ -379,9 +403,18 @@ fn the_run_view_and_the_terminal_show_each_stops_settling_as_readings_csv_record
         .and_then(|rest| rest.split(" s,").next())
         .and_then(|n| n.parse().ok())
         .unwrap_or_else(|| panic!("no longest settle time in {fact:?}"));
+    // In the bench's own seconds: readings.csv and the API hold wall seconds of the simulated
+    // bench's fast clock, the page divides by its time scale (and says so once).
+    let time_scale = lab.json(&["bench"])["timeScale"].as_f64().unwrap();
+    assert_eq!(time_scale, 0.0005);
     assert!(
-        (shown_longest / longest - 1.0).abs() < 5e-3,
-        "{fact}: the longest recorded is {longest} s"
+        (shown_longest / (longest / time_scale) - 1.0).abs() < 5e-3,
+        "{fact}: the longest recorded is {longest} wall s, {} bench s",
+        longest / time_scale
+    );
+    assert_eq!(
+        shown["clockNote"],
+        "simulated bench: durations in simulated seconds (time scale 0.0005)"
     );
     assert!(
         fact.ends_with(", 1 NOT settled: M1 pass 1 pos 1 phi 0°"),
@@ -489,6 +522,7 @@ fn the_run_views_banner_and_eta_and_the_bench_views_disk_are_the_daemons() {
         ("CONSOLE_URL", lab.web_url.as_str()),
         ("RUN_ID", id.as_str()),
     ];
+    let bench_before = lab.json(&["bench"]);
     let shown = run_script("banner.mjs", &env);
     let now = run_of(&lab);
     let bench = lab.json(&["bench"]);
@@ -517,19 +551,28 @@ fn the_run_views_banner_and_eta_and_the_bench_views_disk_are_the_daemons() {
     let parts: Vec<f64> = eta_text.split(':').map(|p| p.parse().unwrap()).collect();
     assert_eq!(parts.len(), 3, "{eta_text}");
     let page_eta_s = parts[0] * 3600.0 + parts[1] * 60.0 + parts[2];
-    let eta_s = now["etaS"].as_f64().unwrap();
+    // The daemon's ETA is wall seconds of the simulated bench's fast clock; the page shows
+    // the bench's own seconds.
+    let time_scale = lab.json(&["bench"])["timeScale"].as_f64().unwrap();
+    let eta_s = now["etaS"].as_f64().unwrap() / time_scale;
     assert!(
         (page_eta_s - eta_s).abs() <= 2.0_f64.max(0.1 * eta_s),
-        "page {eta_text} ({page_eta_s} s) vs the daemon's {eta_s} s"
+        "page {eta_text} ({page_eta_s} s) vs the daemon's {eta_s} bench s"
     );
-    let bytes = |key: &str| -> f64 {
+    let bytes = |bench: &serde_json::Value, key: &str| -> f64 {
         let value = &bench[key];
         value
             .as_f64()
             .or_else(|| value.as_str().and_then(|s| s.parse().ok()))
             .unwrap_or_else(|| panic!("{key} in {bench}"))
     };
-    let (free, total) = (bytes("dataDiskFreeBytes"), bytes("dataDiskTotalBytes"));
+    let total = bytes(&bench, "dataDiskTotalBytes");
+    // Free space moves while other processes write (a build beside the tests): the page's
+    // figure lies between GetBench's before and after it, within 1 % of the disk.
+    let (free_a, free_b) = (
+        bytes(&bench_before, "dataDiskFreeBytes"),
+        bytes(&bench, "dataDiskFreeBytes"),
+    );
     let disk = shown["disk"].as_str().unwrap();
     let (page_free, page_total) = disk
         .split_once(" / ")
@@ -539,9 +582,11 @@ fn the_run_views_banner_and_eta_and_the_bench_views_disk_are_the_daemons() {
         })
         .unwrap();
     assert_eq!(page_total, (total / 1e6).round(), "{disk} vs {total} bytes");
+    let slack_mb = 0.01 * total / 1e6 + 1.0;
     assert!(
-        (page_free - free / 1e6).abs() <= 2.0,
-        "{disk} vs {free} bytes free"
+        page_free >= free_a.min(free_b) / 1e6 - slack_mb
+            && page_free <= free_a.max(free_b) / 1e6 + slack_mb,
+        "{disk} vs {free_a} then {free_b} bytes free"
     );
     assert_no_console_problems(&shown);
 }

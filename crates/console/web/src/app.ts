@@ -6,6 +6,7 @@ import { clearToken, client, errorCode, errorText, getToken, isAbort, setToken }
 import { startAttention } from "./attention";
 import { bindConnection } from "./conn";
 import { h, setText, sleep } from "./dom";
+import { setTimeScale, simulatedClock } from "./format";
 import { startRouter, type Route, type View } from "./router";
 import { benchView } from "./views/bench";
 import { compareView } from "./views/compare";
@@ -52,6 +53,7 @@ const navLinks = new Map<string, HTMLAnchorElement>();
 const daemonEl = h("span", { class: "daemon", testid: "daemon" });
 const roleEl = h("span", { class: "role", testid: "role" });
 const connEl = h("span", { class: "conn", testid: "connection", "aria-live": "polite" }, "offline");
+const clockEl = h("span", { class: "clock-note", testid: "clock-note", hidden: true });
 const logoutBtn = h("button", { type: "button", testid: "logout", class: "logout", hidden: true }, "Log out");
 
 function updateNav(route?: Route): void {
@@ -70,6 +72,10 @@ function showInfo(info: BenchInfo): void {
   setText(daemonEl, `tricald ${info.daemonVersion} · ${info.standKind} stand`);
   logoutBtn.hidden = !(info.tokensRequired || getToken());
   activeRunId = info.activeRunId;
+  // Said once, for every duration on every view.
+  setTimeScale(info.timeScale);
+  clockEl.hidden = !simulatedClock();
+  setText(clockEl, simulatedClock() ? `simulated bench: durations in simulated seconds (time scale ${info.timeScale})` : "");
   updateNav();
 }
 
@@ -166,6 +172,7 @@ export async function startApp(): Promise<void> {
     { class: "topbar" },
     h("span", { class: "title" }, "trical"),
     daemonEl,
+    clockEl,
     h("span", { class: "spacer" }),
     connEl,
     roleEl,

@@ -71,7 +71,24 @@ export function seconds(sec: number): string {
   return `${sec >= 100 ? Math.round(sec) : Number(sec.toPrecision(3))} s`;
 }
 
-/** A stop's adaptive settling: "settled in 41.5 s", or "NOT settled in 300 s". */
+/** A stop's adaptive settling in the bench's own time: "settled in 41.5 s", or "NOT settled in 300 s". */
 export function settlingText(s: StopSettling): string {
-  return `${s.settled ? "settled" : "NOT settled"} in ${seconds(s.settleS)}`;
+  return `${s.settled ? "settled" : "NOT settled"} in ${seconds(benchSeconds(s.settleS))}`;
+}
+
+let timeScale = 1;
+
+/** The daemon's BenchInfo.time_scale: wall seconds per second of the bench (0: an older daemon, 1). */
+export function setTimeScale(scale: number): void {
+  timeScale = Number.isFinite(scale) && scale > 0 ? scale : 1;
+}
+
+/** Whether the bench runs on a simulated clock (its durations are shown in simulated seconds). */
+export function simulatedClock(): boolean {
+  return timeScale !== 1;
+}
+
+/** A duration the API gives (wall seconds) in the bench's own seconds. */
+export function benchSeconds(wallS: number): number {
+  return wallS / timeScale;
 }

@@ -21,6 +21,7 @@ main(async () => {
   );
   const settling = (await page.textContent('[data-testid="run-settling"]')).trim();
   const settlingWarns = await page.$eval('[data-testid="run-settling"]', (el) => el.classList.contains("warn"));
+  const clockNote = (await page.textContent('[data-testid="clock-note"]')).trim();
   await browser.close();
-  report({ stops, settling, settlingWarns, problems });
+  report({ stops, settling, settlingWarns, clockNote, problems });
 });

@@ -169,6 +169,9 @@ pub async fn start(config: &Config, options: StartOptions) -> Result<RunningDaem
         hook,
     )
     .map_err(|e| ServeError::Setup(e.to_string()))?;
+    if let Some(sim) = &sim {
+        daemon.set_time_scale(sim.config().time_scale);
+    }
     if let Some(notifier) = crate::ops::notify::Notifier::start(&config.notify) {
         daemon.set_notifier(notifier);
     }

@@ -4,7 +4,7 @@ import { actionButton } from "../access";
 import { client, errorText, isAbort } from "../api";
 import { fill, h, perFrame, setText, throttled } from "../dom";
 import { eventDetails, eventKind } from "../events";
-import { DASH, dateTime, duration, isTerminal, seconds, stateName, stopText, timeOfDay, trimNum } from "../format";
+import { benchSeconds, DASH, dateTime, duration, isTerminal, seconds, stateName, stopText, timeOfDay, trimNum } from "../format";
 import { mountingDrawing, turnDial } from "../mounting";
 import { drawPlot, plotElement, type Series } from "../plot";
 import type { Route } from "../router";
@@ -169,7 +169,7 @@ export function runView(root: HTMLElement, route: Route, signal: AbortSignal): v
     setText(stateEl, state === RunState.UNSPECIFIED ? DASH : stateName(state));
     stateEl.className = `state state-${stateName(state)}`;
     setText(stopsEl, `${Math.max(stopsDoneRun, recorded.size)} / ${stopsTotal}`);
-    setText(etaEl, isTerminal(state) ? DASH : duration(etaS));
+    setText(etaEl, isTerminal(state) ? DASH : duration(benchSeconds(etaS)));
     const terminal = isTerminal(state);
     pauseBtn.enable(state === RunState.RUNNING || state === RunState.AWAITING_OPERATOR);
     resumeBtn.enable(state === RunState.PAUSED || state === RunState.SUSPENDED);
@@ -183,7 +183,7 @@ export function runView(root: HTMLElement, route: Route, signal: AbortSignal): v
     const notSettled = [...unsettled];
     setText(
       settlingEl,
-      `${settleS.size} stops, longest ${seconds(longest)}, ${notSettled.length ? `${notSettled.length} NOT settled: ${notSettled.join("; ")}` : "all settled"}`,
+      `${settleS.size} stops, longest ${seconds(benchSeconds(longest))}, ${notSettled.length ? `${notSettled.length} NOT settled: ${notSettled.join("; ")}` : "all settled"}`,
     );
     settlingEl.classList.toggle("warn", notSettled.length > 0);
   };

@@ -2,7 +2,7 @@
 import { RunState, type Run, type RunEvent } from "../../gen/trical/v1/bench_pb";
 import { watchBench } from "../benchstream";
 import { fill, h, perFrame, setText } from "../dom";
-import { DASH, duration, fixed, isTerminal, stateName, timeOfDay } from "../format";
+import { benchSeconds, DASH, duration, fixed, isTerminal, stateName, timeOfDay } from "../format";
 import { drawPlot, plotElement, type Series, type VLine } from "../plot";
 import type { Route } from "../router";
 import { RunFollower } from "../runstream";
@@ -63,7 +63,7 @@ export function sweepView(root: HTMLElement, route: Route, signal: AbortSignal):
       return;
     }
     const end = new Date((etaAt + etaS) * 1000).toISOString();
-    setText(eta, `remaining ${duration(etaS)} · expected end ${timeOfDay(end).slice(0, 5)} UTC`);
+    setText(eta, `remaining ${duration(benchSeconds(etaS))} · expected end ${timeOfDay(end).slice(0, 5)} UTC`);
   };
 
   const startBench = () => {

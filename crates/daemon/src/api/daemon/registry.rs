@@ -32,6 +32,9 @@ pub struct Daemon {
     pub(super) fleet: std::sync::OnceLock<Arc<crate::history::fleet::Fleet>>,
     /// What `/metrics` shows; every run's events feed it.
     pub(super) metrics: Arc<crate::ops::metrics::Metrics>,
+    /// Wall seconds per second of the bench's own time (a simulated bench's `time_scale`);
+    /// unset: 1.
+    pub(super) time_scale: std::sync::OnceLock<f64>,
 }
 
 /// Live-map entries above which dead ones are swept out on the next insert.
@@ -68,6 +71,7 @@ impl Daemon {
             notifier: std::sync::OnceLock::new(),
             fleet: std::sync::OnceLock::new(),
             metrics: Arc::new(crate::ops::metrics::Metrics::new(bench_id)),
+            time_scale: std::sync::OnceLock::new(),
         };
         // Loading a run left active marks it paused (interrupted) and re-indexes it.
         for id in reconciled.unfinished {
@@ -202,6 +206,15 @@ impl Daemon {
             // Filled in by the service, which knows the caller's token.
             caller_role: String::new(),
             tokens_required: false,
+            time_scale: self.time_scale.get().copied().unwrap_or(1.0),
+        }
+    }
+
+    /// Says that the bench runs on a simulated clock, `time_scale` wall seconds per bench
+    /// second (once; later calls are ignored).
+    pub fn set_time_scale(&self, time_scale: f64) {
+        if time_scale.is_finite() && time_scale > 0.0 {
+            let _ = self.time_scale.set(time_scale);
         }
     }
 
