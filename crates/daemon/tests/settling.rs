@@ -155,12 +155,14 @@ async fn the_motorised_stage_settles_each_stop_by_its_readings_too() {
             );
         }
     }
-    // Each stop as long as its own transient: its settle time follows the time its move's
-    // slowest channel needs to decay to the target, `tau ln(|A| / target)`, from the
-    // simulator's record of that move (which the daemon never sees), by rank over the stops
-    // (load jitter alone would give a rank correlation near 0; measured 0.57-0.73 on a busy
-    // machine, the wall clock's jitter in every settle time; 0.4 over 54 stops is beyond
-    // chance at p < 0.003).
+    // Each stop as long as its own transient: the quarter of the stops whose move's slowest
+    // channel needs the longest to decay to the target (`tau ln(|A| / target)`, from the
+    // simulator's record of that move, which the daemon never sees) settle at least 1.5 times
+    // as long, by their medians, as the quarter that need the shortest. Measured: 2.0-2.6 on an
+    // idle machine, 1.9-2.5 beside a build; a fixed settle (the mutation of this claim) gives
+    // 1.03-1.04. (A rank correlation was tried first: it is 0.35-0.80 for adaptive settling
+    // and 0.54-0.70 for the fixed settle, since the stops' wall-clock durations share the
+    // moves' lengths; it is printed, not judged.)
     let moves = done.moves_with_readings();
     assert_eq!(moves.len(), settle.len(), "one move per stop on the stage");
     let needed: Vec<f64> = moves
@@ -173,11 +175,36 @@ async fn the_motorised_stage_settles_each_stop_by_its_readings_too() {
         })
         .collect();
     let rho = spearman(&settle, &needed);
-    eprintln!("settle time against the transient's decay: Spearman rho {rho:.2}");
-    assert!(
-        rho > 0.4,
-        "the settle times do not follow the transients (Spearman rho {rho:.2})"
+    let (slow, quick) = quartile_medians(&settle, &needed);
+    eprintln!(
+        "settle time against the transient's decay: Spearman rho {rho:.2}; median settle of the \
+         quarter of stops that need the longest {slow:.4} s, of the quarter that need the \
+         shortest {quick:.4} s (ratio {:.2})",
+        slow / quick
     );
+    assert!(
+        slow / quick >= 1.5,
+        "the settle times do not follow the transients: the slowest quarter's median {slow:.4} s \
+         is {:.2} times the quickest's {quick:.4} s (Spearman rho {rho:.2})",
+        slow / quick
+    );
+}
+
+/// The median of `settle` over the quarter of the stops whose `needed` is largest, and over the
+/// quarter whose `needed` is smallest.
+fn quartile_medians(settle: &[f64], needed: &[f64]) -> (f64, f64) {
+    let mut order: Vec<usize> = (0..needed.len()).collect();
+    order.sort_by(|&i, &j| needed[i].total_cmp(&needed[j]));
+    let quarter = (order.len() / 4).max(1);
+    let median = |idx: &[usize]| {
+        let mut v: Vec<f64> = idx.iter().map(|&i| settle[i]).collect();
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    (
+        median(&order[order.len() - quarter..]),
+        median(&order[..quarter]),
+    )
 }
 
 /// Spearman's rank correlation of two samples (ties ranked by position).
