@@ -9,7 +9,7 @@ mod common;
 use std::time::Duration;
 
 use common::Lab;
-use trical_testkit::browser::run_script;
+use trical_testkit::browser::{epoch_ms, run_script};
 
 const SERIAL: &str = "CONSOLE-1";
 /// The linear least-squares estimator: the deterministic bench (no noise) leaves the
@@ -589,13 +589,6 @@ fn the_run_views_banner_and_eta_and_the_bench_views_disk_are_the_daemons() {
         "{disk} vs {free_a} then {free_b} bytes free"
     );
     assert_no_console_problems(&shown);
-}
-
-/// Milliseconds since the Unix epoch (the browser's `Date.now()` clock).
-fn epoch_ms() -> u64 {
-    std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map_or(0, |d| d.as_millis() as u64)
 }
 
 /// A waiting run is seen from every view: the page on Bench, a run started from the CLI shows

@@ -107,7 +107,7 @@ async fn kill_and_restart_under_the_page() {
     })
     .await
     .expect("20 stops within 30 s");
-    let killed_ms = epoch_ms();
+    let killed_ms = trical_testkit::browser::epoch_ms();
     let status = daemon_a.kill();
     assert_eq!(status.signal(), Some(9), "daemon A was killed by SIGKILL");
     let _ = timeout(Duration::from_secs(5), operator_a).await;
@@ -126,7 +126,7 @@ async fn kill_and_restart_under_the_page() {
     let mut api = timeout(Duration::from_secs(25), daemon_b.connect())
         .await
         .expect("daemon B answers");
-    let restarted_ms = epoch_ms();
+    let restarted_ms = trical_testkit::browser::epoch_ms();
     let seen_b = Arc::new(Mutex::new(Vec::new()));
     let operator_b = tokio::spawn(operate(
         api.clone(),
@@ -223,13 +223,6 @@ async fn kill_and_restart_under_the_page() {
         );
     }
     assert!(cut_streams <= 2, "{cut_streams} streams cut by one kill");
-}
-
-/// Milliseconds since the Unix epoch (the browser's `Date.now()` clock).
-fn epoch_ms() -> u64 {
-    std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map_or(0, |d| d.as_millis() as u64)
 }
 
 /// Sends `request` to `addr` and reads what comes back until the peer closes (5 s at most).

@@ -40,6 +40,33 @@ fn dmm_lines(voltmeters: Voltmeters) -> String {
     ["x", "y", "z"].map(line).join("\n")
 }
 
+/// The daemon's config in `dir` for a bench with `voltmeters`, failing a run after
+/// `suspend_limit_s` without an instrument. The daemon is handed the bench; its [sim] table
+/// (`sim-meters.toml`) says which instruments that bench has.
+fn meters_config(
+    dir: &std::path::Path,
+    voltmeters: Voltmeters,
+    suspend_limit_s: f64,
+) -> tricald::config::Config {
+    let kind = match voltmeters {
+        Voltmeters::Three34465a => "three_34465a",
+        Voltmeters::Three3458a => "three_3458a",
+        _ => "three_34401a",
+    };
+    std::fs::write(
+        dir.join("sim-meters.toml"),
+        format!("time_scale = 0.0005\n[instruments]\nvoltmeters = \"{kind}\"\n"),
+    )
+    .unwrap();
+    let text = config_text(Stand::Manual, "config = \"sim-meters.toml\"")
+        .replace(&dmm_lines(Voltmeters::Three34401a), &dmm_lines(voltmeters))
+        .replace(
+            "suspend_limit_s = 3.0",
+            &format!("suspend_limit_s = {suspend_limit_s:.1}"),
+        );
+    config(dir, &text)
+}
+
 fn request() -> pb::StartRunRequest {
     pb::StartRunRequest {
         unit_serial: "SN-LAN".into(),
@@ -65,20 +92,7 @@ fn twelve(c: &pb::Coefficients) -> Vec<f64> {
 async fn calibrate(voltmeters: Voltmeters, drop_lan: bool) -> Calibration {
     let dir = tempfile::tempdir().unwrap();
     let bench = bench_with(dir.path(), voltmeters);
-    let kind = match voltmeters {
-        Voltmeters::Three34465a => "three_34465a",
-        Voltmeters::Three3458a => "three_3458a",
-        _ => "three_34401a",
-    };
-    // The daemon is handed `bench`; its [sim] table says which instruments that bench has.
-    std::fs::write(
-        dir.path().join("sim-meters.toml"),
-        format!("time_scale = 0.0005\n[instruments]\nvoltmeters = \"{kind}\"\n"),
-    )
-    .unwrap();
-    let text = config_text(Stand::Manual, "config = \"sim-meters.toml\"")
-        .replace(&dmm_lines(Voltmeters::Three34401a), &dmm_lines(voltmeters));
-    let config = config(dir.path(), &text);
+    let config = meters_config(dir.path(), voltmeters, 3.0);
     let daemon = daemon(&config, &bench).await;
     let mut api = client(&daemon).await;
     let run = api.start_run(request()).await.unwrap().into_inner();
@@ -181,18 +195,7 @@ async fn a_lan_meter_dropped_mid_run_suspends_it_until_it_answers_again() {
 async fn a_lan_meter_that_stops_answering_suspends_the_run_until_it_answers() {
     let dir = tempfile::tempdir().unwrap();
     let bench = bench_with(dir.path(), Voltmeters::Three34465a);
-    std::fs::write(
-        dir.path().join("sim-meters.toml"),
-        "time_scale = 0.0005\n[instruments]\nvoltmeters = \"three_34465a\"\n",
-    )
-    .unwrap();
-    let text = config_text(Stand::Manual, "config = \"sim-meters.toml\"")
-        .replace(
-            &dmm_lines(Voltmeters::Three34401a),
-            &dmm_lines(Voltmeters::Three34465a),
-        )
-        .replace("suspend_limit_s = 3.0", "suspend_limit_s = 60.0");
-    let config = config(dir.path(), &text);
+    let config = meters_config(dir.path(), Voltmeters::Three34465a, 60.0);
     let daemon = daemon(&config, &bench).await;
     let mut api = client(&daemon).await;
     let run = api.start_run(request()).await.unwrap().into_inner();

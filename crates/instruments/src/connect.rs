@@ -49,6 +49,13 @@ pub fn open(resource: &Resource, settings: &PortSettings, shown: &str) -> Result
     }
 }
 
+/// [`shown_name`] of the connection `text` names (a serial path or a resource name; text that
+/// is neither is shown as it is).
+pub fn shown_name_of(text: &str, settings: &PortSettings) -> String {
+    text.parse::<Resource>()
+        .map_or_else(|_| text.to_owned(), |r| shown_name(&r, settings))
+}
+
 /// How a resource is named in errors: the resource, and for GPIB the adapter it goes through.
 pub fn shown_name(resource: &Resource, settings: &PortSettings) -> String {
     match (resource, &settings.gpib_adapter) {

@@ -26,7 +26,7 @@ use serialport::{ClearBuffer, SerialPort};
 
 use crate::error::{quoted_bytes, Error, Result};
 use crate::link::{open_serial, Link, WIRE};
-use crate::resource::{GpibAdapter, GpibAdapterKind};
+use crate::resource::GpibAdapter;
 use crate::settings::PortSettings;
 
 /// How long the bytes of one GPIB message may pause before the message is taken as complete.
@@ -56,11 +56,10 @@ pub fn addr_command(address: u8, secondary: Option<u8>) -> String {
     }
 }
 
-/// The set-up sent to the adapter when its port is opened, in order.
-pub fn setup_commands(kind: GpibAdapterKind) -> Vec<String> {
-    // AR488 takes the same commands (its manual: "Prologix compatible"); only the range of
-    // ++read_tmo_ms differs, and READ_TMO_MS lies in both.
-    let _ = kind;
+/// The set-up sent to the adapter when its port is opened, in order. AR488 takes the same
+/// commands (its manual: "Prologix compatible"); only the range of `++read_tmo_ms` differs, and
+/// [`READ_TMO_MS`] lies in both.
+pub fn setup_commands() -> Vec<String> {
     vec![
         "++mode 1".to_owned(),
         "++auto 0".to_owned(),
@@ -104,7 +103,7 @@ impl Bus {
             port: shown.clone(),
             reason: format!("the GPIB adapter does not answer: {e}"),
         };
-        for command in setup_commands(adapter.kind) {
+        for command in setup_commands() {
             bus.send_line(command.as_bytes(), settings.timeout())
                 .map_err(lost)?;
         }
@@ -306,7 +305,7 @@ mod tests {
     fn addresses_and_set_up() {
         assert_eq!(addr_command(22, None), "++addr 22");
         assert_eq!(addr_command(9, Some(96)), "++addr 9 96");
-        let setup = setup_commands(GpibAdapterKind::Prologix);
+        let setup = setup_commands();
         assert_eq!(setup[0], "++mode 1");
         assert!(setup.contains(&"++auto 0".to_owned()));
         assert!(setup.contains(&format!("++read_tmo_ms {READ_TMO_MS}")));

@@ -97,10 +97,17 @@ pub(crate) fn parse_range_resolution(
     Ok((range, nplc))
 }
 
+/// Whether a reading is an overload: forced by a fault, not finite, or beyond 120 % of a fixed
+/// range (of the 1000 V range on autorange); the rule every emulated meter follows.
+pub(crate) fn is_overload(value_v: f64, range_v: Option<f64>, forced_overload: bool) -> bool {
+    forced_overload
+        || !value_v.is_finite()
+        || value_v.abs() > range_v.unwrap_or(1000.0) * OVER_RANGE
+}
+
 /// Applies the range and overload rule to one reading.
 pub(crate) fn apply_range(value_v: f64, range_v: Option<f64>, forced_overload: bool) -> f64 {
-    let limit = range_v.unwrap_or(1000.0) * OVER_RANGE;
-    if forced_overload || !value_v.is_finite() || value_v.abs() > limit {
+    if is_overload(value_v, range_v, forced_overload) {
         if value_v < 0.0 {
             -OVERLOAD_V
         } else {

@@ -63,13 +63,12 @@ impl PrologixAdapter {
     }
 
     fn read_device(&mut self, out: &mut dyn ReplySink) {
-        let Some(device) = self.devices.get_mut(&self.address) else {
-            // Nobody listens at that address: the adapter times out.
-            self.shared
-                .sleep_wall(Duration::from_millis(self.read_tmo_ms));
-            return;
-        };
-        match device.next_message() {
+        // Nobody at that address, or nothing to say: the adapter times out silently.
+        let message = self
+            .devices
+            .get_mut(&self.address)
+            .and_then(|device| device.next_message());
+        match message {
             Some(mut bytes) => {
                 if self.eot_enable {
                     bytes.push(self.eot_char);

@@ -247,8 +247,7 @@ impl GpibDevice for Hp3458a {
             .shared
             .world()
             .sample_channel_v(self.channel, self.shared.now_s());
-        let limit = self.settings.range_v.unwrap_or(1000.0) * 1.2;
-        let value = if forced || !value.is_finite() || value.abs() > limit {
+        let value = if crate::dmm34401a::is_overload(value, self.settings.range_v, forced) {
             OVERLOAD_3458A_V.copysign(value)
         } else {
             value

@@ -30,6 +30,14 @@ pub fn require_browser_tools() {
     );
 }
 
+/// Milliseconds since the Unix epoch: the clock of the browser's `Date.now()`, for comparing
+/// the times a page reports with the test's own.
+pub fn epoch_ms() -> u64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_millis() as u64)
+}
+
 /// How long [`run_script`] lets a script run before it kills it: `TRICAL_BROWSER_LIMIT_S`,
 /// default 300 s (the scripts' own deadline is 240 s, so they normally fail first, with a
 /// screenshot).

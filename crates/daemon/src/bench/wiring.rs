@@ -66,10 +66,7 @@ pub fn hardware(config: &Config, sim: Option<&RunningBench>) -> Result<Hardware,
                 let driver = dmm
                     .driver
                     .with_integration(instruments.nplc, instruments.samples_per_stop);
-                let shown = match &settings.gpib_adapter {
-                    Some(adapter) => format!("{path} via {adapter}"),
-                    None => path.clone(),
-                };
+                let shown = trical_instruments::connect::shown_name_of(&path, &settings);
                 let open_path = path.clone();
                 actors.push(Actor::spawn(
                     name,

@@ -548,12 +548,7 @@ impl InstrumentCtx<'_> {
             _ => DmmDriver::Dmm34401a(options.try_into().map_err(options_error)?),
         }
         .with_integration(nplc, samples);
-        let validated = match &driver {
-            DmmDriver::Dmm34401a(o) => o.validate(),
-            DmmDriver::Dmm34465a(o) => o.validate(),
-            DmmDriver::Dmm3458a(o) => o.validate(),
-        };
-        self.validated(name, validated)?;
+        self.validated(name, driver.validate())?;
         Ok(DmmConfig {
             port,
             gpib_adapter,

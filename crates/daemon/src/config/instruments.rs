@@ -136,6 +136,15 @@ impl DmmDriver {
         driver
     }
 
+    /// Checks the options; the reason of the first problem found.
+    pub fn validate(&self) -> Result<(), String> {
+        match self {
+            DmmDriver::Dmm34401a(o) => o.validate(),
+            DmmDriver::Dmm34465a(o) => o.validate(),
+            DmmDriver::Dmm3458a(o) => o.validate(),
+        }
+    }
+
     /// The driver's default port settings.
     pub fn default_settings(&self) -> PortSettings {
         self.kind().default_settings()
