@@ -120,6 +120,7 @@ fn main() {
             .watch_run(pb::WatchRunRequest {
                 run_id: run.id.clone(),
                 after_seq: 0,
+                approach: false,
             })
             .await
             .unwrap()

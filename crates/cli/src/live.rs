@@ -178,6 +178,8 @@ impl LiveView {
             Kind::Soak(text) => self.important(&format!("chamber: {text}")),
             Kind::Approved(text) => self.note(&format!("certificate approved: {text}")),
             Kind::Warning(text) => self.important(&format!("warning: {text}")),
+            // Live only, and `trical watch` does not ask for it.
+            Kind::StopApproach(_) => {}
         }
     }
 

@@ -284,6 +284,7 @@ async fn watch_from(
         .watch_run(pb::WatchRunRequest {
             run_id: run_id.to_string(),
             after_seq,
+            approach: false,
         })
         .await
         .map(|r| r.into_inner())

@@ -709,3 +709,98 @@ fn a_waiting_run_is_seen_and_answered_from_the_bench_and_history_views() {
     );
     assert_no_console_problems(&shown);
 }
+
+/// Issue 38 (2): each stop's approach live. A run on a bench that settles, watched from the
+/// run view while it runs: for each stop the page draws each channel's readings since the turn
+/// (at least 20 points) with the settling detector's fitted exponential, and its verdict's
+/// settle time is the one `readings.csv` records for that stop; the Bench view shows voltages
+/// during the run (the engine's own readings: nothing reads the meters twice).
+#[test]
+fn each_stops_approach_is_drawn_live_with_its_fit_and_the_settle_time_readings_csv_records() {
+    let dir = tempfile::tempdir().unwrap();
+    // A slower clock than the other tests' (0.0005): a stop lasts about half a wall second,
+    // long enough for the page to draw it several times.
+    let time_scale = 0.003;
+    let lab = Lab::start_adaptive_at(dir.path(), time_scale);
+    let started = lab.json(&["run", "start", "--unit", "APPROACH-1", "--solver", SOLVER]);
+    let id = started["id"].as_str().unwrap().to_string();
+    let (web_url, run_id) = (lab.web_url.clone(), id.clone());
+    let shown = std::thread::scope(|scope| {
+        let page = scope.spawn(move || {
+            run_script(
+                "approach.mjs",
+                &[("CONSOLE_URL", &web_url), ("RUN_ID", &run_id)],
+            )
+        });
+        // The mountings are accepted from the terminal; the page only watches.
+        let watched = lab.ok(&["watch", &id, "--yes", "--plain"]);
+        assert!(
+            watched.contains(&format!("run {id} is completed")),
+            "{watched}"
+        );
+        page.join().expect("the browser script")
+    });
+    assert_no_console_problems(&shown);
+    let csv = std::fs::read(dir.path().join("data/runs").join(&id).join("readings.csv")).unwrap();
+    let recorded = trical_readings::parse(csv.as_slice()).unwrap().readings;
+    assert_eq!(recorded.len(), 54);
+    let stops = shown["stops"].as_object().unwrap();
+    let mut judged = 0;
+    let mut drawn_in_full = 0;
+    for reading in &recorded {
+        let key = format!(
+            "{}/{}/{}/",
+            reading.mounting, reading.pass, reading.position
+        );
+        let Some(stop) = stops.get(&key) else {
+            continue;
+        };
+        let points: Vec<u64> = stop["points"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|p| p.as_u64().unwrap())
+            .collect();
+        let fitted = stop["fitted"].as_array().unwrap();
+        if points.iter().all(|n| *n >= 20) && fitted.iter().all(|f| f.as_bool() == Some(true)) {
+            drawn_in_full += 1;
+        }
+        let Some(settle_s) = stop["settleS"].as_f64() else {
+            continue;
+        };
+        judged += 1;
+        let settling = reading.settling.as_ref().expect("an adaptive stop");
+        assert_eq!(settle_s, settling.settle_s, "{key}: {stop}");
+        assert_eq!(stop["settled"].as_bool(), Some(settling.settled), "{key}");
+        // Said in the bench's own seconds.
+        let verdict = stop["verdict"].as_str().unwrap();
+        let shown_s: f64 = verdict
+            .strip_prefix("settled in ")
+            .and_then(|rest| rest.split(" s").next())
+            .and_then(|n| n.parse().ok())
+            .unwrap_or_else(|| panic!("{key}: no settle time in {verdict:?}"));
+        assert!(
+            (shown_s / (settling.settle_s / time_scale) - 1.0).abs() < 5e-3,
+            "{key}: {verdict} against {} wall s",
+            settling.settle_s
+        );
+    }
+    println!("verdicts seen for {judged} of 54 stops, {drawn_in_full} drawn in full");
+    // A stop that ends within a redraw of the next one's start may be drawn only part way;
+    // most are seen to the end.
+    assert!(judged >= 40, "{judged} of 54 stops' verdicts seen: {shown}");
+    assert!(
+        drawn_in_full >= 40,
+        "{drawn_in_full} of 54 stops drawn with >= 20 points and the fit on every channel: {shown}"
+    );
+    let voltages = shown["benchVoltages"].as_array().unwrap();
+    let with_volts = voltages
+        .iter()
+        .filter(|v| v.as_str().is_some_and(|t| t.matches(" V").count() == 3))
+        .count();
+    assert!(
+        with_volts * 2 >= voltages.len() && with_volts >= 10,
+        "the Bench view during the run: {with_volts} of {} samples with three voltages",
+        voltages.len()
+    );
+}

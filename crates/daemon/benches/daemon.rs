@@ -169,6 +169,7 @@ async fn operate_timed(
         .watch_run(pb::WatchRunRequest {
             run_id: run_id.clone(),
             after_seq: 0,
+            approach: false,
         })
         .await
         .expect("WatchRun")
@@ -285,6 +286,7 @@ fn kind_name(event: &pb::RunEvent) -> &'static str {
         Some(Kind::Soak(_)) => "soak",
         Some(Kind::Approved(_)) => "approved",
         Some(Kind::Warning(_)) => "warning",
+        Some(Kind::StopApproach(_)) => "stop_approach",
         None => "none",
     }
 }
@@ -295,6 +297,7 @@ async fn watcher(mut client: BenchClient<Channel>, run_id: String) -> usize {
         .watch_run(pb::WatchRunRequest {
             run_id,
             after_seq: 0,
+            approach: false,
         })
         .await
         .expect("WatchRun")

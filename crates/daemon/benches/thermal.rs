@@ -162,6 +162,7 @@ async fn sweep(order: &str, chamber: ChamberConfig, thermal: &str) -> Swept {
         .watch_run(pb::WatchRunRequest {
             run_id: run.id.clone(),
             after_seq: 0,
+            approach: false,
         })
         .await
         .expect("a watch")

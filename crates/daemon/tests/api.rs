@@ -45,6 +45,7 @@ async fn watch_after_a_disconnect_has_no_gap_and_no_duplicate() {
         .watch_run(pb::WatchRunRequest {
             run_id: run.id.clone(),
             after_seq: 0,
+            approach: false,
         })
         .await
         .unwrap()
@@ -58,6 +59,7 @@ async fn watch_after_a_disconnect_has_no_gap_and_no_duplicate() {
         .watch_run(pb::WatchRunRequest {
             run_id: run.id.clone(),
             after_seq: *seen.last().unwrap(),
+            approach: false,
         })
         .await
         .unwrap()
@@ -76,6 +78,7 @@ async fn watch_after_a_disconnect_has_no_gap_and_no_duplicate() {
         .watch_run(pb::WatchRunRequest {
             run_id: run.id.clone(),
             after_seq: 0,
+            approach: false,
         })
         .await
         .unwrap()

@@ -211,6 +211,7 @@ async fn a_wrongly_mounted_block_is_caught_by_the_gravity_signature() {
         .watch_run(pb::WatchRunRequest {
             run_id: run.id.clone(),
             after_seq: 0,
+            approach: false,
         })
         .await
         .unwrap()

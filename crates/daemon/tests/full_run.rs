@@ -212,6 +212,7 @@ async fn events_of(
         .watch_run(pb::WatchRunRequest {
             run_id: run_id.to_string(),
             after_seq,
+            approach: false,
         })
         .await
         .unwrap()

@@ -778,6 +778,7 @@ async fn eta_within_15_percent(thermal_extra: &str) {
         .watch_run(pb::WatchRunRequest {
             run_id: run.id.clone(),
             after_seq: 0,
+            approach: false,
         })
         .await
         .unwrap()
@@ -839,6 +840,7 @@ async fn soaks_of_a_sweep(
         .watch_run(pb::WatchRunRequest {
             run_id: run.id.clone(),
             after_seq: 0,
+            approach: false,
         })
         .await
         .unwrap()

@@ -117,6 +117,18 @@ pub struct ApproachFit {
     pub noise_v: f64,
 }
 
+/// A judgement with what it rests on.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Assessment {
+    /// Settled or not yet.
+    pub verdict: Verdict,
+    /// The exponential fitted (none with fewer than 4 readings or a degenerate span).
+    pub fit: Option<ApproachFit>,
+    /// The largest transient the stop's mean may carry at the noise the fit saw, volts (the
+    /// bound must fall below it); none without a fit.
+    pub allowed_v: Option<f64>,
+}
+
 /// Whether a channel (or a stop) has settled.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Verdict {
@@ -241,17 +253,38 @@ impl Approach {
 
     /// Judges the approach against `criteria` (see the module's doc).
     pub fn judge(&self, criteria: &SettlingCriteria) -> Verdict {
+        self.assess(criteria).verdict
+    }
+
+    /// Judges the approach against `criteria` and says what the judgement rests on: the fit
+    /// and the remainder it allows (what a console draws beside the readings).
+    pub fn assess(&self, criteria: &SettlingCriteria) -> Assessment {
         let now = self.last_s();
         let fit = match self.fit(criteria.tau_max_s) {
             Some(fit) if self.len() >= MIN_SAMPLES => fit,
             fit => {
-                return Verdict::NotYet {
-                    remaining_v: fit.map_or(0.0, |f| f.remaining_v),
-                    next_check_s: now,
+                return Assessment {
+                    verdict: Verdict::NotYet {
+                        remaining_v: fit.map_or(0.0, |f| f.remaining_v),
+                        next_check_s: now,
+                    },
+                    allowed_v: fit.map(|f| criteria.allowed_remainder_v(f.noise_v)),
+                    fit,
                 }
             }
         };
         let allowed = criteria.allowed_remainder_v(fit.noise_v);
+        let verdict = self.verdict_of(&fit, allowed);
+        Assessment {
+            verdict,
+            fit: Some(fit),
+            allowed_v: Some(allowed),
+        }
+    }
+
+    /// The verdict of `fit` against the remainder `allowed` (volts).
+    fn verdict_of(&self, fit: &ApproachFit, allowed: f64) -> Verdict {
+        let now = self.last_s();
         if fit.remaining_bound_v < allowed {
             return Verdict::Settled {
                 remaining_v: fit.remaining_v,

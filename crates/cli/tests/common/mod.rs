@@ -106,14 +106,33 @@ impl Lab {
     /// simulated ones at the time scale 0.0005: a minimum of 1 s, a limit of 500 s, time
     /// constants credited up to 60 s.
     pub fn start_adaptive(dir: &Path) -> Lab {
-        let bench = format!("{}[transient]\n", bench_config_text(U0_V));
+        Self::start_adaptive_at(dir, 0.0005)
+    }
+
+    /// As [`Lab::start_adaptive`], at `time_scale` wall seconds per simulated second (the same
+    /// simulated durations).
+    pub fn start_adaptive_at(dir: &Path, time_scale: f64) -> Lab {
+        let bench = format!("{}[transient]\n", bench_config_text(U0_V)).replace(
+            "time_scale = 0.0005\n",
+            &format!("time_scale = {time_scale}\n"),
+        );
         let plan = format!(
             "settling = \"adaptive\"\nsettle_limit_s = {}\nsettle_tau_max_s = {}\n\
              target_std_v = 2e-7\n",
-            500.0 * 0.0005,
-            60.0 * 0.0005
+            500.0 * time_scale,
+            60.0 * time_scale
         );
-        Self::start_with_bench_and_plan(dir, "", &bench, &plan, 1.0 * 0.0005)
+        std::fs::write(dir.join("sim-bench.toml"), bench).unwrap();
+        let text = daemon_config_text("")
+            .replace(
+                "[plan]\nsettle_s = 0.0\n",
+                &format!("[plan]\nsettle_s = {}\n{plan}", 1.0 * time_scale),
+            )
+            .replace(
+                "[sim]\nconfig = \"sim-bench.toml\"\ntime_scale = 0.0005\n",
+                &format!("[sim]\nconfig = \"sim-bench.toml\"\ntime_scale = {time_scale}\n"),
+            );
+        Self::start_from_text(dir, &text)
     }
 
     /// Starts a daemon in `dir` that waits up to two minutes for a lost instrument (the

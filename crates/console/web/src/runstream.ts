@@ -1,6 +1,6 @@
 // Follows one run: getRun, then watchRun after the last seq seen, each event exactly once, reconnecting.
 import { Code, ConnectError } from "@connectrpc/connect";
-import { RunState, type Run, type RunEvent } from "../gen/trical/v1/bench_pb";
+import { RunState, type Run, type RunEvent, type StopApproach } from "../gen/trical/v1/bench_pb";
 import { client, errorText, isAbort } from "./api";
 import { beginReconnect, endReconnect } from "./conn";
 import { sleep } from "./dom";
@@ -10,6 +10,8 @@ export interface RunHandlers {
   run(run: Run): void;
   event(ev: RunEvent): void;
   error(text: string): void;
+  /** The live approach of the stop being taken (asked for when given): seq 0, never replayed. */
+  approach?(a: StopApproach): void;
 }
 
 /** Permanent refusals: retrying does not help. */
@@ -54,7 +56,12 @@ export class RunFollower {
             endReconnect();
           }
           delay = 250;
-          for await (const ev of client.watchRun({ runId: this.runId, afterSeq: this.lastSeq }, { signal })) {
+          const approach = this.on.approach !== undefined;
+          for await (const ev of client.watchRun({ runId: this.runId, afterSeq: this.lastSeq, approach }, { signal })) {
+            if (ev.kind.case === "stopApproach") {
+              this.on.approach?.(ev.kind.value);
+              continue;
+            }
             if (ev.seq <= this.lastSeq) continue;
             this.lastSeq = ev.seq;
             if (ev.kind.case === "stateChanged") this.state = ev.kind.value;

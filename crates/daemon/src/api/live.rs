@@ -1,6 +1,7 @@
 //! Live bench samples for `WatchBench`: the angle always; the chamber's temperatures and set
-//! point when there is a chamber; the voltages when no run is measuring (a run's engine owns
-//! the meters then, and its last recorded stop stands in).
+//! point when there is a chamber; the voltages read now when no run is measuring, and during a
+//! run the ones its engine read last while a stop settled (it owns the meters; nothing reads
+//! them twice), none between stops.
 
 use trical_proto::v1 as pb;
 
@@ -14,9 +15,15 @@ pub fn bench_sample(daemon: &Daemon) -> pb::BenchSample {
         errors.push(e.to_string());
         f64::NAN
     });
-    let busy = !daemon.bench_info().active_run_id.is_empty();
-    let u_v = if busy {
-        Vec::new()
+    let active = daemon.bench_info().active_run_id;
+    let u_v = if !active.is_empty() {
+        // The run's engine owns the meters: what it read last while a stop settled.
+        daemon
+            .run(&active)
+            .ok()
+            .and_then(|run| run.approach.latest_v())
+            .map(|v| v.to_vec())
+            .unwrap_or_default()
     } else {
         match hardware.measure(1) {
             Ok(channels) => channels

@@ -85,6 +85,9 @@ struct WatchStream {
     history: std::vec::IntoIter<Arc<pb::RunEvent>>,
     /// `None` when the run had ended before the watch: the history is all there is.
     live: Option<BroadcastStream<Arc<pb::RunEvent>>>,
+    /// The live-only `stop_approach` events, when asked for (`WatchRunRequest.approach`): sent
+    /// as they come, seq 0, not counted in `last`; a lag only loses points.
+    approach: Option<BroadcastStream<Arc<pb::RunEvent>>>,
     /// The last number sent.
     last: u64,
     done: bool,
@@ -115,6 +118,16 @@ impl Stream for WatchStream {
             return this.deliver(event);
         }
         loop {
+            if let Some(approach) = this.approach.as_mut() {
+                match Pin::new(approach).poll_next(cx) {
+                    Poll::Ready(Some(Ok(event))) => {
+                        return Poll::Ready(Some(Ok(Arc::unwrap_or_clone(event))))
+                    }
+                    Poll::Ready(Some(Err(BroadcastStreamRecvError::Lagged(_)))) => continue,
+                    Poll::Ready(None) => this.approach = None,
+                    Poll::Pending => {}
+                }
+            }
             let next = match this.live.as_mut() {
                 Some(live) => ready!(Pin::new(live).poll_next(cx)),
                 None => None,
@@ -221,10 +234,13 @@ impl Bench for BenchService {
         let run = self.blocking(move |d| d.run(&id)).await?;
         // Ended before the watch: every event of the run is in the history.
         let ended = run.state().is_terminal() && !run.has_engine();
+        let approach =
+            (body.approach && !ended).then(|| BroadcastStream::new(run.approach.subscribe()));
         let (history, live) = run.events.watch(body.after_seq);
         Ok(Response::new(Box::pin(WatchStream {
             history: history.into_iter(),
             live: (!ended).then(|| BroadcastStream::new(live)),
+            approach,
             last: body.after_seq,
             done: false,
             _run: run,

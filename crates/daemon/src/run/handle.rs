@@ -91,6 +91,8 @@ pub struct RunHandle {
     pub id: String,
     /// Its events.
     pub events: EventLog,
+    /// Each stop's approach as it settles, live only.
+    pub approach: crate::run::approach::LiveApproach,
     journal: Mutex<RunJournal>,
     view: Mutex<RunView>,
     commands: Mutex<Option<mpsc::Sender<Command>>>,
@@ -127,6 +129,7 @@ impl RunHandle {
                 events,
                 Box::new(move || sync.sync().map_err(|e| host_fault_reason(&e))),
             ),
+            approach: crate::run::approach::LiveApproach::new(&meta.id),
             journal: Mutex::new(journal),
             view: Mutex::new(RunView {
                 meta,

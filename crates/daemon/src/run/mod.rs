@@ -2,7 +2,8 @@
 //!
 //! A run as the daemon holds it: journal, event log, view ([`view`]) and command channel
 //! ([`handle`]); its
-//! numbered, group-committed events with live watchers ([`events`]); the engine that works
+//! numbered, group-committed events with live watchers ([`events`]); the live-only approach
+//! of each stop as it settles ([`approach`]); the engine that works
 //! through its plan ([`engine`]) with its settings ([`settings`]), the soak of a temperature
 //! step ([`soak`]) and its acceleration ([`overdrive`]); the ETA ([`eta`]); the result solved
 //! from the journalled readings ([`results`]); the certificate's laboratory, customer, approvals
@@ -13,6 +14,7 @@
 //! told of changes through [`handle::IndexUpdates`], and the engine knows nothing of gRPC
 //! transport, tokens or the console.
 
+pub mod approach;
 pub mod certify;
 pub mod convert;
 pub mod engine;

@@ -194,6 +194,7 @@ pub async fn operate_from(
         .watch_run(pb::WatchRunRequest {
             run_id: run_id.clone(),
             after_seq,
+            approach: false,
         })
         .await
         .unwrap()

@@ -193,6 +193,7 @@ pub async fn run_night(night: &Night) -> NightResult {
         .watch_run(pb::WatchRunRequest {
             run_id: run.id.clone(),
             after_seq: 0,
+            approach: false,
         })
         .await
         .expect("a watch")

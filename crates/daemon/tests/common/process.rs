@@ -243,6 +243,7 @@ pub async fn operate(
         .watch_run(pb::WatchRunRequest {
             run_id: run_id.clone(),
             after_seq,
+            approach: false,
         })
         .await
         .map_err(|e| format!("WatchRun: {e}"))?
@@ -315,6 +316,7 @@ pub async fn all_events(client: &mut BenchClient<Channel>, run_id: &str) -> Vec<
         .watch_run(pb::WatchRunRequest {
             run_id: run_id.to_string(),
             after_seq: 0,
+            approach: false,
         })
         .await
         .unwrap()

@@ -9,6 +9,7 @@ import { mountingDrawing, turnDial } from "../mounting";
 import { drawPlot, plotElement, type Series } from "../plot";
 import type { Route } from "../router";
 import { RunFollower } from "../runstream";
+import { approachCard } from "./approach";
 
 function stopKey(st: StopRef | undefined): string {
   return st ? `${st.mounting}/${st.pass}/${st.position}/${st.setPointC ?? ""}` : "";
@@ -38,6 +39,7 @@ export function runView(root: HTMLElement, route: Route, signal: AbortSignal): v
   const log = h("ol", { testid: "event-log", class: "event-log" });
   const logWrap = h("div", { class: "log-wrap" }, log);
   const plot = plotElement({ testid: "run-plot" });
+  const approach = approachCard(signal);
 
   // Prompt card.
   const promptText = h("p", { testid: "prompt-text", class: "prompt-text" });
@@ -142,6 +144,7 @@ export function runView(root: HTMLElement, route: Route, signal: AbortSignal): v
     promptCard,
     controls,
     h("p", { class: "links" }, resultLink, " ", resultSummary, " ", sweepLink),
+    approach.el,
     h("section", { class: "card" }, h("h2", null, "Mean output per recorded stop"), plot),
     h("section", { class: "card" }, h("h2", null, "Events"), logWrap),
   );
@@ -351,6 +354,7 @@ export function runView(root: HTMLElement, route: Route, signal: AbortSignal): v
     run: showRun,
     event: onEvent,
     error: (t) => setText(error, t),
+    approach: approach.onApproach,
   });
   follower.follow();
   // An ended run still gets events (approved, result_ready of a re-solve): look for them now and then.

@@ -30,12 +30,14 @@
 //! | `walk.rs` | the plan's walk: stop after stop, the gravity signature, recording |
 //! | `stop.rs` | one stop: the head to its angle, stillness, the three channels measured and checked |
 //! | `settle.rs` | adaptive settling: readings until the approach is settled, then to the target standard error |
+//! | `approach.rs` | a stop's approach decimated into points and published live with the detector's judgement |
 //! | `floor.rs` | a temperature run's stop target: no finer than the noise its temperature already carries |
 //! | `thermal.rs` | a temperature run's soaks, with the overdrive's drive-and-brake plans |
 //! | `prompts.rs` | the operator's prompts (mount, turn) |
 //! | `waiting.rs` | waiting: faults suspended and retried, sleeps and commands honoured |
 //! | `halt.rs` | why a session or an attempt at a stop ends early |
 
+mod approach;
 mod floor;
 mod halt;
 mod prompts;

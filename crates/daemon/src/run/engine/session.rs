@@ -38,6 +38,8 @@ pub struct Engine {
     pub(super) epoch: Instant,
     /// Every chamber poll of this session's soaks, for the overdrive's model.
     pub(super) soak_history: Vec<crate::run::overdrive::Sample>,
+    /// The stop being taken, as its `stop_started` event named it.
+    pub(super) current_stop: pb::StopRef,
 }
 
 /// A set point the chamber took: when (the middle of its write) and how long the write took.
@@ -84,6 +86,7 @@ impl Engine {
             prompt_counter: 0,
             epoch: Instant::now(),
             soak_history: Vec::new(),
+            current_stop: pb::StopRef::default(),
         }
     }
 

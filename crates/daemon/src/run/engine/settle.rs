@@ -9,6 +9,7 @@
 
 use std::time::Instant;
 
+use super::approach::ApproachFeed;
 use super::halt::StopError;
 use super::session::Engine;
 use crate::run::settings::AdaptiveSettling;
@@ -42,18 +43,17 @@ impl Engine {
         let mut adaptive = *adaptive;
         let mut floor = floor;
         let mut approach = [Approach::new(), Approach::new(), Approach::new()];
+        let mut feed = ApproachFeed::new(self.current_stop.clone());
         let mut next_check_s = 0.0;
         let limit_s = adaptive.limit.as_secs_f64();
         let (residual_v, settled) = loop {
             self.next_command(Some(std::time::Duration::ZERO))?;
             let samples = self.timed_block(block, rested)?;
             if let Some(reference) = floor.take() {
-                let first: [f64; 3] = std::array::from_fn(|c| {
-                    samples[c].iter().map(|(_, v)| v).sum::<f64>() / samples[c].len().max(1) as f64
-                });
                 adaptive.criteria.target_std_v =
-                    reference.target_std_v(first, adaptive.criteria.target_std_v);
+                    reference.target_std_v(block_means_v(&samples), adaptive.criteria.target_std_v);
             }
+            feed.block(block_time_s(&samples), block_means_v(&samples));
             for (channel, readings) in approach.iter_mut().zip(samples) {
                 for (t_s, v) in readings {
                     channel.push(t_s, v);
@@ -61,7 +61,9 @@ impl Engine {
             }
             let now_s = rested.elapsed().as_secs_f64();
             if now_s >= next_check_s {
-                let verdicts = approach.each_ref().map(|a| a.judge(&adaptive.criteria));
+                let assessments = approach.each_ref().map(|a| a.assess(&adaptive.criteria));
+                feed.judged(&assessments, now_s);
+                let verdicts = assessments.map(|a| a.verdict);
                 let residual = verdicts.map(|v| match v {
                     Verdict::Settled { remaining_v } | Verdict::NotYet { remaining_v, .. } => {
                         remaining_v
@@ -104,8 +106,11 @@ impl Engine {
                 }
                 next_check_s = waiting.iter().copied().fold(0.0, f64::max);
             }
+            feed.publish_if_due(&self.run.approach);
         };
         let settle_s = rested.elapsed().as_secs_f64();
+        feed.averaging(settle_s, settled);
+        feed.publish_if_due(&self.run.approach);
         let criteria = &adaptive.criteria;
         // As many readings as the target needs at the noise the approach showed (from its
         // successive differences, over hundreds of readings): a count fixed before averaging,
@@ -117,13 +122,17 @@ impl Engine {
         let mut samples: [Vec<f64>; 3] = Default::default();
         loop {
             self.next_command(Some(std::time::Duration::ZERO))?;
-            for (all, readings) in samples.iter_mut().zip(self.timed_block(block, rested)?) {
+            let readings = self.timed_block(block, rested)?;
+            feed.block(block_time_s(&readings), block_means_v(&readings));
+            for (all, readings) in samples.iter_mut().zip(readings) {
                 all.extend(readings.into_iter().map(|(_, v)| v));
             }
             if samples.iter().map(Vec::len).min().unwrap_or(0) >= needed {
                 break;
             }
+            feed.publish_if_due(&self.run.approach);
         }
+        feed.done(&self.run.approach);
         Ok(Settled {
             samples,
             settling: StopSettling {
@@ -146,4 +155,16 @@ impl Engine {
         let t_s = 0.5 * (asked_s + answered_s);
         Ok(samples.map(|readings| readings.into_iter().map(|v| (t_s, v)).collect()))
     }
+}
+
+/// A block's time, seconds since the move (its readings share it).
+fn block_time_s(block: &[Vec<(f64, f64)>; 3]) -> f64 {
+    block[0].first().map_or(0.0, |(t_s, _)| *t_s)
+}
+
+/// Each channel's mean over a block, volts.
+fn block_means_v(block: &[Vec<(f64, f64)>; 3]) -> [f64; 3] {
+    block
+        .each_ref()
+        .map(|readings| readings.iter().map(|(_, v)| v).sum::<f64>() / readings.len().max(1) as f64)
 }

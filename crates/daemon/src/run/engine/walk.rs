@@ -121,6 +121,7 @@ impl Engine {
             self.run.update(|v| v.current = Some(stop));
             let mut started = crate::run::convert::stop_to_pb(&stop);
             started.set_point_c = set_point_c;
+            self.current_stop = started.clone();
             self.run.emit(pb::run_event::Kind::StopStarted(started));
             let taking = Instant::now();
             let reading = step!(self.take_stop(&stop));
