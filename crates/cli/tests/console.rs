@@ -727,10 +727,15 @@ fn each_stops_approach_is_drawn_live_with_its_fit_and_the_settle_time_readings_c
     let (web_url, run_id) = (lab.web_url.clone(), id.clone());
     let shown = std::thread::scope(|scope| {
         let page = scope.spawn(move || {
-            run_script(
-                "approach.mjs",
-                &[("CONSOLE_URL", &web_url), ("RUN_ID", &run_id)],
-            )
+            let screenshots = std::env::var("TRICAL_SCREENSHOTS").unwrap_or_default();
+            let mut env = vec![
+                ("CONSOLE_URL", web_url.as_str()),
+                ("RUN_ID", run_id.as_str()),
+            ];
+            if !screenshots.is_empty() {
+                env.push(("SCREENSHOTS", screenshots.as_str()));
+            }
+            run_script("approach.mjs", &env)
         });
         // The mountings are accepted from the terminal; the page only watches.
         let watched = lab.ok(&["watch", &id, "--yes", "--plain"]);

@@ -190,6 +190,126 @@ async fn the_motorised_stage_settles_each_stop_by_its_readings_too() {
     );
 }
 
+/// Issue 38 (2), through the real gRPC server: a watcher that asks for the live approach gets,
+/// besides the journal's events (the same, numbered the same, as a watcher that does not ask),
+/// seq-0 `stop_approach` events for every stop: points in time order, the detector's fit per
+/// channel, and a last message whose settle time and verdict are the recorded stop's. The
+/// fitted time constants follow the simulator's own record of each move's transient (which the
+/// daemon never sees).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_watcher_that_asks_sees_each_stops_approach_with_the_verdict_the_stop_records() {
+    use trical_proto::v1 as pb;
+    let dir = tempfile::tempdir().unwrap();
+    let bench = transient_bench(dir.path(), Stand::Motorised, 34);
+    let done = calibrate(
+        dir.path(),
+        &bench,
+        Stand::Motorised,
+        "standard",
+        &adaptive_plan(),
+    )
+    .await;
+    let journal_seqs = |events: &[pb::RunEvent]| -> Vec<u64> {
+        events
+            .iter()
+            .filter(|e| !matches!(e.kind, Some(pb::run_event::Kind::StopApproach(_))))
+            .map(|e| e.seq)
+            .collect()
+    };
+    let plain = journal_seqs(&done.watched);
+    assert_eq!(plain, (1..=plain.len() as u64).collect::<Vec<_>>());
+    assert!(
+        done.watched
+            .iter()
+            .all(|e| !matches!(e.kind, Some(pb::run_event::Kind::StopApproach(_)))),
+        "a watcher that does not ask sees the journal only"
+    );
+    assert_eq!(journal_seqs(&done.watched_with_approach), plain);
+    // Each stop's approach messages, from its `first` to its `done`.
+    let mut stops: Vec<Vec<pb::StopApproach>> = Vec::new();
+    for event in &done.watched_with_approach {
+        if let Some(pb::run_event::Kind::StopApproach(a)) = &event.kind {
+            assert_eq!(event.seq, 0);
+            if a.first {
+                stops.push(Vec::new());
+            }
+            stops
+                .last_mut()
+                .expect("a stop's first message first")
+                .push(a.clone());
+        }
+    }
+    assert_eq!(
+        stops.len(),
+        54,
+        "one approach per stop, none measured again"
+    );
+    let moves = done.moves_with_readings();
+    let mut tau_ratios = Vec::new();
+    for ((messages, reading), record) in stops.iter().zip(&done.readings).zip(&moves) {
+        let at = format!(
+            "{} pass {} pos {}",
+            reading.mounting, reading.pass, reading.position
+        );
+        let last = messages.last().unwrap();
+        assert_eq!(last.phase, "done", "{at}");
+        let stop = last.stop.as_ref().unwrap();
+        assert_eq!(
+            (stop.mounting.as_str(), stop.pass, stop.position),
+            (
+                reading.mounting.to_string().as_str(),
+                reading.pass,
+                reading.position
+            )
+        );
+        let settling = reading.settling.expect("adaptive");
+        assert_eq!(last.settle_s, settling.settle_s, "{at}");
+        assert_eq!(last.settled, settling.settled, "{at}");
+        let points: Vec<&pb::ApproachPoint> = messages.iter().flat_map(|m| &m.points).collect();
+        assert!(points.len() >= 20, "{at}: {} points", points.len());
+        assert!(points.windows(2).all(|w| w[1].t_s > w[0].t_s), "{at}");
+        assert!(points.iter().all(|p| p.u_v.len() == 3), "{at}");
+        // The points run past the verdict: the averaging's readings are drawn too.
+        assert!(points.last().unwrap().t_s > settling.settle_s, "{at}");
+        assert_eq!(last.judgements.len(), 3, "{at}");
+        for (c, j) in last.judgements.iter().enumerate() {
+            assert!(j.settled, "{at} channel {c}: the last judgement settled");
+            assert!(j.remaining_bound_v < j.allowed_v, "{at} channel {c}: {j:?}");
+            // The fit's settled value is the recorded mean's, within the transient allowed
+            // and a few standard errors of the mean.
+            let se = reading.std_v.unwrap()[c] / f64::from(reading.n_samples).sqrt();
+            assert!(
+                (j.settled_v - reading.u_v[c]).abs() < j.allowed_v + 5.0 * se,
+                "{at} channel {c}: fitted {} against the mean {} (se {se:.2e})",
+                j.settled_v,
+                reading.u_v[c]
+            );
+            let truth = &record.channels[c];
+            if truth.amplitude_v.abs() >= 30e-6 {
+                tau_ratios.push(j.tau_s / (truth.tau_s * TIME_SCALE));
+            }
+        }
+    }
+    tau_ratios.sort_by(f64::total_cmp);
+    let median = tau_ratios[tau_ratios.len() / 2];
+    eprintln!(
+        "fitted tau / the simulator's over {} channels with |A| >= 30 uV: median {median:.2}, \
+         quartiles {:.2} .. {:.2}",
+        tau_ratios.len(),
+        tau_ratios[tau_ratios.len() / 4],
+        tau_ratios[3 * tau_ratios.len() / 4]
+    );
+    assert!(
+        tau_ratios.len() >= 20,
+        "{} large transients",
+        tau_ratios.len()
+    );
+    assert!(
+        (0.7..=1.4).contains(&median),
+        "the published fits' time constants against the simulator's: median ratio {median:.2}"
+    );
+}
+
 /// The median of `settle` over the quarter of the stops whose `needed` is largest, and over the
 /// quarter whose `needed` is smallest.
 fn quartile_medians(settle: &[f64], needed: &[f64]) -> (f64, f64) {

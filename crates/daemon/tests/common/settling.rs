@@ -65,6 +65,11 @@ pub struct Finished {
     pub worst_gravity_g: f64,
     /// Simulated seconds from the start to the end of the run.
     pub bench_time_sim_s: f64,
+    /// Every event a watcher asking for the live approach received (`WatchRunRequest.approach`),
+    /// in order: the journal's and the seq-0 `stop_approach` ones.
+    pub watched_with_approach: Vec<pb::RunEvent>,
+    /// Every event the watcher that answered the prompts (not asking for it) received.
+    pub watched: Vec<pb::RunEvent>,
 }
 
 /// A run of `plan` (`standard`, `extended`) with `plan_toml` as `[plan]` on `bench`, to its
@@ -110,12 +115,30 @@ pub async fn calibrate_samples(
         .unwrap()
         .into_inner();
     let started_sim_s = bench.sim_time_s();
-    tokio::time::timeout(
+    let mut approach_client = client(&daemon).await;
+    let mut approach_stream = approach_client
+        .watch_run(pb::WatchRunRequest {
+            run_id: run.id.clone(),
+            after_seq: 0,
+            approach: true,
+        })
+        .await
+        .unwrap()
+        .into_inner();
+    let approach_watcher = tokio::spawn(async move {
+        let mut seen = Vec::new();
+        while let Ok(Some(event)) = approach_stream.message().await {
+            seen.push(event);
+        }
+        seen
+    });
+    let watched = tokio::time::timeout(
         std::time::Duration::from_secs(240),
         operate(client(&daemon).await, bench.clone(), run.id.clone()),
     )
     .await
     .expect("the run ends within four minutes");
+    let watched_with_approach = approach_watcher.await.unwrap();
     let bench_time_sim_s = bench.sim_time_s() - started_sim_s;
     let run = super::get_run(&mut api, run.id.clone()).await;
     assert_eq!(run.state(), pb::RunState::Completed, "{:?}", run.last_fault);
@@ -150,6 +173,8 @@ pub async fn calibrate_samples(
         deviations,
         worst_gravity_g,
         bench_time_sim_s,
+        watched_with_approach,
+        watched,
     }
 }
 

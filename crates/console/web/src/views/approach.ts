@@ -16,12 +16,13 @@ export interface ApproachCard {
 }
 
 export function approachCard(signal: AbortSignal): ApproachCard {
-  const stopEl = h("span", { testid: "approach-stop", class: "mono" }, "no stop settling yet");
+  const stopEl = h("span", { testid: "approach-stop", class: "mono" });
   const verdict = h("p", { testid: "approach-verdict", class: "approach-verdict" });
   const plots = AXES.map((axis) => plotElement({ testid: `approach-plot-${axis}`, "data-axis": axis }));
   const el = h(
     "section",
-    { class: "card approach", testid: "approach-card" },
+    // Hidden until a stop settles live (a fixed settle, or an ended run, has none).
+    { class: "card approach", testid: "approach-card", hidden: true },
     h("h2", null, "Stop settling"),
     h("p", { class: "meta" }, "stop ", stopEl, ": each channel's readings since the turn (block means), the detector's fitted exponential and the remainder it allows"),
     verdict,
@@ -91,6 +92,7 @@ export function approachCard(signal: AbortSignal): ApproachCard {
     points.push(...a.points);
     if (a.judgements.length === 3) judgements = a.judgements;
     last = a;
+    el.hidden = false;
     setText(stopEl, stopText(a.stop));
     el.setAttribute("data-phase", a.phase);
     el.setAttribute("data-stop", k);
