@@ -37,6 +37,11 @@ export function sig(v: number | undefined | null, digits = 7): string {
 }
 
 /** "M1 pass 2 pos 3 phi 90°" (and the set point when there is one). */
+/** A stop's identity as the page keys it: mounting/pass/position/set point. */
+export function stopKey(st: StopRef | undefined): string {
+  return st ? `${st.mounting}/${st.pass}/${st.position}/${st.setPointC ?? ""}` : "";
+}
+
 export function stopText(st: StopRef | undefined): string {
   if (!st || !st.mounting) return DASH;
   let t = `${st.mounting} pass ${st.pass} pos ${st.position} phi ${trimNum(st.phiDeg)}°`;

@@ -3,7 +3,7 @@
 // the exponential it fitted, the remainder it allows, and its verdict when it comes.
 import type { ApproachJudgement, ApproachPoint, StopApproach } from "../../gen/trical/v1/bench_pb";
 import { h, setText, throttled } from "../dom";
-import { benchSeconds, seconds, simulatedClock, stopText } from "../format";
+import { benchSeconds, seconds, simulatedClock, stopKey, stopText } from "../format";
 import { drawPlot, plotElement, type Point, type Series } from "../plot";
 
 const AXES = ["x", "y", "z"] as const;
@@ -83,7 +83,7 @@ export function approachCard(signal: AbortSignal): ApproachCard {
   }, 250);
 
   const onApproach = (a: StopApproach) => {
-    const k = `${a.stop?.mounting}/${a.stop?.pass}/${a.stop?.position}/${a.stop?.setPointC ?? ""}`;
+    const k = stopKey(a.stop);
     if (a.first || k !== key) {
       key = k;
       points = [];

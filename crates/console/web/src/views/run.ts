@@ -4,16 +4,12 @@ import { actionButton } from "../access";
 import { client, errorText, isAbort } from "../api";
 import { fill, h, perFrame, setText, throttled } from "../dom";
 import { eventDetails, eventKind } from "../events";
-import { benchSeconds, DASH, dateTime, duration, isTerminal, seconds, stateName, stopText, timeOfDay, trimNum } from "../format";
+import { benchSeconds, DASH, dateTime, duration, isTerminal, seconds, stateName, stopKey, stopText, timeOfDay, trimNum } from "../format";
 import { mountingDrawing, turnDial } from "../mounting";
 import { drawPlot, plotElement, type Series } from "../plot";
 import type { Route } from "../router";
 import { RunFollower } from "../runstream";
 import { approachCard } from "./approach";
-
-function stopKey(st: StopRef | undefined): string {
-  return st ? `${st.mounting}/${st.pass}/${st.position}/${st.setPointC ?? ""}` : "";
-}
 
 export function runView(root: HTMLElement, route: Route, signal: AbortSignal): void {
   const runId = route.arg;

@@ -25,6 +25,8 @@ pub(super) struct ApproachFeed {
     /// The open point: sum of times, sums of volts, blocks, first block's time.
     open: Option<(f64, [f64; 3], u32, f64)>,
     unsent: Vec<pb::ApproachPoint>,
+    /// Points closed so far in this attempt (published or not).
+    closed: usize,
     judgements: Vec<pb::ApproachJudgement>,
     phase: &'static str,
     settle_s: f64,
@@ -40,6 +42,7 @@ impl ApproachFeed {
             stop,
             open: None,
             unsent: Vec::new(),
+            closed: 0,
             judgements: Vec::new(),
             phase: "settling",
             settle_s: 0.0,
@@ -57,7 +60,8 @@ impl ApproachFeed {
             *s += v;
         }
         *n += 1;
-        if t_s - *t_first >= POINT_SPAN_FRACTION * t_s || *n == 1 && self.unsent.is_empty() {
+        // The stop's first point is its first block alone (where the plot starts).
+        if t_s - *t_first >= POINT_SPAN_FRACTION * t_s || self.closed == 0 {
             self.close_point();
         }
     }
@@ -65,6 +69,7 @@ impl ApproachFeed {
     fn close_point(&mut self) {
         if let Some((sum_t, sum_v, n, _)) = self.open.take() {
             let n = f64::from(n);
+            self.closed += 1;
             self.unsent.push(pb::ApproachPoint {
                 t_s: sum_t / n,
                 u_v: sum_v.iter().map(|s| s / n).collect(),
@@ -134,10 +139,8 @@ mod tests {
     use super::*;
 
     fn collect(
-        live: &LiveApproach,
         rx: &mut tokio::sync::broadcast::Receiver<std::sync::Arc<pb::RunEvent>>,
     ) -> Vec<pb::StopApproach> {
-        let _ = live;
         let mut out = Vec::new();
         while let Ok(event) = rx.try_recv() {
             if let Some(pb::run_event::Kind::StopApproach(a)) = &event.kind {
@@ -158,7 +161,7 @@ mod tests {
             feed.block(t, [t, 2.0 * t, 3.0 * t]);
         }
         feed.done(&live);
-        let messages = collect(&live, &mut rx);
+        let messages = collect(&mut rx);
         let points: Vec<&pb::ApproachPoint> = messages.iter().flat_map(|m| &m.points).collect();
         assert!(messages[0].first && messages.iter().skip(1).all(|m| !m.first));
         assert_eq!(messages.last().unwrap().phase, "done");
@@ -187,14 +190,10 @@ mod tests {
         feed.publish_if_due(&live);
         feed.block(0.02, [0.0; 3]);
         feed.publish_if_due(&live);
-        assert_eq!(
-            collect(&live, &mut rx).len(),
-            1,
-            "the second within 100 ms waits"
-        );
+        assert_eq!(collect(&mut rx).len(), 1, "the second within 100 ms waits");
         feed.averaging(0.5, true);
         feed.publish_if_due(&live);
-        let sent = collect(&live, &mut rx);
+        let sent = collect(&mut rx);
         assert_eq!(sent.len(), 1);
         assert_eq!(
             (sent[0].phase.as_str(), sent[0].settle_s, sent[0].settled),

@@ -49,11 +49,12 @@ impl Engine {
         let (residual_v, settled) = loop {
             self.next_command(Some(std::time::Duration::ZERO))?;
             let samples = self.timed_block(block, rested)?;
+            let means_v = block_means_v(&samples);
             if let Some(reference) = floor.take() {
                 adaptive.criteria.target_std_v =
-                    reference.target_std_v(block_means_v(&samples), adaptive.criteria.target_std_v);
+                    reference.target_std_v(means_v, adaptive.criteria.target_std_v);
             }
-            feed.block(block_time_s(&samples), block_means_v(&samples));
+            feed.block(block_time_s(&samples), means_v);
             for (channel, readings) in approach.iter_mut().zip(samples) {
                 for (t_s, v) in readings {
                     channel.push(t_s, v);
