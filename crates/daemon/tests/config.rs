@@ -1082,3 +1082,16 @@ fn a_voltmeter_table_names_what_is_wrong_with_its_resource() {
         assert!(error.contains(says), "{line}: {error}");
     }
 }
+
+#[test]
+fn a_web_public_url_that_is_not_http_is_refused_at_its_line() {
+    let message = parse_err(&format!(
+        "[web]\nlisten = \"127.0.0.1:0\"\npublic_url = \"bench-2.lab:50052\"\n{MINIMAL}"
+    ));
+    assert!(
+        message.starts_with(
+            "cfg/lab.toml:3: [web] public_url = \"bench-2.lab:50052\" is not an http:// or https:// URL"
+        ),
+        "{message}"
+    );
+}

@@ -496,3 +496,108 @@ async fn two_benches_compare_one_unit_by_en_numbers_from_the_database_and_the_dc
     daemon_a.shutdown().await;
     daemon_b.shutdown().await;
 }
+
+/// Issue 38 (4): the lab's benches on one page. Two daemons on one PostgreSQL, a run on each
+/// waiting for its first mounting: bench A's console lists both benches with their runs, the
+/// prompt bench B waits on, each bench's console link, and a last word seconds old; `GetLab`
+/// on A says the same.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_lab_page_on_one_bench_shows_every_bench_and_the_prompt_another_waits_on() {
+    let cluster = PgCluster::start();
+    let (dir_a, dir_b) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+    let (sim_a, sim_b) = (
+        bench(dir_a.path(), Stand::Manual),
+        bench(dir_b.path(), Stand::Manual),
+    );
+    let with_console = |dir: &Path, id: &str| {
+        let extra = format!(
+            "[bench]\nid = \"{id}\"\n[store]\nurl = \"{}\"\n[web]\nlisten = \"127.0.0.1:0\"\n",
+            cluster.url()
+        );
+        config(dir, &config_text(Stand::Manual, &extra))
+    };
+    let daemon_a = daemon(&with_console(dir_a.path(), "bench-a"), &sim_a).await;
+    let daemon_b = daemon(&with_console(dir_b.path(), "bench-b"), &sim_b).await;
+    let (mut api_a, mut api_b) = (client(&daemon_a).await, client(&daemon_b).await);
+    let run_a = api_a
+        .start_run(start("SN-LAB-A", "standard"))
+        .await
+        .unwrap()
+        .into_inner();
+    let run_b = api_b
+        .start_run(start("SN-LAB-B", "standard"))
+        .await
+        .unwrap()
+        .into_inner();
+    // Nobody mounts the blocks: both wait for the operator.
+    let waiting_b = eventually(20, "bench B waits for its operator", || {
+        let mut api = api_b.clone();
+        let id = run_b.id.clone();
+        async move {
+            let run = get_run(&mut api, &id).await;
+            let waiting = run.state() == pb::RunState::AwaitingOperator;
+            run.prompt.filter(|_| waiting)
+        }
+    })
+    .await;
+    let lab = eventually(20, "GetLab on A lists both benches with their runs", || {
+        let mut api = api_a.clone();
+        let (a, b) = (run_a.id.clone(), run_b.id.clone());
+        async move {
+            let lab = api
+                .get_lab(pb::GetLabRequest {})
+                .await
+                .unwrap()
+                .into_inner();
+            let ids: Vec<(&str, &str)> = lab
+                .benches
+                .iter()
+                .map(|b| (b.bench_id.as_str(), b.run_id.as_str()))
+                .collect();
+            (ids == [("bench-a", a.as_str()), ("bench-b", b.as_str())]).then_some(lab)
+        }
+    })
+    .await;
+    assert_eq!(lab.error, "");
+    let b = &lab.benches[1];
+    assert_eq!(b.prompt, waiting_b.text);
+    assert_eq!(b.state(), pb::RunState::AwaitingOperator);
+    assert_eq!(b.unit_serial, "SN-LAB-B");
+    assert_eq!(b.stops_total, run_b.stops_total);
+    assert!(
+        (0.0..5.0).contains(&b.age_s),
+        "bench B's last word {} s old",
+        b.age_s
+    );
+    let web_a = daemon_a.web_url.clone().expect("A serves its console");
+    let web_b = daemon_b.web_url.clone().expect("B serves its console");
+    assert_eq!(b.console_url, web_b);
+
+    // The browser on a thread of its own: the daemons answer it from this test's runtime.
+    let page_url = web_a.clone();
+    let shown = tokio::task::spawn_blocking(move || {
+        trical_testkit::browser::run_script(
+            "lab.mjs",
+            &[("CONSOLE_URL", &page_url), ("BENCHES", "bench-a,bench-b")],
+        )
+    })
+    .await
+    .expect("the browser script");
+    assert!(
+        shown["problems"].as_array().unwrap().is_empty(),
+        "console problems: {shown}"
+    );
+    let rows = shown["rows"].as_array().unwrap();
+    assert_eq!(rows.len(), 2, "{shown}");
+    for (row, (bench, run, url)) in rows.iter().zip([
+        ("bench-a", &run_a.id, &web_a),
+        ("bench-b", &run_b.id, &web_b),
+    ]) {
+        assert_eq!(row["bench"], bench, "{shown}");
+        assert_eq!(row["run"].as_str(), Some(run.as_str()), "{shown}");
+        assert_eq!(row["console"].as_str(), Some(url.as_str()), "{shown}");
+        assert_eq!(row["state"], "AWAITING_OPERATOR", "{shown}");
+        assert_eq!(row["waiting"], true, "{shown}");
+    }
+    assert_eq!(rows[1]["prompt"].as_str(), Some(waiting_b.text.as_str()));
+}

@@ -38,6 +38,17 @@ pub const INDEX_FILE: &str = "index.sqlite3";
 /// The largest page [`Index::list_runs`] returns, whatever is asked.
 pub const MAX_PAGE_SIZE: usize = 1000;
 
+/// A bench's last status in the lab database.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct BenchStatusRow {
+    /// The bench (`[bench] id`).
+    pub bench_id: String,
+    /// Its status, the daemon's JSON.
+    pub status_json: String,
+    /// When it was taken, UTC (RFC 3339).
+    pub updated_utc: String,
+}
+
 /// A store of runs: the embedded index (SQLite) or a lab's shared database (PostgreSQL), with
 /// the same calls and the same statements. One connection behind a mutex; every call is one
 /// short statement or transaction.
@@ -332,6 +343,44 @@ impl Index {
             records::upsert_result(conn, result)?;
             Index::enqueue(conn, &result.run_id)
         })
+    }
+
+    /// Records `bench_id`'s status now (`status_json`, the daemon's; `updated_utc` when it
+    /// was taken), replacing its last.
+    pub fn report_bench(
+        &self,
+        bench_id: &str,
+        status_json: &str,
+        updated_utc: &str,
+    ) -> Result<(), StoreError> {
+        self.conn()
+            .execute(
+                "INSERT INTO benches (bench_id, status_json, updated_utc) VALUES (?1, ?2, ?3)
+                 ON CONFLICT (bench_id) DO UPDATE SET status_json = excluded.status_json,
+                   updated_utc = excluded.updated_utc",
+                &[bench_id.into(), status_json.into(), updated_utc.into()],
+            )
+            .map(drop)
+            .map_err(|e| self.err(e))
+    }
+
+    /// Every bench's last status, by bench id.
+    pub fn benches(&self) -> Result<Vec<BenchStatusRow>, StoreError> {
+        self.conn()
+            .query(
+                "SELECT bench_id, status_json, updated_utc FROM benches ORDER BY bench_id",
+                &[],
+            )
+            .map(|rows| {
+                rows.iter()
+                    .map(|r| BenchStatusRow {
+                        bench_id: r[0].text(),
+                        status_json: r[1].text(),
+                        updated_utc: r[2].text(),
+                    })
+                    .collect()
+            })
+            .map_err(|e| self.err(e))
     }
 
     /// Removes a run (its directory is gone from the journal).

@@ -74,6 +74,17 @@ pub const MIGRATIONS: &[Migration] = &[
         common: "ALTER TABLE results ADD COLUMN comparison_json TEXT NOT NULL DEFAULT '';",
         sqlite_only: "UPDATE runs SET stamp = '';",
     },
+    Migration {
+        // 3: each bench's last word (its state, active run, prompt, fault; the daemon's JSON,
+        // opaque here) and when it said it, for the lab's page of benches.
+        common: "
+    CREATE TABLE benches (
+        bench_id    TEXT PRIMARY KEY,
+        status_json TEXT NOT NULL,
+        updated_utc TEXT NOT NULL
+    );",
+        sqlite_only: "",
+    },
 ];
 
 /// Why a migration could not run.
@@ -96,6 +107,9 @@ impl From<DbError> for MigrateError {
     }
 }
 
+/// The PostgreSQL advisory lock that one migrating daemon holds at a time.
+const MIGRATION_LOCK: i64 = 7268537;
+
 /// The schema version recorded in the database (0: none yet).
 fn version(conn: &mut Conn) -> Result<i64, DbError> {
     let rows = conn.query(
@@ -110,9 +124,17 @@ fn version(conn: &mut Conn) -> Result<i64, DbError> {
 
 /// Migrates `conn` to the newest version; true when the database had no schema before.
 pub fn migrate(conn: &mut Conn) -> Result<bool, MigrateError> {
-    conn.batch(
-        "CREATE TABLE IF NOT EXISTS store_meta (key TEXT PRIMARY KEY, value TEXT NOT NULL)",
-    )?;
+    const META: &str =
+        "CREATE TABLE IF NOT EXISTS store_meta (key TEXT PRIMARY KEY, value TEXT NOT NULL)";
+    if conn.dialect() == Dialect::Postgres {
+        // Under the migration lock too: PostgreSQL's IF NOT EXISTS is no guard against two
+        // daemons creating the table at the same instant (a duplicate key in pg_type).
+        conn.batch(&format!(
+            "BEGIN; SELECT pg_advisory_xact_lock({MIGRATION_LOCK}); {META}; COMMIT"
+        ))?;
+    } else {
+        conn.batch(META)?;
+    }
     let known = MIGRATIONS.len() as i64;
     let mut first = None;
     loop {
@@ -120,7 +142,7 @@ pub fn migrate(conn: &mut Conn) -> Result<bool, MigrateError> {
         conn.batch("BEGIN")?;
         if dialect == Dialect::Postgres {
             // One daemon migrates at a time; the others then find the schema current.
-            conn.batch("SELECT pg_advisory_xact_lock(7268537)")?;
+            conn.batch(&format!("SELECT pg_advisory_xact_lock({MIGRATION_LOCK})"))?;
         }
         let found = version(conn)?;
         first.get_or_insert(found);

@@ -10,6 +10,7 @@ import { setTimeScale, simulatedClock } from "./format";
 import { startRouter, type Route, type View } from "./router";
 import { benchView } from "./views/bench";
 import { compareView } from "./views/compare";
+import { labView } from "./views/lab";
 import { historyView } from "./views/history";
 import { resultView } from "./views/result";
 import { runView } from "./views/run";
@@ -47,6 +48,7 @@ const NAV: [string, string, string][] = [
   ["history", "History", "#/history"],
   ["compare", "Compare", "#/compare"],
   ["sweep", "Sweep", "#/sweep/"],
+  ["lab", "Lab", "#/lab"],
 ];
 
 const navLinks = new Map<string, HTMLAnchorElement>();
@@ -206,6 +208,7 @@ export async function startApp(): Promise<void> {
     history: historyView,
     compare: compareView,
     sweep: sweepView,
+    lab: labView,
   };
   startRouter(views, main, "bench", (r) => updateNav(r));
   poll().catch(() => undefined);

@@ -217,6 +217,11 @@ pub async fn start(config: &Config, options: StartOptions) -> Result<RunningDaem
         }
         None => (None, None),
     };
+    let public_url = config.web.as_ref().and_then(|w| w.public_url.clone());
+    if let Some(url) = public_url.or_else(|| web_url.clone()) {
+        daemon.set_console_url(url);
+    }
+    crate::api::daemon::report_to_lab_periodically(&daemon);
     let (metrics_addr, metrics_task) = match &config.metrics {
         Some(metrics) => {
             let bound = crate::ops::metrics::bind(metrics.listen)

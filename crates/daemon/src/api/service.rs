@@ -164,6 +164,14 @@ impl Bench for BenchService {
         Ok(Response::new(info))
     }
 
+    async fn get_lab(
+        &self,
+        request: Request<pb::GetLabRequest>,
+    ) -> Result<Response<pb::Lab>, Status> {
+        self.tokens.check(&request, Access::Read)?;
+        Ok(Response::new(self.blocking(|d| Ok(d.lab())).await?))
+    }
+
     async fn start_run(
         &self,
         request: Request<pb::StartRunRequest>,

@@ -46,9 +46,26 @@ pub fn parse_utc(text: &str) -> Result<String, String> {
     ))
 }
 
+/// Seconds from the RFC 3339 time `text` until now (negative for a time ahead of this clock);
+/// none when `text` is not a time.
+pub fn age_s(text: &str) -> Option<f64> {
+    let then = OffsetDateTime::parse(text.trim(), &Rfc3339).ok()?;
+    Some((OffsetDateTime::now_utc() - then).as_seconds_f64())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn an_age_is_seconds_until_now() {
+        let age = age_s(&format_utc(
+            (OffsetDateTime::now_utc().unix_timestamp() - 60) as u64,
+        ))
+        .unwrap();
+        assert!((60.0..62.0).contains(&age), "{age}");
+        assert_eq!(age_s("yesterday"), None);
+    }
 
     #[test]
     fn known_dates() {

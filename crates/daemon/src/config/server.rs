@@ -20,6 +20,9 @@ pub struct MetricsConfig {
 pub struct WebConfig {
     /// The socket address to serve on. Default [`DEFAULT_WEB_LISTEN`] (loopback).
     pub listen: SocketAddr,
+    /// The console's address as the lab reaches it (`https://bench-2.lab:8080/`), shown on the
+    /// other benches' lab page; none: the address it serves on.
+    pub public_url: Option<String>,
 }
 
 /// `[server]`: where and how the gRPC API listens.
@@ -200,7 +203,16 @@ pub(super) fn build_web(src: &Source<'_>, raw: RawWeb) -> Result<WebConfig, Conf
             )
         })?,
     };
-    Ok(WebConfig { listen })
+    let public_url = match raw.public_url.map(|u| u.trim().to_string()) {
+        Some(url) if !(url.starts_with("http://") || url.starts_with("https://")) => {
+            return Err(src.invalid(
+                "web.public_url",
+                format!("[web] public_url = \"{url}\" is not an http:// or https:// URL"),
+            ))
+        }
+        other => other,
+    };
+    Ok(WebConfig { listen, public_url })
 }
 
 pub(super) fn build_server(
@@ -329,6 +341,7 @@ pub(super) struct RawMetrics {
 #[serde(deny_unknown_fields)]
 pub(super) struct RawWeb {
     pub(super) listen: Option<String>,
+    pub(super) public_url: Option<String>,
 }
 
 #[derive(Default, Deserialize)]

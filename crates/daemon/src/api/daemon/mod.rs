@@ -12,7 +12,9 @@
 //! | `steer.rs` | answering prompts, pause, abort, resume |
 //! | `listing.rs` | ListRuns, GetUnitHistory, GetRun |
 //! | `results.rs` | results, approvals, re-solves, exports |
+//! | `lab.rs` | the lab's page of benches: this bench reported to the lab database, every bench read back |
 
+mod lab;
 mod listing;
 mod plans;
 mod registry;
@@ -20,6 +22,7 @@ mod results;
 mod start;
 mod steer;
 
+pub use lab::{report_to_lab_periodically, LAB_REPORT_EVERY};
 pub use listing::{DEFAULT_PAGE_SIZE, MAX_CHECKS, MAX_HISTORY, MAX_PAGE_SIZE};
 pub use plans::{check_plan, parse_plan};
 pub use registry::{Daemon, PlanDefaults};

@@ -35,6 +35,8 @@ pub struct Daemon {
     /// Wall seconds per second of the bench's own time (a simulated bench's `time_scale`);
     /// unset: 1.
     pub(super) time_scale: std::sync::OnceLock<f64>,
+    /// Where this bench's console is reached, once the server knows it.
+    pub(super) console_url: std::sync::OnceLock<String>,
 }
 
 /// Live-map entries above which dead ones are swept out on the next insert.
@@ -72,6 +74,7 @@ impl Daemon {
             fleet: std::sync::OnceLock::new(),
             metrics: Arc::new(crate::ops::metrics::Metrics::new(bench_id)),
             time_scale: std::sync::OnceLock::new(),
+            console_url: std::sync::OnceLock::new(),
         };
         // Loading a run left active marks it paused (interrupted) and re-indexes it.
         for id in reconciled.unfinished {
