@@ -264,7 +264,7 @@ fn every_view_of_a_temperature_run_is_free_of_console_errors_on_a_laptop_and_a_t
         shown["failed"]
     );
     let seen = shown["seen"].as_object().unwrap();
-    assert_eq!(seen.len(), 14, "7 views at 2 sizes: {seen:?}");
+    assert_eq!(seen.len(), 16, "8 views at 2 sizes: {seen:?}");
     for (view, facts) in seen {
         assert!(
             // null: the view has no button (Math.min of none).

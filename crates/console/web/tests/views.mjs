@@ -28,6 +28,7 @@ main(async () => {
       ["result", `#/result/${runId}`, '[data-testid="coef"]'],
       ["history", `#/history/${encodeURIComponent(need("UNIT"))}`, '[data-testid="history-plot"]'],
       ["sweep", `#/sweep/${runId}`, '[data-testid="sweep-plot"] svg polyline, [data-testid="sweep-plot"] polyline'],
+      ["lab", "#/lab", '[data-testid="lab-benches"] tr[data-bench]'],
     ];
     for (const [name, hash, ready] of views) {
       await page.goto(`${url}${hash}`);
