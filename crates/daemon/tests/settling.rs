@@ -389,3 +389,101 @@ async fn a_stop_that_never_settles_is_measured_again_then_flagged_and_the_run_co
         "{html}"
     );
 }
+
+/// Issue 38 (3, part): a bad stop named while the block is mounted. The simulator's new bump
+/// fault offsets one move's readings on channel y by 20 uV (a bumped fixture); after that
+/// stop's pass the engine warns, naming that stop and channel, and a clean run on the same
+/// bench gives no such warning. (Measuring the stop again on the operator's word is not built.)
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_bumped_stop_is_named_after_its_pass_and_a_clean_run_is_not() {
+    use common::{client, config, config_text, daemon, operate, wait_for_stops};
+    use trical_proto::v1 as pb;
+    let pass_warnings = |events: &[pb::RunEvent]| -> Vec<String> {
+        events
+            .iter()
+            .filter_map(|e| match &e.kind {
+                Some(pb::run_event::Kind::Warning(t)) if t.contains("pass check") => {
+                    Some(t.clone())
+                }
+                _ => None,
+            })
+            .collect()
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let bench = transient_bench(dir.path(), Stand::Motorised, 35);
+    let text =
+        config_text(Stand::Motorised, "").replace("[plan]\nsettle_s = 0.0\n", &adaptive_plan());
+    let daemon = daemon(&config(dir.path(), &text), &bench).await;
+    let mut api = client(&daemon).await;
+    let mut runs = Vec::new();
+    for bump in [false, true] {
+        let run = api
+            .start_run(pb::StartRunRequest {
+                unit_serial: "SN-BUMP".into(),
+                operator: "test".into(),
+                plan: "standard".into(),
+                solver: "least-squares".into(),
+                ..Default::default()
+            })
+            .await
+            .unwrap()
+            .into_inner();
+        let operator = tokio::spawn(operate(
+            client(&daemon).await,
+            bench.clone(),
+            run.id.clone(),
+        ));
+        if bump {
+            // In M1's second pass: the next move's stop reads 20 uV high on y.
+            wait_for_stops(&mut api, &run.id, 12, std::time::Duration::from_secs(120)).await;
+            bench
+                .inject(Fault::Bump {
+                    channel: 1,
+                    volts: 20e-6,
+                })
+                .unwrap();
+        }
+        let events = tokio::time::timeout(std::time::Duration::from_secs(240), operator)
+            .await
+            .expect("the run ends within four minutes")
+            .unwrap();
+        let dir_run = dir.path().join("data/runs").join(&run.id);
+        let readings = trical_readings::parse(
+            std::fs::read(dir_run.join("readings.csv"))
+                .unwrap()
+                .as_slice(),
+        )
+        .unwrap()
+        .readings;
+        runs.push((pass_warnings(&events), readings));
+    }
+    let (clean_warnings, _) = &runs[0];
+    assert!(clean_warnings.is_empty(), "a clean run: {clean_warnings:?}");
+    // The bumped stop, by the simulator's record: on the stage one move per stop.
+    let (warnings, readings) = &runs[1];
+    let moves: Vec<trical_sim::TransientRecord> = bench
+        .transients()
+        .into_iter()
+        .filter(|t| t.served_v.iter().all(|s| !s.is_empty()))
+        .collect();
+    let bumped_moves: Vec<usize> = moves
+        .iter()
+        .enumerate()
+        .filter(|(_, m)| m.channels[1].offset_v != 0.0)
+        .map(|(i, _)| i)
+        .collect();
+    assert_eq!(bumped_moves.len(), 1, "one move bumped");
+    // The second run's stops are the last 54 moves.
+    let stop = bumped_moves[0] + readings.len() - moves.len();
+    let bumped = &readings[stop];
+    let named = format!(
+        "{} pass {} pos {} (phi {} deg): channel y is ",
+        bumped.mounting, bumped.pass, bumped.position, bumped.phi_set_deg
+    );
+    assert_eq!(warnings.len(), 1, "{warnings:?}");
+    assert!(
+        warnings[0].starts_with(&named),
+        "{} does not start with {named}",
+        warnings[0]
+    );
+}

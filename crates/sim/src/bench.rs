@@ -565,6 +565,21 @@ impl RunningBench {
                 self.reappear(*role)?;
                 return Ok(());
             }
+            Fault::Bump { channel, volts } => {
+                if *channel > 2 || !volts.is_finite() {
+                    return Err(SimError::InvalidValue(format!(
+                        "bump: channel must be 0..=2 and volts finite, got {channel} and {volts}"
+                    )));
+                }
+                let mut world = self.shared.world();
+                let transients = world.transients.as_mut().ok_or_else(|| {
+                    SimError::InvalidValue(
+                        "bump needs [transient] in the sim configuration".to_string(),
+                    )
+                })?;
+                transients.bump_next_move(usize::from(*channel), *volts);
+                return Ok(());
+            }
             Fault::Creep {
                 channel,
                 volts_per_s,

@@ -78,6 +78,14 @@ pub enum Fault {
         /// The creep, volts per simulated second.
         volts_per_s: f64,
     },
+    /// After the next move, voltmeter channel `channel` reads `volts` off until the move
+    /// after: a bumped fixture or a mis-seated block at one stop (needs `[transient]`).
+    Bump {
+        /// The channel, 0..=2.
+        channel: u8,
+        /// The offset, volts.
+        volts: f64,
+    },
     /// The readout reports the angle plus a random offset, uniform in `+-amplitude_arcsec`, new
     /// at each reply (0 turns it off).
     EncoderJitter {
@@ -196,7 +204,8 @@ impl FaultState {
             Fault::Vanish { .. }
             | Fault::Reappear { .. }
             | Fault::StageStall
-            | Fault::Creep { .. } => {}
+            | Fault::Creep { .. }
+            | Fault::Bump { .. } => {}
         }
     }
 

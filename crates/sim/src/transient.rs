@@ -87,6 +87,8 @@ pub struct ChannelTransient {
     pub ringing_phase_rad: f64,
     /// A creep that never settles, volts per simulated second (0: none; [`crate::Fault::Creep`]).
     pub creep_v_per_s: f64,
+    /// A constant offset until the next move, volts (0: none; [`crate::Fault::Bump`]).
+    pub offset_v: f64,
 }
 
 /// What one move left on the three channels, and the transient in every reading served
@@ -118,12 +120,12 @@ impl TransientRecord {
         let c = &self.channels[channel];
         let t = now_s - self.start_s;
         if t < 0.0 {
-            return c.amplitude_v;
+            return c.amplitude_v + c.offset_v;
         }
         let ringing = c.ringing_v
             * (-t / self.ringing_tau_s).exp()
             * (std::f64::consts::TAU * self.ringing_hz * t + c.ringing_phase_rad).sin();
-        c.amplitude_v * (-t / c.tau_s).exp() + ringing + c.creep_v_per_s * t
+        c.amplitude_v * (-t / c.tau_s).exp() + ringing + c.creep_v_per_s * t + c.offset_v
     }
 
     /// Simulated seconds after the move until channel `channel`'s exponential is below
@@ -152,6 +154,8 @@ pub(crate) struct Transients {
     records: VecDeque<TransientRecord>,
     /// A creep for the next move ([`crate::Fault::Creep`]): channel and volts per second.
     pending_creep: Option<(usize, f64)>,
+    /// An offset for the next move ([`crate::Fault::Bump`]): channel and volts.
+    pending_bump: Option<(usize, f64)>,
 }
 
 impl Transients {
@@ -165,12 +169,18 @@ impl Transients {
             rng,
             records: VecDeque::new(),
             pending_creep: None,
+            pending_bump: None,
         }
     }
 
     /// The next move's channel `channel` creeps at `volts_per_s` and never settles.
     pub(crate) fn creep_next_move(&mut self, channel: usize, volts_per_s: f64) {
         self.pending_creep = Some((channel.min(2), volts_per_s));
+    }
+
+    /// The next move's channel `channel` reads `volts` off until the move after.
+    pub(crate) fn bump_next_move(&mut self, channel: usize, volts: f64) {
+        self.pending_bump = Some((channel.min(2), volts));
     }
 
     /// Starts a new transient for a move that ends at `end_s`, unless the current one began
@@ -181,6 +191,7 @@ impl Transients {
         }
         let c = self.config;
         let creep = self.pending_creep.take();
+        let bump = self.pending_bump.take();
         let channels = [0, 1, 2].map(|channel| {
             let scale = self.scale_v_per_g[channel].abs().max(1e-12) * 1e-6;
             let magnitude = uniform(&mut self.rng, c.amplitude_ug);
@@ -195,6 +206,10 @@ impl Transients {
                 ringing_phase_rad,
                 creep_v_per_s: match creep {
                     Some((ch, rate)) if ch == channel => rate,
+                    _ => 0.0,
+                },
+                offset_v: match bump {
+                    Some((ch, volts)) if ch == channel => volts,
                     _ => 0.0,
                 },
             }

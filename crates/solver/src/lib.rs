@@ -24,6 +24,7 @@ pub mod gravity;
 mod linalg;
 pub mod model;
 pub mod observability;
+pub mod pass_check;
 pub mod plan;
 pub mod reading;
 pub mod report;

@@ -58,6 +58,10 @@ pub struct PlanDefaults {
     pub max_std_v: f64,
     /// How many times a stop may be measured again before it is a fault. Default 3.
     pub max_remeasure: u32,
+    /// After each pass, a stop whose residual from its pass's fit exceeds this many of its
+    /// own standard errors is named in a warning while the block is still mounted
+    /// (`trical_solver::pass_check`); 0: no check. Default 10.
+    pub pass_check_z: f64,
     /// Tilt of the block in the check attitude, degrees. Default 30.
     pub check_beta_deg: f64,
     /// Number of check angles of a check run. Default 4.
@@ -80,6 +84,7 @@ impl Default for PlanDefaults {
             settle_tau_max_s: 60.0,
             max_std_v: 5e-5,
             max_remeasure: 3,
+            pass_check_z: 10.0,
             check_beta_deg: 30.0,
             check_angles: 4,
             model: trical_solver::ModelKind::Linear,
@@ -327,6 +332,7 @@ pub(super) fn check_plan(src: &Source<'_>, plan: &PlanDefaults) -> Result<(), Co
         ));
     }
     src.positive("plan", "max_std_v", plan.max_std_v)?;
+    src.non_negative("plan", "pass_check_z", plan.pass_check_z)?;
     if !(plan.check_beta_deg.is_finite() && plan.check_beta_deg > 0.0 && plan.check_beta_deg < 90.0)
     {
         return Err(src.invalid(

@@ -33,6 +33,9 @@ pub struct EngineSettings {
     pub adaptive: Option<AdaptiveSettling>,
     /// Largest sample std of a channel before the stop is measured again, volts.
     pub max_std_v: f64,
+    /// The pass check's threshold in a stop's own standard errors (`[plan] pass_check_z`;
+    /// 0: off).
+    pub pass_check_z: f64,
     /// How many times a stop is measured again before that is a fault.
     pub max_remeasure: u32,
     /// First back-off of a reconnect.
@@ -161,6 +164,7 @@ pub fn engine_settings(config: &Config) -> EngineSettings {
             }
         }),
         max_std_v: config.plan.max_std_v,
+        pass_check_z: config.plan.pass_check_z,
         max_remeasure: config.plan.max_remeasure,
         backoff_initial: config.faults.backoff(0),
         backoff_max: std::time::Duration::from_secs_f64(config.faults.backoff_max_s),

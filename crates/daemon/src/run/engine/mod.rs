@@ -31,6 +31,7 @@
 //! | `stop.rs` | one stop: the head to its angle, stillness, the three channels measured and checked |
 //! | `settle.rs` | adaptive settling: readings until the approach is settled, then to the target standard error |
 //! | `approach.rs` | a stop's approach decimated into points and published live with the detector's judgement |
+//! | `pass_check.rs` | after each pass, a stop out of family in its pass named in a warning |
 //! | `floor.rs` | a temperature run's stop target: no finer than the noise its temperature already carries |
 //! | `thermal.rs` | a temperature run's soaks, with the overdrive's drive-and-brake plans |
 //! | `prompts.rs` | the operator's prompts (mount, turn) |
@@ -40,6 +41,7 @@
 mod approach;
 mod floor;
 mod halt;
+mod pass_check;
 mod prompts;
 mod session;
 mod settle;
