@@ -13,7 +13,17 @@ pub const TIME_SCALE: f64 = 0.0005;
 
 /// The bench: noise 2 uV, no bench errors, default transients, seed `seed`.
 pub fn transient_bench(dir: &std::path::Path, stand: Stand, seed: u64) -> Arc<RunningBench> {
-    let mut config = SimConfig::for_tests(TIME_SCALE);
+    transient_bench_at(dir, stand, seed, TIME_SCALE)
+}
+
+/// [`transient_bench`] at `time_scale` wall seconds per simulated second.
+pub fn transient_bench_at(
+    dir: &std::path::Path,
+    stand: Stand,
+    seed: u64,
+    time_scale: f64,
+) -> Arc<RunningBench> {
+    let mut config = SimConfig::for_tests(time_scale);
     config.seed = seed;
     config.block.noise_v = 2e-6;
     config.links_dir = Some(dir.join("links"));
@@ -39,11 +49,16 @@ pub fn adaptive_plan() -> String {
 /// [`adaptive_plan`] with another settling limit, simulated seconds (a test of a stop that
 /// never settles: a stall only makes its verdict, NOT settled, come sooner).
 pub fn adaptive_plan_with_limit(limit_sim_s: f64) -> String {
+    adaptive_plan_at(limit_sim_s, TIME_SCALE)
+}
+
+/// [`adaptive_plan_with_limit`] for a bench at `time_scale`.
+pub fn adaptive_plan_at(limit_sim_s: f64, time_scale: f64) -> String {
     format!(
         "[plan]\nsettling = \"adaptive\"\nsettle_s = {}\nsettle_limit_s = {}\nsettle_tau_max_s = {}\ntarget_std_v = 2e-7\n",
-        1.0 * TIME_SCALE,
-        limit_sim_s * TIME_SCALE,
-        60.0 * TIME_SCALE
+        1.0 * time_scale,
+        limit_sim_s * time_scale,
+        60.0 * time_scale
     )
 }
 
@@ -66,7 +81,8 @@ pub struct Finished {
     /// Simulated seconds from the start to the end of the run.
     pub bench_time_sim_s: f64,
     /// Every event a watcher asking for the live approach received (`WatchRunRequest.approach`),
-    /// in order: the journal's and the seq-0 `stop_approach` ones.
+    /// in order: the journal's and the seq-0 `stop_approach` ones ([`calibrate_watching_approach`]
+    /// only; empty otherwise).
     pub watched_with_approach: Vec<pb::RunEvent>,
     /// Every event the watcher that answered the prompts (not asking for it) received.
     pub watched: Vec<pb::RunEvent>,
@@ -94,6 +110,30 @@ pub async fn calibrate_samples(
     plan_toml: &str,
     samples: u32,
 ) -> Finished {
+    calibrate_with(dir, bench, stand, plan, plan_toml, samples, false).await
+}
+
+/// [`calibrate`] with a second watcher asking for the live approach
+/// ([`Finished::watched_with_approach`]).
+pub async fn calibrate_watching_approach(
+    dir: &std::path::Path,
+    bench: &Arc<RunningBench>,
+    stand: Stand,
+    plan: &str,
+    plan_toml: &str,
+) -> Finished {
+    calibrate_with(dir, bench, stand, plan, plan_toml, 5, true).await
+}
+
+async fn calibrate_with(
+    dir: &std::path::Path,
+    bench: &Arc<RunningBench>,
+    stand: Stand,
+    plan: &str,
+    plan_toml: &str,
+    samples: u32,
+    watch_approach: bool,
+) -> Finished {
     let text = config_text(stand, "")
         .replace("[plan]\nsettle_s = 0.0\n", plan_toml)
         .replace(
@@ -115,30 +155,37 @@ pub async fn calibrate_samples(
         .unwrap()
         .into_inner();
     let started_sim_s = bench.sim_time_s();
-    let mut approach_client = client(&daemon).await;
-    let mut approach_stream = approach_client
-        .watch_run(pb::WatchRunRequest {
-            run_id: run.id.clone(),
-            after_seq: 0,
-            approach: true,
-        })
-        .await
-        .unwrap()
-        .into_inner();
-    let approach_watcher = tokio::spawn(async move {
-        let mut seen = Vec::new();
-        while let Ok(Some(event)) = approach_stream.message().await {
-            seen.push(event);
-        }
-        seen
-    });
+    let approach_watcher = if watch_approach {
+        let mut approach_stream = client(&daemon)
+            .await
+            .watch_run(pb::WatchRunRequest {
+                run_id: run.id.clone(),
+                after_seq: 0,
+                approach: true,
+            })
+            .await
+            .unwrap()
+            .into_inner();
+        Some(tokio::spawn(async move {
+            let mut seen = Vec::new();
+            while let Ok(Some(event)) = approach_stream.message().await {
+                seen.push(event);
+            }
+            seen
+        }))
+    } else {
+        None
+    };
     let watched = tokio::time::timeout(
         std::time::Duration::from_secs(240),
         operate(client(&daemon).await, bench.clone(), run.id.clone()),
     )
     .await
     .expect("the run ends within four minutes");
-    let watched_with_approach = approach_watcher.await.unwrap();
+    let watched_with_approach = match approach_watcher {
+        Some(watcher) => watcher.await.unwrap(),
+        None => Vec::new(),
+    };
     let bench_time_sim_s = bench.sim_time_s() - started_sim_s;
     let run = super::get_run(&mut api, run.id.clone()).await;
     assert_eq!(run.state(), pb::RunState::Completed, "{:?}", run.last_fault);
