@@ -14,7 +14,9 @@ pub struct RespondArgs {
     pub run: String,
     /// The prompt; default: the run's open prompt.
     pub prompt: Option<String>,
-    /// Cancel instead of accepting (this aborts the run).
+    /// Cancel instead of accepting: a mounting prompt's cancel aborts the run; a `remeasure`
+    /// prompt's (the pass check's) keeps the stop as first measured, and needs `--note` with
+    /// the reason.
     #[arg(long)]
     pub cancel: bool,
     /// A note kept in the run's events.

@@ -183,14 +183,35 @@ pub async fn follow(
             Some(sample) = samples.recv() => view.bench(&sample),
             Some(line) = lines.recv(), if open_prompt.is_some() => {
                 if let Some(prompt) = open_prompt.take() {
-                    let accept = !matches!(line.trim(), "abort" | "cancel");
-                    respond(remote, run_id, &prompt, accept, "answered at the terminal").await?;
+                    let (accept, note) = terminal_answer(&prompt, &line);
+                    respond(remote, run_id, &prompt, accept, &note).await?;
                 }
             }
         }
     }
     view.finish();
     get_run(remote, run_id).await
+}
+
+/// What a line typed at the terminal answers: `abort` or `cancel` cancels, and for the pass
+/// check's `remeasure` prompt `keep <reason>` keeps the stop with that reason; anything else
+/// accepts.
+fn terminal_answer(prompt: &pb::Prompt, line: &str) -> (bool, String) {
+    let line = line.trim();
+    if prompt.kind == "remeasure" {
+        if let Some(reason) = line.strip_prefix("keep") {
+            let reason = reason.trim();
+            let reason = if reason.is_empty() {
+                "kept at the terminal"
+            } else {
+                reason
+            };
+            return (false, reason.to_string());
+        }
+        return (true, "measured again, answered at the terminal".to_string());
+    }
+    let accept = !matches!(line, "abort" | "cancel");
+    (accept, "answered at the terminal".to_string())
 }
 
 /// How long a watch waits without an event before it asks the daemon for the run's state.
@@ -221,6 +242,14 @@ async fn ask(
         Answering::Auto => {
             *open_prompt = None;
             respond(remote, run_id, prompt, true, "accepted by trical (--yes)").await
+        }
+        Answering::Terminal if prompt.kind == "remeasure" => {
+            view.important(&format!(
+                ">>> {}\n>>> press Enter to measure it again, or type `keep <reason>` and Enter \
+                 to keep it",
+                prompt.text
+            ));
+            Ok(())
         }
         Answering::Terminal => {
             view.important(&format!(
@@ -327,4 +356,23 @@ fn terminal_lines() -> tokio::sync::mpsc::UnboundedReceiver<String> {
         }
     });
     rx
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn a_remeasure_prompt_is_kept_with_the_reason_typed_and_measured_again_otherwise() {
+        let prompt = |kind: &str| trical_proto::v1::Prompt {
+            kind: kind.to_string(),
+            ..Default::default()
+        };
+        let keep = super::terminal_answer(&prompt("remeasure"), " keep  fixture checked \n");
+        assert_eq!(keep, (false, "fixture checked".to_string()));
+        assert!(!super::terminal_answer(&prompt("remeasure"), "keep")
+            .1
+            .is_empty());
+        assert!(super::terminal_answer(&prompt("remeasure"), "").0);
+        assert!(!super::terminal_answer(&prompt("mount"), "abort").0);
+        assert!(super::terminal_answer(&prompt("mount"), "").0);
+    }
 }

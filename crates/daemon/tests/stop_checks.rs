@@ -129,13 +129,19 @@ async fn a_watcher_that_asks_sees_each_stops_approach_with_the_verdict_the_stop_
     );
 }
 
-/// Issue 38 (3, part): a bad stop named while the block is mounted. The simulator's new bump
-/// fault offsets one move's readings on channel y by 20 uV (a bumped fixture); after that
-/// stop's pass the engine warns, naming that stop and channel, and a clean run on the same
-/// bench gives no such warning. (Measuring the stop again on the operator's word is not built.)
+/// Issue 38 (3): a bad stop caught while the block is mounted. The simulator's bump fault
+/// offsets one move's readings on channel y by 20 uV (a bumped fixture). Three runs on one
+/// bench: clean; bumped, the operator accepting the re-measure prompt; bumped, the operator
+/// keeping the stop with a reason. After the bumped stop's pass the engine names that stop and
+/// channel (by the simulator's record of which move it bumped) and asks; accepted, the stop is
+/// measured again into `remeasured.csv` and the run's coefficients equal the clean run's
+/// within their uncertainty; kept, they do not. Both outcomes are deviations on the
+/// certificate; the clean run has neither warning nor re-measurement.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn a_bumped_stop_is_named_after_its_pass_and_a_clean_run_is_not() {
-    use common::{client, config, config_text, daemon, operate, wait_for_stops};
+async fn a_bumped_stop_is_measured_again_on_accept_and_only_then_agrees_with_a_clean_run() {
+    use common::{
+        client, config, config_text, daemon, operate_answering, wait_for_stops, Remeasure,
+    };
     use trical_proto::v1 as pb;
     let pass_warnings = |events: &[pb::RunEvent]| -> Vec<String> {
         events
@@ -148,14 +154,37 @@ async fn a_bumped_stop_is_named_after_its_pass_and_a_clean_run_is_not() {
             })
             .collect()
     };
+    let moves_of = |bench: &trical_sim::RunningBench| -> Vec<trical_sim::TransientRecord> {
+        bench
+            .transients()
+            .into_iter()
+            .filter(|t| t.served_v.iter().all(|s| !s.is_empty()))
+            .collect()
+    };
+    struct Outcome {
+        warnings: Vec<String>,
+        readings: Vec<trical_solver::Reading>,
+        remeasured: Option<String>,
+        result: pb::RunResult,
+        bumped_stop: Option<usize>,
+    }
     let dir = tempfile::tempdir().unwrap();
     let bench = transient_bench(dir.path(), Stand::Motorised, 35);
-    let text =
-        config_text(Stand::Motorised, "").replace("[plan]\nsettle_s = 0.0\n", &adaptive_plan());
+    // An operator who answers does so at once; the unattended run waits 2 s for nobody.
+    let text = config_text(Stand::Motorised, "").replace(
+        "[plan]\nsettle_s = 0.0\n",
+        &format!("{}remeasure_wait_s = 2.0\n", adaptive_plan()),
+    );
     let daemon = daemon(&config(dir.path(), &text), &bench).await;
     let mut api = client(&daemon).await;
-    let mut runs = Vec::new();
-    for bump in [false, true] {
+    let mut outcomes = Vec::new();
+    for (bump, answer) in [
+        (false, Remeasure::Accept),
+        (true, Remeasure::Accept),
+        (true, Remeasure::Keep("fixture checked, kept")),
+        (true, Remeasure::Ignore),
+    ] {
+        let moves_before = moves_of(&bench).len();
         let run = api
             .start_run(pb::StartRunRequest {
                 unit_serial: "SN-BUMP".into(),
@@ -167,10 +196,12 @@ async fn a_bumped_stop_is_named_after_its_pass_and_a_clean_run_is_not() {
             .await
             .unwrap()
             .into_inner();
-        let operator = tokio::spawn(operate(
+        let operator = tokio::spawn(operate_answering(
             client(&daemon).await,
             bench.clone(),
             run.id.clone(),
+            0,
+            answer,
         ));
         if bump {
             // In M1's second pass: the next move's stop reads 20 uV high on y.
@@ -182,10 +213,23 @@ async fn a_bumped_stop_is_named_after_its_pass_and_a_clean_run_is_not() {
                 })
                 .unwrap();
         }
-        let events = tokio::time::timeout(std::time::Duration::from_secs(240), operator)
+        let events = tokio::time::timeout(std::time::Duration::from_secs(300), operator)
             .await
-            .expect("the run ends within four minutes")
+            .expect("the run ends within five minutes")
             .unwrap();
+        let retaken = events.iter().any(|e| {
+            matches!(&e.kind, Some(pb::run_event::Kind::Fault(t)) if t.contains("measuring the stop again"))
+        });
+        // The bumped stop, by the simulator's record: on the stage one move per stop (no stop
+        // taken again for its own settling before the bump), the re-measure's move after it.
+        let moves = moves_of(&bench);
+        let bumped: Vec<usize> = moves[moves_before..]
+            .iter()
+            .enumerate()
+            .filter(|(_, m)| m.channels[1].offset_v != 0.0)
+            .map(|(i, _)| i)
+            .collect();
+        assert_eq!(bumped.len(), usize::from(bump), "moves bumped: {bumped:?}");
         let dir_run = dir.path().join("data/runs").join(&run.id);
         let readings = trical_readings::parse(
             std::fs::read(dir_run.join("readings.csv"))
@@ -194,35 +238,145 @@ async fn a_bumped_stop_is_named_after_its_pass_and_a_clean_run_is_not() {
         )
         .unwrap()
         .readings;
-        runs.push((pass_warnings(&events), readings));
+        let result = api
+            .get_result(pb::GetResultRequest {
+                run_id: run.id.clone(),
+            })
+            .await
+            .unwrap()
+            .into_inner();
+        assert!(
+            !retaken || !bump,
+            "a stop taken again moves the bump's index"
+        );
+        outcomes.push(Outcome {
+            warnings: pass_warnings(&events),
+            readings,
+            remeasured: std::fs::read_to_string(dir_run.join("remeasured.csv")).ok(),
+            result,
+            bumped_stop: bumped.first().copied(),
+        });
     }
-    let (clean_warnings, _) = &runs[0];
-    assert!(clean_warnings.is_empty(), "a clean run: {clean_warnings:?}");
-    // The bumped stop, by the simulator's record: on the stage one move per stop.
-    let (warnings, readings) = &runs[1];
-    let moves: Vec<trical_sim::TransientRecord> = bench
-        .transients()
-        .into_iter()
-        .filter(|t| t.served_v.iter().all(|s| !s.is_empty()))
-        .collect();
-    let bumped_moves: Vec<usize> = moves
-        .iter()
-        .enumerate()
-        .filter(|(_, m)| m.channels[1].offset_v != 0.0)
-        .map(|(i, _)| i)
-        .collect();
-    assert_eq!(bumped_moves.len(), 1, "one move bumped");
-    // The second run's stops are the last 54 moves.
-    let stop = bumped_moves[0] + readings.len() - moves.len();
-    let bumped = &readings[stop];
-    let named = format!(
-        "{} pass {} pos {} (phi {} deg): channel y is ",
-        bumped.mounting, bumped.pass, bumped.position, bumped.phi_set_deg
-    );
-    assert_eq!(warnings.len(), 1, "{warnings:?}");
+    let (clean, accepted, kept, unattended) =
+        (&outcomes[0], &outcomes[1], &outcomes[2], &outcomes[3]);
     assert!(
-        warnings[0].starts_with(&named),
-        "{} does not start with {named}",
-        warnings[0]
+        clean.warnings.is_empty(),
+        "a clean run: {:?}",
+        clean.warnings
     );
+    assert!(
+        clean.remeasured.is_none(),
+        "a clean run measures nothing again"
+    );
+    for (outcome, then) in [
+        (accepted, tricald::run::engine::REMEASURED_PREFIX),
+        (kept, tricald::run::engine::KEPT_PREFIX),
+        (unattended, tricald::run::engine::REMEASURED_PREFIX),
+    ] {
+        let stop = outcome.bumped_stop.unwrap();
+        let r = &outcome.readings[stop];
+        let named = format!(
+            "{} pass {} pos {} (phi {} deg)",
+            r.mounting, r.pass, r.position, r.phi_set_deg
+        );
+        assert_eq!(outcome.warnings.len(), 2, "{:?}", outcome.warnings);
+        assert!(
+            outcome.warnings[0].starts_with(&format!("{named}: channel y is ")),
+            "{} does not name {named}",
+            outcome.warnings[0]
+        );
+        assert!(
+            outcome.warnings[1].starts_with(&format!("{then}{named}")),
+            "{}",
+            outcome.warnings[1]
+        );
+        let certificate = &outcome.result.certificate_json;
+        let deviation = if then == tricald::run::engine::KEPT_PREFIX {
+            "Stop out of family in its pass kept as measured: "
+        } else {
+            "Stop re-measured after the pass check: "
+        };
+        assert!(
+            certificate.contains(&format!("{deviation}{named}")),
+            "the certificate's deviations name the stop: {certificate}"
+        );
+    }
+    assert!(
+        accepted.warnings[1].contains("now within its pass's family"),
+        "{}",
+        accepted.warnings[1]
+    );
+    assert!(
+        kept.warnings[1].ends_with("fixture checked, kept"),
+        "{}",
+        kept.warnings[1]
+    );
+    assert!(
+        unattended.warnings[1].contains("by the engine, unanswered in 2 s")
+            && unattended.warnings[1].contains("now within its pass's family"),
+        "{}",
+        unattended.warnings[1]
+    );
+    assert!(unattended.remeasured.is_some(), "measured again by itself");
+    assert!(
+        kept.remeasured.is_none(),
+        "a kept stop is not measured again"
+    );
+    // The re-measurement: one row naming the bumped stop (1-based), about 20 uV below the
+    // first reading on y and within a few microvolts on x and z.
+    let text = accepted.remeasured.as_deref().expect("remeasured.csv");
+    let rows: Vec<&str> = text.lines().skip(1).collect();
+    assert_eq!(rows.len(), 1, "{text}");
+    let stop = accepted.bumped_stop.unwrap();
+    assert!(rows[0].starts_with(&format!("{},", stop + 1)), "{text}");
+    let header = text.lines().next().unwrap().strip_prefix("stop,").unwrap();
+    let again = trical_readings::parse(
+        format!("{header}\n{}\n", rows[0].split_once(',').unwrap().1).as_bytes(),
+    )
+    .unwrap()
+    .readings
+    .remove(0);
+    let first = &accepted.readings[stop];
+    assert_eq!(
+        (again.mounting, again.pass, again.position),
+        (first.mounting, first.pass, first.position)
+    );
+    let dy = first.u_v[1] - again.u_v[1];
+    assert!((dy - 20e-6).abs() < 5e-6, "the bump taken out: {dy:e} V");
+    // The coefficients against the clean run's, in units of the type A standard uncertainty
+    // of their difference (the stops' own standard errors propagated, the budget's
+    // `covariance_type_a`): the runs share the bench, so its type B errors are common to both
+    // and cancel in the difference (the combined u, 20-260 uV here, would hide any bump).
+    let z_against_clean = |other: &pb::RunResult| -> Vec<f64> {
+        let values = |r: &pb::RunResult| {
+            let c = r.coefficients.as_ref().unwrap();
+            let v: Vec<f64> = c.u0_v.iter().chain(&c.k_v_per_g).copied().collect();
+            let report: serde_json::Value = serde_json::from_str(&r.report_json).unwrap();
+            let cov = &report["uncertainty"]["covariance_type_a"];
+            let u: Vec<f64> = (0..12)
+                .map(|i| cov[i][i].as_f64().unwrap().sqrt())
+                .collect();
+            (v, u)
+        };
+        let ((a, ua), (b, ub)) = (values(&clean.result), values(other));
+        (0..12)
+            .map(|i| (b[i] - a[i]) / ua[i].hypot(ub[i]))
+            .collect()
+    };
+    let z_accepted = z_against_clean(&accepted.result);
+    let z_unattended = z_against_clean(&unattended.result);
+    let z_kept = z_against_clean(&kept.result);
+    let max = |z: &[f64]| z.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
+    eprintln!(
+        "|z| against the clean run: re-measured max {:.2} ({z_accepted:.2?}), kept max {:.2} \
+         ({z_kept:.2?})",
+        max(&z_accepted),
+        max(&z_kept)
+    );
+    assert!(max(&z_accepted) < 4.0, "re-measured: {z_accepted:.2?}");
+    assert!(
+        max(&z_unattended) < 4.0,
+        "re-measured unattended: {z_unattended:.2?}"
+    );
+    assert!(max(&z_kept) > 4.0, "kept: {z_kept:.2?}");
 }

@@ -9,7 +9,11 @@
 //! - `events.jsonl`: one JSON object per line, each fsynced ([`RunJournal::append_event`]) or
 //!   written at once and fsynced in groups ([`RunJournal::write_event`], then
 //!   [`RunJournal::sync_events`] or an [`EventsSync`] handle);
-//! - `result.json`: the solver's result, written atomically.
+//! - `result.json`: the solver's result, written atomically;
+//! - `remeasured.csv`, only when a stop was measured again after the pass check: a `stop`
+//!   column (the `readings.csv` row it replaces, from 1), then the `trical-readings` columns;
+//!   appended and fsynced as readings are. `readings.csv` keeps the first measurement, so both
+//!   are journalled; [`RunJournal::solved_readings`] gives the solve the newest of each stop.
 //!
 //! A kill or power cut can leave a torn last line (a file not ending in `\n`), and a power cut
 //! zero-filled blocks among lines written but not yet synced: the torn tail is everything after

@@ -26,6 +26,11 @@ pub(crate) const READINGS_CSV: &str = "readings.csv";
 pub(crate) const EVENTS_JSONL: &str = "events.jsonl";
 /// The solver's result.
 pub(crate) const RESULT_JSON: &str = "result.json";
+/// Stops measured again after the pass check, each naming the `readings.csv` row it replaces.
+pub(crate) const REMEASURED_CSV: &str = "remeasured.csv";
+/// The first column of `remeasured.csv`: the 1-based number of the stop (its row in
+/// `readings.csv`) that the row's reading replaces.
+const REMEASURED_STOP_COLUMN: &str = "stop";
 
 /// Items read back from a line-oriented file, and the torn last line dropped, if there was one.
 #[derive(Debug, Clone, PartialEq)]
@@ -60,6 +65,16 @@ struct LineFile {
 }
 
 impl LineFile {
+    /// A line file at `path`, not created until the first append; no descriptor is kept open.
+    fn lazy(path: PathBuf, header: Option<String>) -> Self {
+        LineFile {
+            path,
+            file: None,
+            header,
+            checked: false,
+        }
+    }
+
     /// A line file at `path`, created empty when absent; no descriptor is kept open.
     fn open(path: PathBuf, header: Option<String>) -> Result<Self, JournalError> {
         if !path.exists() {
@@ -201,13 +216,15 @@ fn sync_path(path: &Path) -> Result<(), JournalError> {
     File::open(path).and_then(|file| file.sync_data()).at(path)
 }
 
-/// An open run directory: `run.json`, `readings.csv`, `events.jsonl`, `result.json`.
+/// An open run directory: `run.json`, `readings.csv`, `events.jsonl`, `result.json`, and
+/// `remeasured.csv` once a stop was measured again after the pass check.
 #[derive(Debug)]
 pub struct RunJournal {
     id: String,
     dir: PathBuf,
     readings: LineFile,
     events: LineFile,
+    remeasured: LineFile,
     repairs: Vec<Repair>,
     /// `readings.csv` has the pre-settling header (learnt on the first append).
     legacy_readings: Option<bool>,
@@ -221,6 +238,13 @@ impl RunJournal {
             id: id.to_string(),
             readings: LineFile::open(dir.join(READINGS_CSV), Some(trical_readings::header_line()))?,
             events: LineFile::open(dir.join(EVENTS_JSONL), None)?,
+            remeasured: LineFile::lazy(
+                dir.join(REMEASURED_CSV),
+                Some(format!(
+                    "{REMEASURED_STOP_COLUMN},{}",
+                    trical_readings::header_line()
+                )),
+            ),
             dir,
             repairs: Vec::new(),
             legacy_readings: None,
@@ -318,6 +342,113 @@ impl RunJournal {
         })
     }
 
+    /// Appends a stop measured again (after the pass check named the first reading out of
+    /// family) as a `remeasured.csv` row and fsyncs it. `stop` is the 1-based number of the
+    /// stop it replaces (its row in `readings.csv`, which stays as it was: both are kept, and
+    /// [`RunJournal::solved_readings`] gives the solve the newest).
+    pub fn append_remeasured(
+        &mut self,
+        stop: usize,
+        reading: &Reading,
+    ) -> Result<(), JournalError> {
+        let row = format!("{stop},{}", trical_readings::format_row(reading));
+        if row.contains(['\n', '\r', '\0']) {
+            return Err(JournalError::Invalid {
+                path: self.remeasured.path.clone(),
+                reason: format!("the reading's row would span lines: {row:?}"),
+            });
+        }
+        if !self.remeasured.path.exists() {
+            // The run's first re-measurement: the file and its directory entry on the disk
+            // before its first row counts.
+            OpenOptions::new()
+                .append(true)
+                .create(true)
+                .open(&self.remeasured.path)
+                .at(&self.remeasured.path)?;
+            crate::fsutil::sync_dir(&self.dir)?;
+        }
+        self.remeasured
+            .append(&format!("{row}\n"), true, &mut self.repairs)
+    }
+
+    /// The stops measured again, in file order: each with the 1-based number of the stop it
+    /// replaces. None when the run has no `remeasured.csv`.
+    pub fn remeasured(&self) -> Result<Recovered<(usize, Reading)>, JournalError> {
+        let path = &self.remeasured.path;
+        if !path.exists() {
+            return Ok(Recovered {
+                items: Vec::new(),
+                dropped_torn_line: None,
+            });
+        }
+        let (bytes, dropped_torn_line) = self.remeasured.read_complete()?;
+        let text = String::from_utf8_lossy(&bytes);
+        let mut lines = text.lines();
+        let header = lines.next().unwrap_or_default();
+        let Some(reading_header) = header.strip_prefix(&format!("{REMEASURED_STOP_COLUMN},"))
+        else {
+            return Err(JournalError::Corrupt {
+                path: path.clone(),
+                line: 1,
+                reason: format!("the header does not begin with {REMEASURED_STOP_COLUMN:?}"),
+            });
+        };
+        let mut stops = Vec::new();
+        let mut rows = format!("{reading_header}\n");
+        for (index, line) in lines.enumerate() {
+            let line_no = index as u64 + 2;
+            let (stop, row) = line.split_once(',').unwrap_or((line, ""));
+            let stop: usize = stop.trim().parse().map_err(|_| JournalError::Corrupt {
+                path: path.clone(),
+                line: line_no,
+                reason: format!("{REMEASURED_STOP_COLUMN} {stop:?} is not a stop number"),
+            })?;
+            if stop == 0 {
+                return Err(JournalError::Corrupt {
+                    path: path.clone(),
+                    line: line_no,
+                    reason: format!("{REMEASURED_STOP_COLUMN} 0: stops count from 1"),
+                });
+            }
+            stops.push(stop);
+            rows.push_str(row);
+            rows.push('\n');
+        }
+        let readings = match trical_readings::parse(rows.as_bytes()) {
+            Ok(file) => file.readings,
+            Err(ReadingsError::NoRows) => Vec::new(),
+            Err(e) => return Err(corrupt_readings(path, &e)),
+        };
+        Ok(Recovered {
+            items: stops.into_iter().zip(readings).collect(),
+            dropped_torn_line,
+        })
+    }
+
+    /// The readings the solve uses: `readings.csv`'s, each stop measured again replaced by its
+    /// newest re-measurement (`remeasured.csv`). A re-measurement naming a stop beyond the
+    /// recorded ones is [`JournalError::Corrupt`].
+    pub fn solved_readings(&self) -> Result<Vec<Reading>, JournalError> {
+        let mut readings = self.readings()?.items;
+        for (stop, reading) in self.remeasured()?.items {
+            match readings.get_mut(stop - 1) {
+                Some(slot) => *slot = reading,
+                None => {
+                    return Err(JournalError::Corrupt {
+                        path: self.remeasured.path.clone(),
+                        line: 0,
+                        reason: format!(
+                            "a re-measurement of stop {stop}, of {} recorded",
+                            readings.len()
+                        ),
+                    })
+                }
+            }
+        }
+        Ok(readings)
+    }
+
     /// Appends one event (a JSON object) as a line of `events.jsonl` and fsyncs it.
     pub fn append_event(&mut self, event: &serde_json::Value) -> Result<(), JournalError> {
         self.append_event_line(event, true)
@@ -355,12 +486,15 @@ impl RunJournal {
         self.events.sync()
     }
 
-    /// Fsyncs `readings.csv` and `events.jsonl`: lines an earlier writer (a killed process)
+    /// Fsyncs `readings.csv`, `remeasured.csv` (when there is one) and `events.jsonl`: lines an earlier writer (a killed process)
     /// wrote but had not synced yet, which the page cache still holds and reads return, are on
     /// the disk when this returns `Ok`. Whoever shows a reopened run's lines to anyone calls it
     /// first, so nothing shown can be lost to a later power cut.
     pub fn sync_files(&self) -> Result<(), JournalError> {
         self.readings.sync()?;
+        if self.remeasured.path.exists() {
+            self.remeasured.sync()?;
+        }
         self.sync_events()
     }
 
@@ -377,12 +511,15 @@ impl RunJournal {
     pub fn close_files(&mut self) {
         self.readings.close();
         self.events.close();
+        self.remeasured.close();
     }
 
     /// How many file descriptors this handle holds open now (0 unless it has appended since
     /// it was opened or last closed).
     pub fn open_descriptors(&self) -> usize {
-        usize::from(self.readings.file.is_some()) + usize::from(self.events.file.is_some())
+        usize::from(self.readings.file.is_some())
+            + usize::from(self.events.file.is_some())
+            + usize::from(self.remeasured.file.is_some())
     }
 
     /// The recorded events. Blank lines are skipped; a bad complete line is

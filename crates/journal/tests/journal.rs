@@ -202,6 +202,60 @@ fn torn_reading_is_dropped_then_truncated_and_nothing_is_lost_or_duplicated() {
 }
 
 #[test]
+fn a_stop_measured_again_replaces_its_first_reading_in_the_solve_and_both_are_kept() {
+    let tmp = tempfile::tempdir().unwrap();
+    let journal = Journal::open(tmp.path()).unwrap();
+    let mut run = journal.create_run(&meta("r")).unwrap();
+    let all = readings();
+    for r in &all[..10] {
+        run.append_reading(r).unwrap();
+    }
+    // No re-measurement: no file, and the solve's readings are the recorded ones.
+    assert!(!run.dir().join("remeasured.csv").exists());
+    assert!(run.remeasured().unwrap().items.is_empty());
+    assert_eq!(run.solved_readings().unwrap(), all[..10]);
+
+    let mut again = all[4].clone();
+    again.u_v[1] += 2e-5;
+    again.time_utc = Some("2026-12-24T22:00:00Z".to_string());
+    run.append_remeasured(5, &again).unwrap();
+    // A torn re-measurement (a kill mid-write) is dropped, then cut off by the next append.
+    tear(&run.dir().join("remeasured.csv"), b"7,M1,1");
+    let reopened = journal.open_run("r").unwrap();
+    let back = reopened.remeasured().unwrap();
+    assert_eq!(back.items, vec![(5, again.clone())]);
+    assert_eq!(back.dropped_torn_line.as_deref(), Some("7,M1,1"));
+    // The writer after the kill is a new handle, whose first append cuts the torn tail.
+    let mut run = journal.open_run("r").unwrap();
+    let mut newest = all[4].clone();
+    newest.u_v[2] -= 1e-6;
+    run.append_remeasured(5, &newest).unwrap();
+    assert_eq!(run.repairs().len(), 1);
+
+    let reopened = journal.open_run("r").unwrap();
+    assert_eq!(
+        reopened.readings().unwrap().items,
+        all[..10],
+        "readings.csv as first measured"
+    );
+    let solved = reopened.solved_readings().unwrap();
+    assert_eq!(solved[4], newest, "the newest re-measurement");
+    assert_eq!(solved[..4], all[..4]);
+    assert_eq!(solved[5..], all[5..10]);
+    let text = fs::read_to_string(run.dir().join("remeasured.csv")).unwrap();
+    assert!(text.starts_with("stop,mounting,"), "{text}");
+    assert_eq!(text.lines().count(), 3, "{text}");
+
+    // A re-measurement of a stop never recorded is a corrupt file, named.
+    run.append_remeasured(11, &newest).unwrap();
+    let err = run.solved_readings().unwrap_err().to_string();
+    assert!(
+        err.contains("remeasured.csv") && err.contains("stop 11, of 10"),
+        "{err}"
+    );
+}
+
+#[test]
 fn torn_header_is_replaced_by_a_fresh_header() {
     let tmp = tempfile::tempdir().unwrap();
     let journal = Journal::open(tmp.path()).unwrap();

@@ -8,6 +8,7 @@ import { client, errorText, isAbort } from "./api";
 import { fill, h, setText, sleep } from "./dom";
 import { stateName, trimNum } from "./format";
 import { mountingDrawing, turnDial } from "./mounting";
+import { promptActions } from "./prompts";
 import { currentRoute } from "./router";
 
 /** How often the bench is asked for its active run, ms (a prompt shows within a second). */
@@ -17,6 +18,7 @@ const TITLE = "trical";
 /** A prompt in a few words, for the tab's title. */
 export function promptTitle(p: Prompt): string {
   if (p.kind === "turn") return `turn to ${trimNum(p.targetDeg)}°`;
+  if (p.kind === "remeasure") return "measure a stop again?";
   if (p.mounting) return `${p.kind === "wrong_mounting" ? "remount" : "mount"} ${p.mounting}`;
   return p.text;
 }
@@ -26,13 +28,20 @@ export function startAttention(bar: HTMLElement): void {
   const text = h("span", { class: "attention-text", testid: "attention-text" });
   const drawing = h("div", { class: "prompt-drawing", testid: "attention-drawing", hidden: true });
   const openRun = h("a", { testid: "attention-run", class: "attention-link" }, "open the run");
+  const reason = h("input", { type: "text", testid: "attention-reason", placeholder: "why keep it (required)", maxlength: 4096, hidden: true });
   let shown: { runId: string; prompt: Prompt | null } = { runId: "", prompt: null };
   const answer = (accept: boolean) => {
     const { runId, prompt } = shown;
     if (!prompt) return;
+    const note = reason.value.trim();
+    if (!accept && promptActions(prompt).needsReason && !note) {
+      setText(text, `${prompt.text} (keeping the stop needs a reason)`);
+      reason.focus();
+      return;
+    }
     accept_.enable(false);
     cancel.enable(false);
-    client.respondPrompt({ runId, promptId: prompt.promptId, accept }).then(
+    client.respondPrompt({ runId, promptId: prompt.promptId, accept, note }).then(
       () => refresh(),
       (e) => {
         setText(text, `${prompt.text}: ${errorText(e)}`);
@@ -49,7 +58,7 @@ export function startAttention(bar: HTMLElement): void {
     drawing.hidden = !drawing.hidden;
     setText(showDrawing, drawing.hidden ? "Show" : "Hide");
   });
-  const actions = h("span", { class: "actions" }, showDrawing, accept_.wrap, cancel.wrap);
+  const actions = h("span", { class: "actions" }, showDrawing, reason, accept_.wrap, cancel.wrap);
   bar.replaceChildren(h("div", { class: "attention-row" }, text, actions, openRun), drawing);
   bar.hidden = true;
   let notifiedPrompt = "";
@@ -72,6 +81,11 @@ export function startAttention(bar: HTMLElement): void {
         else if (prompt.mounting) fill(drawing, mountingDrawing(prompt.mounting));
         else fill(drawing);
         showDrawing.hidden = !(prompt.kind === "turn" || prompt.mounting);
+        const words = promptActions(prompt);
+        setText(accept_.button, words.accept);
+        setText(cancel.button, words.cancel);
+        reason.hidden = !words.needsReason;
+        reason.value = "";
         accept_.enable(true);
         cancel.enable(true);
         actions.hidden = false;

@@ -62,6 +62,10 @@ pub struct PlanDefaults {
     /// own standard errors is named in a warning while the block is still mounted
     /// (`trical_solver::pass_check`); 0: no check. Default 10.
     pub pass_check_z: f64,
+    /// How long the operator is asked whether a stop the pass check named is measured again
+    /// (Accept) or kept (Cancel, with a reason) before the engine measures it again by itself
+    /// (an unattended run; once per pass), seconds; 0: at once, without asking. Default 600.
+    pub remeasure_wait_s: f64,
     /// Tilt of the block in the check attitude, degrees. Default 30.
     pub check_beta_deg: f64,
     /// Number of check angles of a check run. Default 4.
@@ -85,6 +89,7 @@ impl Default for PlanDefaults {
             max_std_v: 5e-5,
             max_remeasure: 3,
             pass_check_z: 10.0,
+            remeasure_wait_s: 600.0,
             check_beta_deg: 30.0,
             check_angles: 4,
             model: trical_solver::ModelKind::Linear,
@@ -333,6 +338,7 @@ pub(super) fn check_plan(src: &Source<'_>, plan: &PlanDefaults) -> Result<(), Co
     }
     src.positive("plan", "max_std_v", plan.max_std_v)?;
     src.non_negative("plan", "pass_check_z", plan.pass_check_z)?;
+    src.non_negative("plan", "remeasure_wait_s", plan.remeasure_wait_s)?;
     if !(plan.check_beta_deg.is_finite() && plan.check_beta_deg > 0.0 && plan.check_beta_deg < 90.0)
     {
         return Err(src.invalid(

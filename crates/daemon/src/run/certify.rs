@@ -110,8 +110,9 @@ pub fn current_approval(meta: &RunMeta) -> Option<&trical_journal::ApprovalRecor
 const MAX_LISTED_DEVIATIONS: usize = 20;
 
 /// The departures from the method that the run's journalled events show (`events.jsonl`
-/// lines): each stop measured again, and each instrument fault waited out, with the stop it
-/// happened at.
+/// lines): each stop measured again (after an unsettled approach or a high standard deviation,
+/// or after the pass check named it out of family), each stop out of family kept with the
+/// operator's reason, and each instrument fault waited out, with the stop it happened at.
 pub fn deviations_in(events: &[serde_json::Value]) -> Vec<String> {
     let mut stop = String::new();
     let mut found = Vec::new();
@@ -124,6 +125,15 @@ pub fn deviations_in(events: &[serde_json::Value]) -> Vec<String> {
                 s["pass"].as_u64().unwrap_or(0),
                 s["position"].as_u64().unwrap_or(0)
             );
+        } else if let Some(text) = kind.get("Warning").and_then(|f| f.as_str()) {
+            use crate::run::engine::{KEPT_PREFIX, REMEASURED_PREFIX};
+            if let Some(what) = text.strip_prefix(REMEASURED_PREFIX) {
+                found.push(format!("Stop re-measured after the pass check: {what}."));
+            } else if let Some(what) = text.strip_prefix(KEPT_PREFIX) {
+                found.push(format!(
+                    "Stop out of family in its pass kept as measured: {what}."
+                ));
+            }
         } else if let Some(text) = kind.get("Fault").and_then(|f| f.as_str()) {
             let at = if stop.is_empty() {
                 String::new()
@@ -248,6 +258,22 @@ mod tests {
                  5e-5 V).",
                 "Fault at M2 pass 3 position 4, waited out: dmm_y on /dev/ttyUSB1: no reply."
             ]
+        );
+        let pass_check = vec![
+            serde_json::json!({"kind": {"Warning": "M1 pass 2 pos 5 (phi 180 deg): channel y is 63.1 of its standard errors"}}),
+            serde_json::json!({"kind": {"Warning": format!("{}M1 pass 2 pos 5 (phi 180 deg) on the operator's word (done): now within its pass's family", crate::run::engine::REMEASURED_PREFIX)}}),
+            serde_json::json!({"kind": {"Warning": format!("{}M2 pass 1 pos 2 (phi 45 deg), 12.0 standard errors off its pass on channel z: the fixture was checked", crate::run::engine::KEPT_PREFIX)}}),
+            serde_json::json!({"kind": {"Warning": "data disk low: 90 MB free"}}),
+        ];
+        assert_eq!(
+            deviations_in(&pass_check),
+            [
+                "Stop re-measured after the pass check: M1 pass 2 pos 5 (phi 180 deg) on the \
+                 operator's word (done): now within its pass's family.",
+                "Stop out of family in its pass kept as measured: M2 pass 1 pos 2 (phi 45 deg), \
+                 12.0 standard errors off its pass on channel z: the fixture was checked."
+            ],
+            "the naming warning itself and other warnings are not deviations"
         );
         let many: Vec<_> = (0..25)
             .map(|i| serde_json::json!({"kind": {"Fault": format!("f{i}")}}))

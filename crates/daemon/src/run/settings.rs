@@ -36,6 +36,9 @@ pub struct EngineSettings {
     /// The pass check's threshold in a stop's own standard errors (`[plan] pass_check_z`;
     /// 0: off).
     pub pass_check_z: f64,
+    /// How long a stop the pass check named waits for the operator's word before it is
+    /// measured again by the engine (`[plan] remeasure_wait_s`).
+    pub remeasure_wait: Duration,
     /// How many times a stop is measured again before that is a fault.
     pub max_remeasure: u32,
     /// First back-off of a reconnect.
@@ -165,6 +168,8 @@ pub fn engine_settings(config: &Config) -> EngineSettings {
         }),
         max_std_v: config.plan.max_std_v,
         pass_check_z: config.plan.pass_check_z,
+        remeasure_wait: Duration::try_from_secs_f64(config.plan.remeasure_wait_s)
+            .unwrap_or(Duration::MAX),
         max_remeasure: config.plan.max_remeasure,
         backoff_initial: config.faults.backoff(0),
         backoff_max: std::time::Duration::from_secs_f64(config.faults.backoff_max_s),

@@ -184,10 +184,32 @@ pub async fn operate(
 /// As [`operate`], for the events after `after_seq` only (a run resumed after a restart,
 /// whose earlier prompts are answered already).
 pub async fn operate_from(
+    client: BenchClient<Channel>,
+    bench: Arc<RunningBench>,
+    run_id: String,
+    after_seq: u64,
+) -> Vec<pb::RunEvent> {
+    operate_answering(client, bench, run_id, after_seq, Remeasure::Accept).await
+}
+
+/// How a test's operator answers the pass check's `remeasure` prompt.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Remeasure {
+    /// Accept: the stop is measured again.
+    Accept,
+    /// Cancel with this reason: the stop is kept as first measured.
+    Keep(&'static str),
+    /// Leave it unanswered (an unattended run): the engine measures again by itself.
+    Ignore,
+}
+
+/// As [`operate_from`], answering a `remeasure` prompt (the pass check's) as `remeasure` says.
+pub async fn operate_answering(
     mut client: BenchClient<Channel>,
     bench: Arc<RunningBench>,
     run_id: String,
     after_seq: u64,
+    remeasure: Remeasure,
 ) -> Vec<pb::RunEvent> {
     let mut seen = Vec::new();
     let mut stream = client
@@ -209,12 +231,34 @@ pub async fn operate_from(
                     } else {
                         bench.set_mounting(prompt.mounting.parse::<Mounting>().unwrap());
                     }
+                    let (accept, note) = match (kind, remeasure) {
+                        ("remeasure", Remeasure::Ignore) => {
+                            seen.push(event);
+                            continue;
+                        }
+                        ("remeasure", Remeasure::Keep(reason)) => {
+                            // Keeping a stop out of family needs a reason.
+                            let refused = client
+                                .respond_prompt(pb::RespondPromptRequest {
+                                    run_id: run_id.clone(),
+                                    prompt_id: prompt.prompt_id.clone(),
+                                    accept: false,
+                                    note: " ".into(),
+                                })
+                                .await
+                                .unwrap_err();
+                            assert_eq!(refused.code(), tonic::Code::InvalidArgument);
+                            assert!(refused.message().contains("needs a reason"), "{refused:?}");
+                            (false, reason)
+                        }
+                        _ => (true, "done"),
+                    };
                     client
                         .respond_prompt(pb::RespondPromptRequest {
                             run_id: run_id.clone(),
                             prompt_id: prompt.prompt_id.clone(),
-                            accept: true,
-                            note: "done".into(),
+                            accept,
+                            note: note.into(),
                         })
                         .await
                         .unwrap();

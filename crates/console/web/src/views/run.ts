@@ -9,6 +9,7 @@ import { mountingDrawing, turnDial } from "../mounting";
 import { drawPlot, plotElement, type Series } from "../plot";
 import type { Route } from "../router";
 import { RunFollower } from "../runstream";
+import { promptActions } from "../prompts";
 import { approachCard } from "./approach";
 
 export function runView(root: HTMLElement, route: Route, signal: AbortSignal): void {
@@ -40,13 +41,20 @@ export function runView(root: HTMLElement, route: Route, signal: AbortSignal): v
   // Prompt card.
   const promptText = h("p", { testid: "prompt-text", class: "prompt-text" });
   const promptDrawing = h("div", { class: "prompt-drawing" });
+  const promptReason = h("input", { type: "text", testid: "prompt-reason", placeholder: "why keep it (required)", maxlength: 4096, hidden: true });
   let openPrompt: Prompt | null = null;
   const answer = (accept: boolean) => {
     if (!openPrompt) return;
     const promptId = openPrompt.promptId;
+    const note = promptReason.value.trim();
+    if (!accept && promptActions(openPrompt).needsReason && !note) {
+      setText(error, "reason: keeping the stop needs a reason");
+      promptReason.focus();
+      return;
+    }
     acceptBtn.enable(false);
     cancelBtn.enable(false);
-    client.respondPrompt({ runId, promptId, accept }, { signal }).then(
+    client.respondPrompt({ runId, promptId, accept, note }, { signal }).then(
       (r) => {
         setText(error, "");
         showRun(r);
@@ -67,7 +75,7 @@ export function runView(root: HTMLElement, route: Route, signal: AbortSignal): v
     h("h2", null, "Operator action needed"),
     promptText,
     promptDrawing,
-    h("div", { class: "actions" }, acceptBtn.wrap, cancelBtn.wrap),
+    h("div", { class: "actions" }, promptReason, acceptBtn.wrap, cancelBtn.wrap),
   );
   const showPrompt = (p: Prompt | null) => {
     openPrompt = p;
@@ -79,6 +87,12 @@ export function runView(root: HTMLElement, route: Route, signal: AbortSignal): v
     promptCard.setAttribute("data-prompt-id", p.promptId);
     promptCard.setAttribute("data-kind", p.kind);
     setText(promptText, p.text);
+    const actions = promptActions(p);
+    setText(acceptBtn.button, actions.accept);
+    setText(cancelBtn.button, actions.cancel);
+    if (promptCard.getAttribute("data-shown") !== p.promptId) promptReason.value = "";
+    promptCard.setAttribute("data-shown", p.promptId);
+    promptReason.hidden = !actions.needsReason;
     if (p.kind === "turn") {
       fill(promptDrawing, h("p", { class: "big", testid: "prompt-target" }, `target ${trimNum(p.targetDeg)}°`), turnDial(p.targetDeg));
     } else if (p.mounting) {

@@ -97,9 +97,8 @@ impl Daemon {
         run.emit(pb::run_event::Kind::Approved(text));
         run.flush_events();
         let readings = run
-            .with_journal(|j| j.readings())
-            .map_err(|e| ApiError::Internal(e.to_string()))?
-            .items;
+            .with_journal(|j| j.solved_readings())
+            .map_err(|e| ApiError::Internal(e.to_string()))?;
         let _ = run.with_journal(|j| {
             crate::run::results::store_certificate(j, &meta, &json, readings);
             Ok::<(), trical_journal::JournalError>(())
@@ -137,9 +136,8 @@ impl Daemon {
             )));
         }
         let readings = run
-            .with_journal(|j| j.readings())
-            .map_err(|e| ApiError::Internal(e.to_string()))?
-            .items;
+            .with_journal(|j| j.solved_readings())
+            .map_err(|e| ApiError::Internal(e.to_string()))?;
         let models = self
             .settings
             .thermal
@@ -207,9 +205,8 @@ impl Daemon {
                 ))
             })?;
         let readings = run
-            .with_journal(|j| j.readings())
-            .map_err(|e| ApiError::Internal(e.to_string()))?
-            .items;
+            .with_journal(|j| j.solved_readings())
+            .map_err(|e| ApiError::Internal(e.to_string()))?;
         let events = run
             .with_journal(|j| j.events())
             .map_err(|e| ApiError::Internal(e.to_string()))?

@@ -40,7 +40,21 @@ impl Daemon {
             true,
         )?;
         let run = self.run(id)?;
-        let open = run.view().prompt.map(|p| p.prompt_id);
+        let open_prompt = run.view().prompt;
+        if !accept
+            && note.trim().is_empty()
+            && open_prompt
+                .as_ref()
+                .is_some_and(|p| p.prompt_id == prompt_id && p.kind == "remeasure")
+        {
+            return Err(invalid(
+                "note",
+                "keeping a stop the pass check named out of family needs a reason (the \
+                 certificate lists it among its deviations)"
+                    .to_string(),
+            ));
+        }
+        let open = open_prompt.map(|p| p.prompt_id);
         if open.as_deref() != Some(prompt_id) {
             return Err(match open {
                 Some(open) => invalid(

@@ -31,10 +31,10 @@
 //! | `stop.rs` | one stop: the head to its angle, stillness, the three channels measured and checked |
 //! | `settle.rs` | adaptive settling: readings until the approach is settled, then to the target standard error |
 //! | `approach.rs` | a stop's approach decimated into points and published live with the detector's judgement |
-//! | `pass_check.rs` | after each pass, a stop out of family in its pass named in a warning |
+//! | `pass_check.rs` | after each pass, a stop out of family in its pass named, then measured again or kept |
 //! | `floor.rs` | a temperature run's stop target: no finer than the noise its temperature already carries |
 //! | `thermal.rs` | a temperature run's soaks, with the overdrive's drive-and-brake plans |
-//! | `prompts.rs` | the operator's prompts (mount, turn) |
+//! | `prompts.rs` | the operator's prompts (mount, turn; `remeasure` is the pass check's) |
 //! | `waiting.rs` | waiting: faults suspended and retried, sleeps and commands honoured |
 //! | `halt.rs` | why a session or an attempt at a stop ends early |
 
@@ -51,5 +51,6 @@ mod waiting;
 mod walk;
 
 pub use halt::Halt;
+pub use pass_check::{KEPT_PREFIX, REMEASURED_PREFIX};
 pub use session::Engine;
 pub use stop::angle_distance_deg;

@@ -148,9 +148,8 @@ impl Engine {
     pub(super) fn finish(&mut self) -> Result<(), Halt> {
         let readings = self
             .run
-            .with_journal(|j| j.readings())
-            .map_err(|e| Halt::Fail(format!("cannot read the journal: {e}")))?
-            .items;
+            .with_journal(|j| j.solved_readings())
+            .map_err(|e| Halt::Fail(format!("cannot read the journal: {e}")))?;
         let meta = self.run.view().meta;
         let solver = meta.solver.clone();
         let result = match &self.check {

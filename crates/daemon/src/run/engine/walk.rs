@@ -149,7 +149,7 @@ impl Engine {
             if self.run.journal_fault().is_some() {
                 continue;
             }
-            self.check_pass(index);
+            step!(self.check_pass(index));
             index += 1;
         }
         self.finish()
