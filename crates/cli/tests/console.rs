@@ -809,3 +809,99 @@ fn each_stops_approach_is_drawn_live_with_its_fit_and_the_settle_time_readings_c
         voltages.len()
     );
 }
+
+/// Issue 38 (3), in the browser: the pass check's question answered from the attention bar of
+/// the Bench view. A bench that settles; after the run's 12th stop the simulator bumps the next
+/// stop's y by 20 uV; the bar then offers "Measure again" and "Keep it" with a reason field,
+/// refuses Keep without a reason (the prompt stays open), and Keep with the reason typed closes
+/// it: the run completes with the first reading kept (no `remeasured.csv`) and the operator's
+/// reason in its events.
+#[test]
+fn a_stop_the_pass_check_names_is_kept_from_the_attention_bar_with_the_reason_typed() {
+    let dir = tempfile::tempdir().unwrap();
+    let lab = Lab::start_adaptive_at(dir.path(), 0.0005);
+    let ready = dir.path().join("page-ready");
+    let reason = "fixture re-seated, reading kept";
+    let (url, ready_s) = (lab.web_url.clone(), ready.display().to_string());
+    let page = std::thread::spawn(move || {
+        run_script(
+            "remeasure.mjs",
+            &[
+                ("CONSOLE_URL", url.as_str()),
+                ("READY_FILE", ready_s.as_str()),
+                ("REASON", reason),
+            ],
+        )
+    });
+    let deadline = std::time::Instant::now() + Duration::from_secs(60);
+    while !ready.exists() {
+        assert!(
+            std::time::Instant::now() < deadline,
+            "the page never opened"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let started = lab.json(&["run", "start", "--unit", "BUMP-1", "--solver", SOLVER]);
+    let id = started["id"].as_str().unwrap().to_string();
+    let stops = |lab: &Lab| -> u64 {
+        lab.json(&["runs"])["runs"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|r| r["id"] == id.as_str())
+            .map_or(0, |r| r["stopsDone"].as_u64().unwrap_or(0))
+    };
+    while stops(&lab) < 12 {
+        assert!(
+            std::time::Instant::now() < deadline + Duration::from_secs(90),
+            "no progress"
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    lab.sim()
+        .inject(trical_sim::Fault::Bump {
+            channel: 1,
+            volts: 20e-6,
+        })
+        .unwrap();
+    let shown = page.join().unwrap();
+    let done = lab.wait_for(&id, "completed");
+    assert_eq!(done["stopsDone"], 54);
+    let asked = &shown["asked"];
+    assert_eq!(asked["accept"], "Measure again", "{asked}");
+    assert_eq!(asked["cancel"], "Keep it", "{asked}");
+    assert_eq!(asked["reasonShown"], true, "{asked}");
+    assert_eq!(
+        asked["title"], "Waiting: measure a stop again? - trical",
+        "{asked}"
+    );
+    assert!(
+        asked["text"]
+            .as_str()
+            .unwrap()
+            .contains("standard errors off its pass on channel y"),
+        "{asked}"
+    );
+    let refused = &shown["refused"];
+    assert_eq!(refused["id"], asked["id"], "still open: {refused}");
+    assert!(
+        refused["text"]
+            .as_str()
+            .unwrap()
+            .ends_with("(keeping the stop needs a reason)"),
+        "{refused}"
+    );
+    let run_dir = dir.path().join("data/runs").join(&id);
+    assert!(
+        !run_dir.join("remeasured.csv").exists(),
+        "kept, not measured again"
+    );
+    let events = std::fs::read_to_string(run_dir.join("events.jsonl")).unwrap();
+    let kept: Vec<&str> = events
+        .lines()
+        .filter(|l| l.contains("Kept after the pass check: "))
+        .collect();
+    assert_eq!(kept.len(), 1, "{events}");
+    assert!(kept[0].contains(reason), "{}", kept[0]);
+    assert_no_console_problems(&shown);
+}
