@@ -280,6 +280,7 @@ async fn a_bumped_stop_is_measured_again_on_accept_and_only_then_agrees_with_a_c
             r.mounting, r.pass, r.position, r.phi_set_deg
         );
         assert_eq!(outcome.warnings.len(), 2, "{:?}", outcome.warnings);
+        eprintln!("{}\n  then: {}", outcome.warnings[0], outcome.warnings[1]);
         assert!(
             outcome.warnings[0].starts_with(&format!("{named}: channel y is ")),
             "{} does not name {named}",

@@ -14,9 +14,13 @@
 //! neighbours' share of it is smaller. The stop with the largest `|z|` beyond the threshold
 //! is flagged.
 //!
-//! The own standard error leaves out what the readings' scatter does not show (the encoder's
-//! resolution at the gravity slope, a few tenths of a standard error on a navigation-grade
-//! block), so the threshold is set well above the noise: 10 by default.
+//! The readings' scatter does not show the angle's own error: the encoder's noise and
+//! resolution `sigma_phi` (each stop's [`PassStop::angle_sigma_rad`]) move a stop's output by
+//! the slope of its channel there, `dU/dphi sigma_phi` (about 0.5 uV at 1 V/g for 0.1"
+//! on a navigation-grade block, more than the standard error of a mean averaged to 0.2 uV). So
+//! the pass is fitted twice: once with the pooled standard error alone, whose harmonics give each
+//! stop's slope, then with `se_i^2 = s^2 + (dU/dphi_i sigma_phi_i)^2`, whose residuals are the
+//! ones judged. The threshold stays well above the noise: 10 by default.
 
 use nalgebra::{DMatrix, DVector};
 
@@ -29,6 +33,9 @@ pub struct PassStop {
     pub u_v: [f64; 3],
     /// Each channel's standard error of the mean, volts.
     pub se_v: [f64; 3],
+    /// The standard uncertainty of the angle (the encoder's noise and resolution), radians;
+    /// 0 when it is to be left out.
+    pub angle_sigma_rad: f64,
 }
 
 /// The stop found out of family.
@@ -66,41 +73,78 @@ pub fn out_of_family(stops: &[PassStop], threshold: f64) -> Option<OutOfFamily> 
         // (5 on a fixed settle: 4 degrees of freedom), would make every tenth run raise a
         // false alarm by its heavy tails; pooled over 9 stops it has 36.
         let pooled = (stops.iter().map(|s| s.se_v[channel].powi(2)).sum::<f64>() / n as f64).sqrt();
-        let se = vec![pooled; n];
-        // Rows scaled by 1 / se: ordinary least squares on the weighted problem.
-        let design = DMatrix::from_fn(n, p, |i, j| {
-            let phi = stops[i].phi_deg.to_radians();
-            let k = j.div_ceil(2) as f64;
-            let term = match j {
-                0 => 1.0,
-                j if j % 2 == 1 => (k * phi).cos(),
-                _ => (k * phi).sin(),
-            };
-            term / se[i]
-        });
-        let y = DVector::from_fn(n, |i, _| stops[i].u_v[channel] / se[i]);
-        let normal = design.transpose() * &design;
-        let Some(inverse) = normal.try_inverse() else {
+        let Some(first) = fit(stops, channel, &vec![pooled; n], harmonics) else {
             continue;
         };
-        let beta = &inverse * design.transpose() * &y;
-        let fitted = &design * beta;
-        for i in 0..n {
-            let row = design.row(i);
-            let leverage = (row * &inverse * row.transpose())[(0, 0)];
-            let residual_scaled = y[i] - fitted[i];
-            let z = residual_scaled / (1.0 - leverage).max(1e-12).sqrt();
+        // Each stop's slope from the first fit, and the angle's share of its standard error.
+        let se: Vec<f64> = stops
+            .iter()
+            .map(|s| {
+                let phi = s.phi_deg.to_radians();
+                let slope: f64 = (1..=harmonics)
+                    .map(|k| {
+                        let k_f = k as f64;
+                        k_f * (-first.beta[2 * k - 1] * (k_f * phi).sin()
+                            + first.beta[2 * k] * (k_f * phi).cos())
+                    })
+                    .sum();
+                pooled.hypot(slope * s.angle_sigma_rad)
+            })
+            .collect();
+        let Some(judged) = fit(stops, channel, &se, harmonics) else {
+            continue;
+        };
+        for (i, (z, residual_v)) in judged.residuals.into_iter().enumerate() {
             if z.abs() > threshold && worst.is_none_or(|w| z.abs() > w.z.abs()) {
                 worst = Some(OutOfFamily {
                     index: i,
                     channel,
-                    residual_v: residual_scaled * se[i],
+                    residual_v,
                     z,
                 });
             }
         }
     }
     worst
+}
+
+/// One channel of a pass fitted by weighted least squares.
+struct ChannelFit {
+    /// `a, b1, c1[, b2, c2]`: the constant, then each harmonic's cosine and sine, volts.
+    beta: DVector<f64>,
+    /// Each stop's studentized residual and its residual in volts.
+    residuals: Vec<(f64, f64)>,
+}
+
+/// `channel` of `stops` fitted to a constant and `harmonics` harmonics of the angle, each
+/// stop weighted by `1 / se[i]`; none when the design is singular.
+fn fit(stops: &[PassStop], channel: usize, se: &[f64], harmonics: usize) -> Option<ChannelFit> {
+    let n = stops.len();
+    let p = 1 + 2 * harmonics;
+    // Rows scaled by 1 / se: ordinary least squares on the weighted problem.
+    let design = DMatrix::from_fn(n, p, |i, j| {
+        let phi = stops[i].phi_deg.to_radians();
+        let k = j.div_ceil(2) as f64;
+        let term = match j {
+            0 => 1.0,
+            j if j % 2 == 1 => (k * phi).cos(),
+            _ => (k * phi).sin(),
+        };
+        term / se[i]
+    });
+    let y = DVector::from_fn(n, |i, _| stops[i].u_v[channel] / se[i]);
+    let inverse = (design.transpose() * &design).try_inverse()?;
+    let beta = &inverse * design.transpose() * &y;
+    let fitted = &design * &beta;
+    let residuals = (0..n)
+        .map(|i| {
+            let row = design.row(i);
+            let leverage = (row * &inverse * row.transpose())[(0, 0)];
+            let scaled = y[i] - fitted[i];
+            (scaled / (1.0 - leverage).max(1e-12).sqrt(), scaled * se[i])
+        })
+        .collect();
+    Some(ChannelFit { beta, residuals })
 }
 
 #[cfg(test)]
@@ -129,6 +173,7 @@ mod tests {
                         u(2.0) + noise(&mut rng),
                     ],
                     se_v: [se; 3],
+                    angle_sigma_rad: 0.0,
                 }
             })
             .collect()
@@ -173,6 +218,45 @@ mod tests {
             assert_eq!((found.index, found.channel), (bumped, 1), "seed {seed}");
             assert!(found.z > 10.0 && found.residual_v > 5e-6, "{found:?}");
         }
+    }
+
+    #[test]
+    fn the_encoders_error_at_the_gravity_slope_is_not_taken_for_a_bump() {
+        // Each stop's angle read with 0.15" of noise (the simulated encoder's noise and
+        // resolution together) on channels of 1-3 V amplitude: 0.7-2.2 uV at the slope, far
+        // above the means' 0.2 uV. Without the angle in the standard error most passes raise a
+        // false alarm; with it none does, and a 20 uV bump still shows.
+        let sigma_rad = (0.15_f64 / 3600.0).to_radians();
+        let normal = rand_distr::Normal::new(0.0, sigma_rad).unwrap();
+        let mut false_without = 0;
+        for seed in 0..500 {
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(20_000 + seed);
+            let mut stops = pass(seed, 2e-7);
+            for stop in &mut stops {
+                // The stop stood at phi + e; the encoder read phi.
+                let e: f64 = rng.sample(normal);
+                let phi = stop.phi_deg.to_radians();
+                let slope = |c: f64| -(1.0 + c) * phi.sin() - 0.5 * phi.cos();
+                for c in 0..3 {
+                    stop.u_v[c] += slope(c as f64) * e;
+                }
+            }
+            if out_of_family(&stops, 10.0).is_some() {
+                false_without += 1;
+            }
+            for stop in &mut stops {
+                stop.angle_sigma_rad = sigma_rad;
+            }
+            assert_eq!(out_of_family(&stops, 10.0), None, "seed {seed}");
+            let bumped = (seed % 9) as usize;
+            stops[bumped].u_v[0] += 20e-6;
+            let found = out_of_family(&stops, 10.0).expect("a bump still flagged");
+            assert_eq!((found.index, found.channel), (bumped, 0), "seed {seed}");
+        }
+        assert!(
+            false_without > 250,
+            "{false_without} of 500 without the angle's share"
+        );
     }
 
     #[test]

@@ -9,7 +9,9 @@
 //! the certificate lists among its deviations.
 
 use trical_proto::v1 as pb;
+use trical_solver::estimate::AnglePriors;
 use trical_solver::pass_check::{out_of_family, OutOfFamily, PassStop};
+use trical_solver::uncertainty::BenchTolerances;
 use trical_solver::Reading;
 
 use super::halt::Halt;
@@ -59,7 +61,7 @@ impl Engine {
         let Some(pass) = readings.get(range.clone()) else {
             return Ok(());
         };
-        let Some(found) = judge(pass, threshold) else {
+        let Some(found) = judge(pass, threshold, &self.settings.tolerances) else {
             return Ok(());
         };
         let first = pass[found.index].clone();
@@ -183,7 +185,7 @@ impl Engine {
         }
         let mut with_it = pass.to_vec();
         with_it[found.index] = again.clone();
-        let now = match judge(&with_it, threshold) {
+        let now = match judge(&with_it, threshold, &self.settings.tolerances) {
             Some(still) if still.index == found.index => format!(
                 "still {:.1} standard errors off on channel {} (was {:.1}): the re-measured \
                  reading is kept; check the block and its fixture",
@@ -232,9 +234,10 @@ impl Engine {
 const CHANNELS: [&str; 3] = ["x", "y", "z"];
 
 /// The pass's stop out of family beyond `threshold`, if any (none when a stop has no
-/// standard deviation).
-fn judge(pass: &[Reading], threshold: f64) -> Option<OutOfFamily> {
-    let stops: Option<Vec<PassStop>> = pass.iter().map(pass_stop).collect();
+/// standard deviation); each angle known as well as `tolerances` say.
+fn judge(pass: &[Reading], threshold: f64, tolerances: &BenchTolerances) -> Option<OutOfFamily> {
+    let angles = AnglePriors::from_tolerances(tolerances);
+    let stops: Option<Vec<PassStop>> = pass.iter().map(|r| pass_stop(r, &angles)).collect();
     stops.and_then(|stops| out_of_family(&stops, threshold))
 }
 
@@ -247,13 +250,15 @@ fn stop_name(r: &Reading) -> String {
 }
 
 /// A recorded stop as the check needs it; none without a standard deviation.
-fn pass_stop(r: &Reading) -> Option<PassStop> {
+fn pass_stop(r: &Reading, angles: &AnglePriors) -> Option<PassStop> {
     let std_v = r.std_v?;
     let n = f64::from(r.n_samples.max(1));
+    let angle_sigma_arcsec = angles.sigma_arcsec(r.phi_read_deg.is_some());
     Some(PassStop {
         phi_deg: r.phi_read_deg.unwrap_or(r.phi_set_deg),
         u_v: r.u_v,
         se_v: std_v.map(|s| s / n.sqrt()),
+        angle_sigma_rad: (angle_sigma_arcsec / 3600.0).to_radians(),
     })
 }
 
