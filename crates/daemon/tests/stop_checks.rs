@@ -130,9 +130,11 @@ async fn a_watcher_that_asks_sees_each_stops_approach_with_the_verdict_the_stop_
 }
 
 /// Issue 38 (3): a bad stop caught while the block is mounted. The simulator's bump fault
-/// offsets one move's readings on channel y by 20 uV (a bumped fixture). Three runs on one
+/// offsets one move's readings on channel y by 20 uV (a bumped fixture). Five runs on one
 /// bench: clean; bumped, the operator accepting the re-measure prompt; bumped, the operator
-/// keeping the stop with a reason. After the bumped stop's pass the engine names that stop and
+/// keeping the stop with a reason (a cancel without one refused); bumped, nobody answering
+/// (measured again by the engine after `[plan] remeasure_wait_s`); bumped, the run paused
+/// while asked and resumed (asked again, then accepted). After the bumped stop's pass the engine names that stop and
 /// channel (by the simulator's record of which move it bumped) and asks; accepted, the stop is
 /// measured again into `remeasured.csv` and the run's coefficients equal the clean run's
 /// within their uncertainty; kept, they do not. Both outcomes are deviations on the
@@ -183,6 +185,7 @@ async fn a_bumped_stop_is_measured_again_on_accept_and_only_then_agrees_with_a_c
         (true, Remeasure::Accept),
         (true, Remeasure::Keep("fixture checked, kept")),
         (true, Remeasure::Ignore),
+        (true, Remeasure::PauseThenAccept),
     ] {
         let moves_before = moves_of(&bench).len();
         let run = api
@@ -257,8 +260,13 @@ async fn a_bumped_stop_is_measured_again_on_accept_and_only_then_agrees_with_a_c
             bumped_stop: bumped.first().copied(),
         });
     }
-    let (clean, accepted, kept, unattended) =
-        (&outcomes[0], &outcomes[1], &outcomes[2], &outcomes[3]);
+    let (clean, accepted, kept, unattended, paused) = (
+        &outcomes[0],
+        &outcomes[1],
+        &outcomes[2],
+        &outcomes[3],
+        &outcomes[4],
+    );
     assert!(
         clean.warnings.is_empty(),
         "a clean run: {:?}",
@@ -319,6 +327,25 @@ async fn a_bumped_stop_is_measured_again_on_accept_and_only_then_agrees_with_a_c
         unattended.warnings[1]
     );
     assert!(unattended.remeasured.is_some(), "measured again by itself");
+    // Paused while asked: the resumed run asks again (the stop named a second time), and the
+    // answer then given holds.
+    assert_eq!(paused.warnings.len(), 3, "{:?}", paused.warnings);
+    assert_eq!(
+        paused.warnings[0], paused.warnings[1],
+        "named again after the resume"
+    );
+    assert!(
+        paused.warnings[2].starts_with(tricald::run::engine::REMEASURED_PREFIX),
+        "{}",
+        paused.warnings[2]
+    );
+    let rows = paused
+        .remeasured
+        .as_deref()
+        .expect("remeasured.csv")
+        .lines()
+        .count();
+    assert_eq!(rows, 2, "the header and one re-measurement");
     assert!(
         kept.remeasured.is_none(),
         "a kept stop is not measured again"
@@ -366,6 +393,7 @@ async fn a_bumped_stop_is_measured_again_on_accept_and_only_then_agrees_with_a_c
     };
     let z_accepted = z_against_clean(&accepted.result);
     let z_unattended = z_against_clean(&unattended.result);
+    let z_paused = z_against_clean(&paused.result);
     let z_kept = z_against_clean(&kept.result);
     let max = |z: &[f64]| z.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
     eprintln!(
@@ -378,6 +406,10 @@ async fn a_bumped_stop_is_measured_again_on_accept_and_only_then_agrees_with_a_c
     assert!(
         max(&z_unattended) < 4.0,
         "re-measured unattended: {z_unattended:.2?}"
+    );
+    assert!(
+        max(&z_paused) < 4.0,
+        "re-measured after a pause: {z_paused:.2?}"
     );
     assert!(max(&z_kept) > 4.0, "kept: {z_kept:.2?}");
 }

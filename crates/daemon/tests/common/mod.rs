@@ -201,6 +201,9 @@ pub enum Remeasure {
     Keep(&'static str),
     /// Leave it unanswered (an unattended run): the engine measures again by itself.
     Ignore,
+    /// Pause the run (at once) while the first is open, resume it, and accept the prompt the
+    /// resumed run opens again.
+    PauseThenAccept,
 }
 
 /// As [`operate_from`], answering a `remeasure` prompt (the pass check's) as `remeasure` says.
@@ -212,6 +215,7 @@ pub async fn operate_answering(
     remeasure: Remeasure,
 ) -> Vec<pb::RunEvent> {
     let mut seen = Vec::new();
+    let mut paused_once = false;
     let mut stream = client
         .watch_run(pb::WatchRunRequest {
             run_id: run_id.clone(),
@@ -233,6 +237,39 @@ pub async fn operate_answering(
                     }
                     let (accept, note) = match (kind, remeasure) {
                         ("remeasure", Remeasure::Ignore) => {
+                            seen.push(event);
+                            continue;
+                        }
+                        ("remeasure", Remeasure::PauseThenAccept) if !paused_once => {
+                            paused_once = true;
+                            client
+                                .pause_run(pb::PauseRunRequest {
+                                    run_id: run_id.clone(),
+                                    immediate: true,
+                                })
+                                .await
+                                .unwrap();
+                            let deadline = std::time::Instant::now() + Duration::from_secs(30);
+                            loop {
+                                let run = client
+                                    .get_run(pb::GetRunRequest {
+                                        run_id: run_id.clone(),
+                                    })
+                                    .await
+                                    .unwrap()
+                                    .into_inner();
+                                if run.state == pb::RunState::Paused as i32 {
+                                    break;
+                                }
+                                assert!(std::time::Instant::now() < deadline, "never paused");
+                                tokio::time::sleep(Duration::from_millis(10)).await;
+                            }
+                            client
+                                .resume_run(pb::ResumeRunRequest {
+                                    run_id: run_id.clone(),
+                                })
+                                .await
+                                .unwrap();
                             seen.push(event);
                             continue;
                         }

@@ -209,6 +209,46 @@ impl Engine {
 }
 
 impl Engine {
+    /// At the start of a session: when the last recorded stop (`last`) ended a pass whose
+    /// check was never answered (the run paused, or the daemon stopped, while it asked), the
+    /// pass is checked again, so that a stop out of family is not kept without a word. A pass
+    /// is answered when `remeasured.csv` holds one of its stops or a warning after its last
+    /// stop says it was measured again or kept.
+    pub(super) fn recheck_unanswered_pass(&mut self, last: usize) -> Result<(), Halt> {
+        let Some(range) = self.pass_of(last) else {
+            return Ok(());
+        };
+        let remeasured = self
+            .run
+            .with_journal(|j| j.remeasured())
+            .map(|r| r.items)
+            .unwrap_or_default();
+        if remeasured
+            .iter()
+            .any(|(stop, _)| range.contains(&(stop - 1)))
+        {
+            return Ok(());
+        }
+        let events = self
+            .run
+            .with_journal(|j| j.events())
+            .map(|r| r.items)
+            .unwrap_or_default();
+        let after_last_stop = events
+            .iter()
+            .rposition(|e| e["kind"].get("StopRecorded").is_some())
+            .map_or(&events[..], |i| &events[i + 1..]);
+        let answered = after_last_stop.iter().any(|e| {
+            e["kind"]["Warning"]
+                .as_str()
+                .is_some_and(|t| t.starts_with(REMEASURED_PREFIX) || t.starts_with(KEPT_PREFIX))
+        });
+        if answered {
+            return Ok(());
+        }
+        self.check_pass(last)
+    }
+
     /// The plan indices of the pass whose last stop is `index`; none when `index` is not the
     /// last stop of its pass (the pass is a contiguous run of one mounting, pass number and
     /// set point).

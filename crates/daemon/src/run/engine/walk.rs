@@ -93,6 +93,12 @@ impl Engine {
                 }
             };
         }
+        if let Some(last) = index.checked_sub(1) {
+            match self.recheck_unanswered_pass(last) {
+                Err(Halt::Journal) => {}
+                other => other?,
+            }
+        }
         while index < self.plan.stops.len() {
             if let Some(reason) = self.run.journal_fault() {
                 // A write of the data disk failed: wait until it takes writes, then go on from
