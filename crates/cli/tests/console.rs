@@ -60,6 +60,35 @@ fn assert_no_console_problems(shown: &serde_json::Value) {
     );
 }
 
+/// Waits until `path` exists (a browser script's signal), failing with `what` after `within`.
+fn wait_for_file(path: &std::path::Path, within: Duration, what: &str) {
+    let deadline = std::time::Instant::now() + within;
+    while !path.exists() {
+        assert!(std::time::Instant::now() < deadline, "{what}");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+/// Waits until run `id` has recorded `stops` stops, failing after `within`.
+fn wait_for_stops(lab: &Lab, id: &str, stops: u64, within: Duration) {
+    let deadline = std::time::Instant::now() + within;
+    let done = |lab: &Lab| -> u64 {
+        lab.json(&["runs"])["runs"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|r| r["id"] == id)
+            .map_or(0, |r| r["stopsDone"].as_u64().unwrap_or(0))
+    };
+    while done(lab) < stops {
+        assert!(
+            std::time::Instant::now() < deadline,
+            "no progress to {stops} stops"
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
+
 #[test]
 fn a_standard_calibration_from_the_page_alone_equals_the_same_run_from_the_cli() {
     let dir = tempfile::tempdir().unwrap();
@@ -507,11 +536,7 @@ fn the_run_views_banner_and_eta_and_the_bench_views_disk_are_the_daemons() {
             .cloned()
             .unwrap()
     };
-    let deadline = std::time::Instant::now() + Duration::from_secs(60);
-    while run_of(&lab)["stopsDone"].as_u64().unwrap_or(0) < 4 {
-        assert!(std::time::Instant::now() < deadline, "no progress");
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    wait_for_stops(&lab, &id, 4, Duration::from_secs(60));
     let sim = lab.sim();
     sim.inject(trical_sim::Fault::Vanish {
         role: trical_sim::Role::DmmY,
@@ -617,45 +642,21 @@ fn a_waiting_run_is_seen_and_answered_from_the_bench_and_history_views() {
             ],
         )
     });
-    let deadline = std::time::Instant::now() + Duration::from_secs(60);
-    while !ready.exists() {
-        assert!(
-            std::time::Instant::now() < deadline,
-            "the page never opened"
-        );
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    wait_for_file(&ready, Duration::from_secs(60), "the page never opened");
     let started_ms = epoch_ms();
     let started = lab.json(&["run", "start", "--unit", "WAIT-1"]);
     let id = started["id"].as_str().unwrap().to_string();
-    let stops = |lab: &Lab| -> u64 {
-        lab.json(&["runs"])["runs"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .find(|r| r["id"] == id.as_str())
-            .map_or(0, |r| r["stopsDone"].as_u64().unwrap_or(0))
-    };
-    while stops(&lab) < 4 {
-        assert!(
-            std::time::Instant::now() < deadline + Duration::from_secs(60),
-            "no progress"
-        );
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    wait_for_stops(&lab, &id, 4, Duration::from_secs(120));
     let sim = lab.sim();
     sim.inject(trical_sim::Fault::Vanish {
         role: trical_sim::Role::DmmY,
     })
     .unwrap();
-    let seen_deadline = std::time::Instant::now() + Duration::from_secs(60);
-    while !fault_seen.exists() {
-        assert!(
-            std::time::Instant::now() < seen_deadline,
-            "the page never showed the fault"
-        );
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    wait_for_file(
+        &fault_seen,
+        Duration::from_secs(60),
+        "the page never showed the fault",
+    );
     sim.reappear(trical_sim::Role::DmmY).unwrap();
     let shown = page.join().unwrap();
     let done = lab.wait_for(&id, "completed");
@@ -833,31 +834,10 @@ fn a_stop_the_pass_check_names_is_kept_from_the_attention_bar_with_the_reason_ty
             ],
         )
     });
-    let deadline = std::time::Instant::now() + Duration::from_secs(60);
-    while !ready.exists() {
-        assert!(
-            std::time::Instant::now() < deadline,
-            "the page never opened"
-        );
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    wait_for_file(&ready, Duration::from_secs(60), "the page never opened");
     let started = lab.json(&["run", "start", "--unit", "BUMP-1", "--solver", SOLVER]);
     let id = started["id"].as_str().unwrap().to_string();
-    let stops = |lab: &Lab| -> u64 {
-        lab.json(&["runs"])["runs"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .find(|r| r["id"] == id.as_str())
-            .map_or(0, |r| r["stopsDone"].as_u64().unwrap_or(0))
-    };
-    while stops(&lab) < 12 {
-        assert!(
-            std::time::Instant::now() < deadline + Duration::from_secs(90),
-            "no progress"
-        );
-        std::thread::sleep(Duration::from_millis(10));
-    }
+    wait_for_stops(&lab, &id, 12, Duration::from_secs(120));
     lab.sim()
         .inject(trical_sim::Fault::Bump {
             channel: 1,

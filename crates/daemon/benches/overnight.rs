@@ -7,7 +7,8 @@
 //!
 //! `cargo bench -p tricald --bench overnight` (`-- seeds=N`: seeds 1..N, default 8;
 //! `-- method=NAME`: only that method; `-- slopes`: every slope; `-- eta`: the ETA every 9 stops;
-//! `-- seeds=3,4`: those seeds only).
+//! `-- seeds=3,4`: those seeds only; `-- scale=0.004`: wall seconds per simulated second,
+//! default 0.002).
 
 #[path = "../tests/common/mod.rs"]
 mod common;
@@ -59,6 +60,13 @@ fn main() {
     let print_eta = std::env::args().any(|a| a == "eta");
     let only = arg("method");
     let print_slopes = std::env::args().any(|a| a == "slopes");
+    // `-- scale=0.004`: a slower clock, so that the daemon's and the simulator's own wall-time
+    // overheads (each wall millisecond is half a simulated second at 0.002) inflate the
+    // simulated hours less.
+    let time_scale: f64 = arg("scale")
+        .and_then(|s| s.parse().ok())
+        .filter(|s: &f64| s.is_finite() && *s > 0.0)
+        .unwrap_or(Night::default().time_scale);
     // `-- replace=FROM=>TO;FROM=>TO`: try another daemon configuration.
     let replace = replacements(&arg("replace").unwrap_or_default());
     let mut summaries = Vec::new();
@@ -72,6 +80,7 @@ fn main() {
                 seed,
                 thermal: thermal.to_string(),
                 replace: [replacements(shipped_changes), replace.clone()].concat(),
+                time_scale,
                 ..Night::default()
             };
             let r = runtime.block_on(run_night(&night));

@@ -24,6 +24,18 @@ const snapshot = (page) =>
     };
   });
 
+/** Accepts the mounting prompt `s` shows in the bar, once per prompt (`accepted` keeps them). */
+const acceptMounting = async (page, s, accepted) => {
+  if (s.hidden || !s.kind.startsWith("mount") || accepted.has(s.id)) return;
+  const clicked = await page.evaluate(() => {
+    const b = document.querySelector('[data-testid="attention-accept"]');
+    if (!b || b.disabled) return false;
+    b.click();
+    return true;
+  });
+  if (clicked) accepted.add(s.id);
+};
+
 main(async () => {
   const url = need("CONSOLE_URL");
   const problems = [];
@@ -42,15 +54,7 @@ main(async () => {
       asked = s;
       break;
     }
-    if (!s.hidden && s.kind.startsWith("mount") && !accepted.has(s.id)) {
-      const clicked = await page.evaluate(() => {
-        const b = document.querySelector('[data-testid="attention-accept"]');
-        if (!b || b.disabled) return false;
-        b.click();
-        return true;
-      });
-      if (clicked) accepted.add(s.id);
-    }
+    await acceptMounting(page, s, accepted);
     await page.waitForTimeout(25);
   }
   // Keep without a reason: refused on the page, the prompt still open.
@@ -73,15 +77,7 @@ main(async () => {
   for (;;) {
     if (Date.now() > deadline) throw new Error("the run did not end within 150 s");
     const s = await snapshot(page);
-    if (!s.hidden && s.kind.startsWith("mount") && !accepted.has(s.id)) {
-      const clicked = await page.evaluate(() => {
-        const b = document.querySelector('[data-testid="attention-accept"]');
-        if (!b || b.disabled) return false;
-        b.click();
-        return true;
-      });
-      if (clicked) accepted.add(s.id);
-    }
+    await acceptMounting(page, s, accepted);
     if (accepted.size >= 2 && s.hidden && s.title === "trical") break;
     await page.waitForTimeout(25);
   }
