@@ -77,19 +77,22 @@ impl LineFile {
 
     /// A line file at `path`, created empty when absent; no descriptor is kept open.
     fn open(path: PathBuf, header: Option<String>) -> Result<Self, JournalError> {
-        if !path.exists() {
-            OpenOptions::new()
-                .append(true)
-                .create(true)
-                .open(&path)
-                .at(&path)?;
+        let file = Self::lazy(path, header);
+        file.create_if_absent()?;
+        Ok(file)
+    }
+
+    /// Creates the file empty when it is absent; true when it did.
+    fn create_if_absent(&self) -> Result<bool, JournalError> {
+        if self.path.exists() {
+            return Ok(false);
         }
-        Ok(LineFile {
-            path,
-            file: None,
-            header,
-            checked: false,
-        })
+        OpenOptions::new()
+            .append(true)
+            .create(true)
+            .open(&self.path)
+            .at(&self.path)?;
+        Ok(true)
     }
 
     /// The append descriptor, opened on first use.
@@ -358,14 +361,9 @@ impl RunJournal {
                 reason: format!("the reading's row would span lines: {row:?}"),
             });
         }
-        if !self.remeasured.path.exists() {
-            // The run's first re-measurement: the file and its directory entry on the disk
-            // before its first row counts.
-            OpenOptions::new()
-                .append(true)
-                .create(true)
-                .open(&self.remeasured.path)
-                .at(&self.remeasured.path)?;
+        if self.remeasured.create_if_absent()? {
+            // The run's first re-measurement: the file's directory entry on the disk before
+            // its first row counts.
             crate::fsutil::sync_dir(&self.dir)?;
         }
         self.remeasured

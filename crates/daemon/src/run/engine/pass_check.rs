@@ -16,7 +16,6 @@ use trical_solver::Reading;
 
 use super::halt::Halt;
 use super::session::Engine;
-use crate::run::handle::Command;
 use std::time::Instant;
 use trical_journal::RunState;
 
@@ -111,51 +110,34 @@ impl Engine {
         let prompt = self.new_prompt("remeasure", text, Some(stop.mounting), stop.phi_deg);
         let id = prompt.prompt_id.clone();
         self.open_prompt(prompt);
-        let deadline = Instant::now() + wait;
-        loop {
-            let now = Instant::now();
-            if now >= deadline {
-                self.run.update(|v| v.prompt = None);
-                self.run.emit(pb::run_event::Kind::PromptAnswered(format!(
-                    "{id} unanswered in {:.0} s: measuring the stop again",
-                    wait.as_secs_f64()
-                )));
-                self.run.set_state(RunState::Running, None);
-                return Ok(Decision::Remeasure(format!(
-                    "by the engine, unanswered in {:.0} s",
-                    wait.as_secs_f64()
-                )));
-            }
-            match self.next_command(Some(deadline - now))? {
-                Some(Command::Respond {
-                    prompt_id,
-                    accept,
-                    note,
-                }) if prompt_id == id => {
-                    let verb = if accept { "accepted" } else { "kept" };
-                    self.run.update(|v| v.prompt = None);
-                    self.run.emit(pb::run_event::Kind::PromptAnswered(format!(
-                        "{id} {verb}: {note}"
-                    )));
-                    self.run.set_state(RunState::Running, None);
-                    let note = if note.trim().is_empty() {
-                        "no reason given".to_string()
-                    } else {
-                        note
-                    };
-                    return Ok(if accept {
-                        Decision::Remeasure(format!("on the operator's word ({note})"))
-                    } else {
-                        Decision::Keep(note)
-                    });
-                }
-                _ => {
-                    if self.pause_requested {
-                        return Err(Halt::Pause);
-                    }
-                }
-            }
-        }
+        let Some((accept, note)) = self.wait_for_answer(&id, Some(Instant::now() + wait))? else {
+            self.run.update(|v| v.prompt = None);
+            self.run.emit(pb::run_event::Kind::PromptAnswered(format!(
+                "{id} unanswered in {:.0} s: measuring the stop again",
+                wait.as_secs_f64()
+            )));
+            self.run.set_state(RunState::Running, None);
+            return Ok(Decision::Remeasure(format!(
+                "by the engine, unanswered in {:.0} s",
+                wait.as_secs_f64()
+            )));
+        };
+        let verb = if accept { "accepted" } else { "kept" };
+        self.run.update(|v| v.prompt = None);
+        self.run.emit(pb::run_event::Kind::PromptAnswered(format!(
+            "{id} {verb}: {note}"
+        )));
+        self.run.set_state(RunState::Running, None);
+        let note = if note.trim().is_empty() {
+            "no reason given".to_string()
+        } else {
+            note
+        };
+        Ok(if accept {
+            Decision::Remeasure(format!("on the operator's word ({note})"))
+        } else {
+            Decision::Keep(note)
+        })
     }
 
     /// Measures the stop at `stop_index` again, journals it in `remeasured.csv` and says how

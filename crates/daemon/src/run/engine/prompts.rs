@@ -3,6 +3,7 @@
 use super::halt::Halt;
 use super::session::Engine;
 use crate::run::handle::Command;
+use std::time::Instant;
 use trical_journal::RunState;
 use trical_proto::v1 as pb;
 use trical_solver::Mounting;
@@ -71,24 +72,43 @@ impl Engine {
         let prompt = self.new_prompt(kind, text, Some(mounting), target);
         let id = prompt.prompt_id.clone();
         self.open_prompt(prompt);
+        let Some((accept, note)) = self.wait_for_answer(&id, None)? else {
+            unreachable!("no deadline");
+        };
+        if !accept {
+            return Err(Halt::Abort(format!(
+                "the operator cancelled the prompt {id}: {note}"
+            )));
+        }
+        self.run.emit(pb::run_event::Kind::PromptAnswered(format!(
+            "{id} accepted: {note}"
+        )));
+        self.run.set_state(RunState::Running, None);
+        Ok(())
+    }
+
+    /// Waits for the answer to prompt `id` (accepted, and the note) until `deadline` (none:
+    /// forever); `None` once the deadline passed. A deferred pause asked for meanwhile is a
+    /// [`Halt::Pause`].
+    pub(super) fn wait_for_answer(
+        &mut self,
+        id: &str,
+        deadline: Option<Instant>,
+    ) -> Result<Option<(bool, String)>, Halt> {
         loop {
-            match self.next_command(None)? {
+            let timeout = match deadline {
+                Some(deadline) => match deadline.checked_duration_since(Instant::now()) {
+                    Some(left) if !left.is_zero() => Some(left),
+                    _ => return Ok(None),
+                },
+                None => None,
+            };
+            match self.next_command(timeout)? {
                 Some(Command::Respond {
                     prompt_id,
                     accept,
                     note,
-                }) if prompt_id == id => {
-                    if !accept {
-                        return Err(Halt::Abort(format!(
-                            "the operator cancelled the prompt {id}: {note}"
-                        )));
-                    }
-                    self.run.emit(pb::run_event::Kind::PromptAnswered(format!(
-                        "{id} accepted: {note}"
-                    )));
-                    self.run.set_state(RunState::Running, None);
-                    return Ok(());
-                }
+                }) if prompt_id == id => return Ok(Some((accept, note))),
                 _ => {
                     if self.pause_requested {
                         return Err(Halt::Pause);
