@@ -8,12 +8,14 @@
 //! `cargo bench -p tricald --bench overnight` (`-- seeds=N`: seeds 1..N, default 8;
 //! `-- method=NAME`: only that method; `-- slopes`: every slope; `-- eta`: the ETA every 9 stops;
 //! `-- seeds=3,4`: those seeds only; `-- scale=0.004`: wall seconds per simulated second,
-//! default 0.002).
+//! default the shipped `config/sim.toml`'s (0.003); `-- keep=DIR`: leave each night's configuration and journal in
+//! `DIR/<method>-<seed>`; `-- resolve=DIR`: run no night, solve the nights kept in `DIR` again
+//! with this build, for a change of the solver in seconds instead of hours).
 
 #[path = "../tests/common/mod.rs"]
 mod common;
 
-use common::overnight::{run_night, Night, NightResult};
+use common::overnight::{resolve_night, run_night, Night, NightResult};
 
 /// The methods compared: a name, its `[thermal]` lines and its changes to the shipped
 /// configuration. "today" is the shipped configuration before issue 35: one temperature per
@@ -61,14 +63,16 @@ fn main() {
     let only = arg("method");
     let print_slopes = std::env::args().any(|a| a == "slopes");
     // `-- scale=0.004`: a slower clock, so that the daemon's and the simulator's own wall-time
-    // overheads (each wall millisecond is half a simulated second at 0.002) inflate the
-    // simulated hours less.
+    // overheads (each wall millisecond is a third of a simulated second at the shipped 0.003)
+    // inflate the simulated hours less.
     let time_scale: f64 = arg("scale")
         .and_then(|s| s.parse().ok())
         .filter(|s: &f64| s.is_finite() && *s > 0.0)
         .unwrap_or(Night::default().time_scale);
     // `-- replace=FROM=>TO;FROM=>TO`: try another daemon configuration.
     let replace = replacements(&arg("replace").unwrap_or_default());
+    let keep = arg("keep").map(std::path::PathBuf::from);
+    let resolve = arg("resolve").map(std::path::PathBuf::from);
     let mut summaries = Vec::new();
     for (name, thermal, shipped_changes) in METHODS {
         if only.as_deref().is_some_and(|m| !name.starts_with(m)) {
@@ -81,9 +85,19 @@ fn main() {
                 thermal: thermal.to_string(),
                 replace: [replacements(shipped_changes), replace.clone()].concat(),
                 time_scale,
+                keep: resolve.as_ref().or(keep.as_ref()).map(|d| {
+                    d.join(format!(
+                        "{}-{seed}",
+                        name.split(' ').next().unwrap_or("night")
+                    ))
+                }),
                 ..Night::default()
             };
-            let r = runtime.block_on(run_night(&night));
+            let r = if resolve.is_some() {
+                runtime.block_on(resolve_night(&night))
+            } else {
+                runtime.block_on(run_night(&night))
+            };
             let (rms, max) = r.slope_z_summary();
             println!(
                 "{name}, seed {seed}: {:?}, {} stops, {:.2} simulated h ({:.2} h soaking, a stop settling {:.0} s and averaging {:.0} samples on the mean); ETA error at 25/50/75 %: \

@@ -723,16 +723,19 @@ fn assert_slopes_match_truth(json: &serde_json::Value, bench: &trical_sim::Runni
         let slope_std = model["terms_std"][1].as_f64().unwrap();
         let truth_slope = truth.first_order_per_c[i];
         // Bounds the estimator does not set: the slope within 1 % of the simulated truth (plus
-        // 2e-8 per C; measured: 0.4 % at worst), and a standard uncertainty under 5e-7 per C
-        // (measured: 1.2e-7 at worst), so that an inflated uncertainty cannot pass the check
-        // below by widening it.
+        // 2e-8 per C; measured: 0.4 % at worst), and a standard uncertainty under 2e-6 per C
+        // (measured: 1.2e-7 at worst but where the 90" brackets the budget states, shared by
+        // the set points, reach a slope through the estimator's weights, which differ between
+        // set points with each stop's 5-sample std: Kyx 1.07e-6, U0y 6.4e-7; this test's
+        // stand is perfect, so its slopes are far closer than that), so that an inflated
+        // uncertainty cannot pass the check below by widening it.
         let what = &model["name"];
         assert!(
             (slope - truth_slope).abs() <= 0.01 * truth_slope.abs() + 2e-8,
             "{what}: slope {slope:e}, truth {truth_slope:e}"
         );
         assert!(
-            slope_std > 0.0 && slope_std < 5e-7,
+            slope_std > 0.0 && slope_std < 2e-6,
             "{what}: the slope's standard uncertainty {slope_std:e} per C"
         );
         assert!(
@@ -1078,10 +1081,10 @@ async fn a_block_away_from_equilibrium_biases_one_temperature_per_set_point_not_
         joint_rms <= 1.3 && joint_max <= 4.0,
         "the joint fit: RMS z {joint_rms:.2}, max |z| {joint_max:.2}"
     );
-    // Each slope's budget by component: the readings' share and each temperature
-    // component's, which add up in quadrature to the model's own uncertainty (to the few
-    // per cent the reweighting of the fit moves); no lag without one configured.
-    // costliest here; no lag without one configured.
+    // Each slope's budget by component: the readings' share, the bench's shared errors' and
+    // each temperature component's, which add up in quadrature to the model's own
+    // uncertainty (to the few per cent the reweighting of the fit moves); no lag without one
+    // configured. Returned as (combined, readings and bench, [resolution, in-stop, lag]).
     let slope_budget = |json: &serde_json::Value| -> Vec<(f64, f64, [f64; 3])> {
         json["thermal"]["joint"]["slope_budget"]
             .as_array()
@@ -1091,7 +1094,10 @@ async fn a_block_away_from_equilibrium_biases_one_temperature_per_set_point_not_
                 let c = &b["components"];
                 (
                     b["combined"].as_f64().unwrap(),
-                    b["readings"].as_f64().unwrap(),
+                    b["readings"]
+                        .as_f64()
+                        .unwrap()
+                        .hypot(b["bench"].as_f64().unwrap()),
                     [0, 1, 2].map(|k| c[k][1].as_f64().unwrap()),
                 )
             })

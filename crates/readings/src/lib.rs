@@ -373,18 +373,33 @@ pub fn format_row(r: &Reading) -> String {
     let settling = match &r.settling {
         Some(s) => format!(
             "{},{},{},{},{}",
-            s.settle_s, s.residual_v[0], s.residual_v[1], s.residual_v[2], s.settled
+            number(s.settle_s),
+            number(s.residual_v[0]),
+            number(s.residual_v[1]),
+            number(s.residual_v[2]),
+            s.settled
         ),
         None => ",,,,".to_string(),
     };
     format!("{},{settling}", format_legacy_row(r))
 }
 
+/// A number as the shortest text that reads back to the same `f64`: plain decimals, except
+/// that a magnitude below 1e-7 (a residual of 3e-214 V would take 214 characters) or from
+/// 1e16 up is written with an exponent (`3.1e-214`).
+fn number(x: f64) -> String {
+    if x != 0.0 && x.is_finite() && !(1e-7..1e16).contains(&x.abs()) {
+        format!("{x:e}")
+    } else {
+        x.to_string()
+    }
+}
+
 /// Formats one reading in the first [`LEGACY_COLUMNS`] columns only, for appending to a file
 /// begun before the settling columns existed (its settling is not written).
 pub fn format_legacy_row(r: &Reading) -> String {
-    let opt = |v: Option<f64>| v.map(|x| x.to_string()).unwrap_or_default();
-    let std = |c: usize| r.std_v.map(|s| s[c].to_string()).unwrap_or_default();
+    let opt = |v: Option<f64>| v.map(number).unwrap_or_default();
+    let std = |c: usize| r.std_v.map(|s| number(s[c])).unwrap_or_default();
     let time = r.time_utc.as_deref().unwrap_or("");
     let time = if time.contains([',', '"', '\n', '\r']) {
         format!("\"{}\"", time.replace('"', "\"\""))
@@ -396,11 +411,11 @@ pub fn format_legacy_row(r: &Reading) -> String {
         r.mounting,
         r.pass,
         r.position,
-        r.phi_set_deg,
+        number(r.phi_set_deg),
         opt(r.phi_read_deg),
-        r.u_v[0],
-        r.u_v[1],
-        r.u_v[2],
+        number(r.u_v[0]),
+        number(r.u_v[1]),
+        number(r.u_v[2]),
         std(0),
         std(1),
         std(2),
@@ -457,10 +472,7 @@ uz_v,mounting,pass,position,phi_set_deg,ux_v,uy_v
         let mut bytes = Vec::new();
         write(&mut bytes, std::slice::from_ref(&r)).unwrap();
         let text = String::from_utf8(bytes).unwrap();
-        assert!(
-            text.ends_with(",41.5,0.000000001,-0.000000002,0,false\n"),
-            "{text}"
-        );
+        assert!(text.ends_with(",41.5,1e-9,-2e-9,0,false\n"), "{text}");
         assert_eq!(parse(text.as_bytes()).unwrap().readings, vec![r.clone()]);
         assert_eq!(
             format!("{},", format_legacy_row(&r)),

@@ -83,6 +83,40 @@ pub(crate) fn matched_readings(cert: &Certificate) -> Option<&[Reading]> {
     (!cert.readings.is_empty() && cert.readings.len() == n).then_some(cert.readings.as_slice())
 }
 
+/// Whether a budget source's errors are the same at every set point of a sweep: the bench's
+/// levelling and zero, the voltmeters, and the brackets when the block stays mounted.
+fn is_common(source: trical_solver::uncertainty::UncertaintySource, bracket_common: bool) -> bool {
+    use trical_solver::uncertainty::UncertaintySource as S;
+    match source {
+        S::Repeatability | S::AngleReading => false,
+        S::Bracket => bracket_common,
+        S::ShaftTilt | S::AngleZero | S::VoltmeterX | S::VoltmeterY | S::VoltmeterZ => true,
+    }
+}
+
+/// A solution's common errors one by one, signed, for the parameters `offset..offset + count`
+/// of its budget.
+fn common_effects(
+    report: &SolutionReport,
+    bracket_common: bool,
+    offset: usize,
+    count: usize,
+) -> Vec<trical_solver::uncertainty::CommonEffect> {
+    let Some(u) = report.uncertainty.as_ref() else {
+        return Vec::new();
+    };
+    u.common_effects
+        .iter()
+        .filter(|e| is_common(e.source, bracket_common))
+        .filter_map(|e| {
+            Some(trical_solver::uncertainty::CommonEffect {
+                effect: e.effect.get(offset..offset + count)?.to_vec(),
+                ..e.clone()
+            })
+        })
+        .collect()
+}
+
 /// Each parameter's uncertainty (the 12 coefficients, then any second-order terms) split into
 /// the part of its own set point (type A, the angle readings, and the brackets when every set
 /// point remounts the block) and the part common to every set point of the run (the
@@ -92,7 +126,6 @@ fn split_uncertainty(
     report: &SolutionReport,
     bracket_common: bool,
 ) -> Option<(Vec<f64>, Vec<f64>)> {
-    use trical_solver::uncertainty::UncertaintySource as S;
     let u = report.uncertainty.as_ref()?;
     let mut own = Vec::with_capacity(u.budget.len());
     let mut common = Vec::with_capacity(u.budget.len());
@@ -100,12 +133,7 @@ fn split_uncertainty(
         let (mut o, mut c) = (0.0, 0.0);
         for part in &b.contributions {
             let v = part.standard_uncertainty.powi(2);
-            let is_common = match part.source {
-                S::Repeatability | S::AngleReading => false,
-                S::Bracket => bracket_common,
-                S::ShaftTilt | S::AngleZero | S::VoltmeterX | S::VoltmeterY | S::VoltmeterZ => true,
-            };
-            if is_common {
+            if is_common(part.source, bracket_common) {
                 c += v;
             } else {
                 o += v;
@@ -135,6 +163,12 @@ fn temperature_point(t: &TemperatureResult, bracket_common: bool) -> Temperature
             terms_v_per_g2: terms,
             std: own.and_then(|s| block(s, 12)),
             common_std: common.and_then(|s| block(s, 12)),
+            common_effects: common_effects(
+                &t.report,
+                bracket_common,
+                12,
+                trical_solver::second_order::TERM_COUNT,
+            ),
         }
     });
     TemperaturePoint {
@@ -145,6 +179,7 @@ fn temperature_point(t: &TemperatureResult, bracket_common: bool) -> Temperature
             .and_then(|s| block(s, 0))
             .or_else(|| t.report.std.as_ref().map(format::coefficient_values)),
         common_std: common.and_then(|s| block(s, 0)),
+        common_effects: common_effects(&t.report, bracket_common, 0, 12),
         second_order,
     }
 }
@@ -222,9 +257,16 @@ pub struct SlopeBudget {
     pub slope: f64,
     /// Its standard uncertainty with every component (the model's own).
     pub combined: f64,
-    /// Its standard uncertainty from the readings' own scatter and the bench (no temperature
-    /// uncertainty at all).
+    /// Its standard uncertainty from the readings' own scatter and what is each set point's
+    /// own of the bench (the angles; the brackets when every set point remounts the block),
+    /// with no temperature uncertainty at all.
     pub readings: f64,
+    /// What the bench's errors shared by every set point add (the levelling, the zero, the
+    /// voltmeters, the brackets of a block that stays mounted): each propagated signed through
+    /// the fit, so that one whose effect changes with temperature (a bracket's rotation in
+    /// `Kzy` through `Kzz(T)`) moves the slope. 0 in results written before it was kept.
+    #[serde(default)]
+    pub bench: f64,
     /// What each temperature component adds alone, in quadrature: `sqrt(u_with^2 -
     /// u_readings^2)`, in [`TemperatureComponent::ALL`]'s order.
     pub components: Vec<(TemperatureComponent, f64)>,
@@ -246,6 +288,17 @@ fn slope_budget(
             .and_then(|s| s.get(1).copied())
             .unwrap_or(f64::NAN)
     };
+    // Each refit's own part (its shared part taken out: the weights move it), so that the
+    // components add in quadrature with the model's shared part to its u.
+    let own_slope_std = |m: &trical_solver::thermal::CoefficientModel| {
+        let shared = m
+            .terms_common_std
+            .as_ref()
+            .and_then(|s| s.get(1).copied())
+            .unwrap_or(0.0);
+        let u = slope_std(m);
+        (u * u - shared * shared).max(0.0).sqrt()
+    };
     let bare = refit(&|_| StopTemperatureBudget::default())?;
     let alone: Vec<(TemperatureComponent, ThermalModel)> = TemperatureComponent::ALL
         .iter()
@@ -256,16 +309,21 @@ fn slope_budget(
         .iter()
         .enumerate()
         .map(|(i, m)| {
-            let readings = slope_std(&bare.models[i]);
+            let readings = own_slope_std(&bare.models[i]);
             SlopeBudget {
                 coefficient: m.name.clone(),
                 slope: m.terms.get(1).copied().unwrap_or(0.0),
                 combined: slope_std(m),
                 readings,
+                bench: m
+                    .terms_common_std
+                    .as_ref()
+                    .and_then(|s| s.get(1).copied())
+                    .unwrap_or(0.0),
                 components: alone
                     .iter()
                     .map(|(c, with)| {
-                        let u = slope_std(&with.models[i]);
+                        let u = own_slope_std(&with.models[i]);
                         (*c, (u * u - readings * readings).max(0.0).sqrt())
                     })
                     .collect(),

@@ -729,6 +729,7 @@ mod tests {
                     coefficients,
                     std: Some([1e-7; 12]),
                     common_std: None,
+                    common_effects: Vec::new(),
                     second_order: None,
                 }
             })

@@ -112,7 +112,8 @@ pub(crate) fn temperatures_statement(section: &ThermalSection) -> String {
 }
 
 /// The slopes' budget as table rows: coefficient, unit per °C, slope, then standard
-/// uncertainties: from the readings, each temperature component's share, combined. None
+/// uncertainties: from the readings, from the bench's shared errors, each temperature
+/// component's share, combined. None
 /// without a joint fit's budget.
 pub(crate) fn slope_budget_rows(section: &ThermalSection) -> Option<Vec<Vec<String>>> {
     let joint = section.joint.as_ref()?;
@@ -134,6 +135,7 @@ pub(crate) fn slope_budget_rows(section: &ThermalSection) -> Option<Vec<Vec<Stri
                     term_unit(index, 1),
                     format!("{:+.3e}", b.slope),
                     crate::format::sci(b.readings),
+                    crate::format::sci(b.bench),
                 ];
                 row.extend(b.components.iter().map(|(_, u)| crate::format::sci(*u)));
                 row.push(crate::format::sci(b.combined));
@@ -151,6 +153,7 @@ pub(crate) fn slope_budget_headers(short: bool) -> Vec<String> {
         "Unit".to_string(),
         "Slope".to_string(),
         "u readings".to_string(),
+        if short { "u bench" } else { "u bench (shared)" }.to_string(),
     ];
     h.extend(
         trical_solver::thermal_referral::TemperatureComponent::ALL

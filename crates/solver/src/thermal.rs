@@ -25,6 +25,7 @@ use statrs::distribution::{ChiSquared, ContinuousCDF, FisherSnedecor};
 use crate::model::{COEFFICIENT_COUNT, COEFFICIENT_NAMES};
 use crate::reading::Reading;
 use crate::second_order::TERM_COUNT;
+use crate::uncertainty::CommonEffect;
 
 /// The coefficients solved at one temperature.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -47,6 +48,12 @@ pub struct TemperaturePoint {
     /// into the value at `T_ref` (`c0`) only. `None`: nothing common.
     #[serde(default)]
     pub common_std: Option<[f64; COEFFICIENT_COUNT]>,
+    /// The common part error by error, signed ([`CommonEffect`], `effect` of the 12
+    /// coefficients at this point): a shared error whose effect differs between the points
+    /// (through the coefficients it multiplies) then moves the slopes too, by the fit's own
+    /// propagation. Empty: only `common_std`, into `c0`.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub common_effects: Vec<CommonEffect>,
     /// The second-order terms at this temperature, when its solution has them.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub second_order: Option<SecondOrderPoint>,
@@ -64,6 +71,9 @@ pub struct SecondOrderPoint {
     /// Their uncertainties common to every point.
     #[serde(default)]
     pub common_std: Option<[f64; TERM_COUNT]>,
+    /// The common part error by error, signed (`effect` of the terms at this point).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub common_effects: Vec<CommonEffect>,
 }
 
 /// How temperature models are fitted.
@@ -214,6 +224,12 @@ pub struct CoefficientModel {
     /// Their standard deviations (`None` when the fit is exactly determined and has no
     /// uncertainties to start from).
     pub terms_std: Option<Vec<f64>>,
+    /// The part of `terms_std` from the errors every point shares (the bench's levelling,
+    /// zero, voltmeters and, when the block stays mounted, brackets), propagated error by error
+    /// through the fit: what a fit with other weights cannot tell apart from the readings'.
+    /// `None` with `terms_std`, and in models written before it was kept.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub terms_common_std: Option<Vec<f64>>,
     /// Value minus model at each temperature point, in the points' order.
     pub residuals: Vec<f64>,
     /// The fit's chi-square (weighted fits) or residual sum of squares (unweighted).
@@ -392,6 +408,33 @@ struct Series {
     own_std: Option<Vec<f64>>,
     /// The mean over the points of the uncertainty common to every point.
     common_std: f64,
+    /// Each shared error's signed effect at each point (empty unless every point has them).
+    common_effects: Vec<Vec<f64>>,
+}
+
+/// Each shared error's effect on parameter `i` at each point: one row per error any point
+/// names (0 where a point lacks it), empty unless every point names some.
+fn effects_over_points(effects: &[&[CommonEffect]], i: usize) -> Vec<Vec<f64>> {
+    if effects.iter().any(|e| e.is_empty()) {
+        return Vec::new();
+    }
+    let keys: std::collections::BTreeSet<&str> = effects
+        .iter()
+        .flat_map(|e| e.iter().map(|c| c.key.as_str()))
+        .collect();
+    keys.into_iter()
+        .map(|key| {
+            effects
+                .iter()
+                .map(|e| {
+                    e.iter()
+                        .find(|c| c.key == key)
+                        .and_then(|c| c.effect.get(i).copied())
+                        .unwrap_or(0.0)
+                })
+                .collect()
+        })
+        .collect()
 }
 
 /// The mean of the common uncertainties the points have (0 without any).
@@ -417,6 +460,13 @@ fn linear_series(points: &[TemperaturePoint]) -> Vec<Series> {
                     .filter_map(|p| p.common_std.map(|c| c[i]))
                     .collect(),
             ),
+            common_effects: effects_over_points(
+                &points
+                    .iter()
+                    .map(|p| p.common_effects.as_slice())
+                    .collect::<Vec<_>>(),
+                i,
+            ),
         })
         .collect()
 }
@@ -440,6 +490,12 @@ fn second_order_series(points: &[TemperaturePoint]) -> Vec<Series> {
                     .filter_map(|q| q.common_std.map(|c| c[i]))
                     .collect(),
             ),
+            common_effects: effects_over_points(
+                &q.iter()
+                    .map(|q| q.common_effects.as_slice())
+                    .collect::<Vec<_>>(),
+                i,
+            ),
         })
         .collect()
 }
@@ -461,6 +517,8 @@ fn distinct_temperatures(sorted: &[TemperaturePoint]) -> usize {
 struct Fit {
     terms: Vec<f64>,
     covariance: DMatrix<f64>,
+    /// The terms' linear map from the points' values (terms = gain * y).
+    gain: DMatrix<f64>,
     residuals: Vec<f64>,
     misfit: f64,
     dof: usize,
@@ -474,6 +532,9 @@ fn polyfit(dt: &[f64], y: &[f64], sigma: Option<&[f64]>, degree: usize) -> Optio
     let normal = a.transpose() * &a;
     let covariance = normal.clone().try_inverse()?;
     let terms = &covariance * (a.transpose() * &b);
+    let gain = &covariance
+        * a.transpose()
+        * DMatrix::from_fn(n, n, |r, c| if r == c { weight(r) } else { 0.0 });
     let residuals: Vec<f64> = (0..n)
         .map(|r| {
             let model: f64 = (0..=degree).map(|c| terms[c] * dt[r].powi(c as i32)).sum();
@@ -488,6 +549,7 @@ fn polyfit(dt: &[f64], y: &[f64], sigma: Option<&[f64]>, degree: usize) -> Optio
     Some(Fit {
         terms: terms.iter().copied().collect(),
         covariance,
+        gain,
         residuals,
         misfit,
         dof: n - (degree + 1),
@@ -549,6 +611,7 @@ fn fit_one(
             degree: 0,
             terms: vec![y.iter().sum::<f64>() / y.len() as f64],
             terms_std: None,
+            terms_common_std: None,
             residuals: vec![0.0; y.len()],
             misfit: 0.0,
             degrees_of_freedom: 0,
@@ -674,22 +737,40 @@ fn fit_one(
     } else {
         None
     };
-    // The uncertainty common to every point moves them all together: it adds to c0 only.
-    let common = series.common_std;
+    // The uncertainty common to every point: each shared error's signed effects through the
+    // fit, so that an effect that changes with temperature reaches the slopes; without them,
+    // the mean common part moves every point together and adds to c0 only.
+    let common_variance = |c: usize| -> f64 {
+        if series.common_effects.is_empty() {
+            return if c == 0 {
+                series.common_std.powi(2)
+            } else {
+                0.0
+            };
+        }
+        series
+            .common_effects
+            .iter()
+            .map(|effect| {
+                (0..effect.len())
+                    .map(|k| fit.gain[(c, k)] * effect[k])
+                    .sum::<f64>()
+                    .powi(2)
+            })
+            .sum()
+    };
     CoefficientModel {
         name,
         degree: chosen + 1,
         terms: fit.terms.clone(),
         terms_std: scale.map(|s| {
             (0..fit.terms.len())
-                .map(|c| {
-                    let var = fit.covariance[(c, c)] * s;
-                    if c == 0 {
-                        (var + common * common).sqrt()
-                    } else {
-                        var.sqrt()
-                    }
-                })
+                .map(|c| (fit.covariance[(c, c)] * s + common_variance(c)).sqrt())
+                .collect()
+        }),
+        terms_common_std: scale.map(|_| {
+            (0..fit.terms.len())
+                .map(|c| common_variance(c).sqrt())
                 .collect()
         }),
         residuals: fit.residuals.clone(),
@@ -769,6 +850,7 @@ mod tests {
                     coefficients: c,
                     std: std.map(|s| [s; COEFFICIENT_COUNT]),
                     common_std: None,
+                    common_effects: Vec::new(),
                     second_order: None,
                 }
             })
@@ -825,6 +907,7 @@ mod tests {
                         coefficients: [y; COEFFICIENT_COUNT],
                         std: Some([own; COEFFICIENT_COUNT]),
                         common_std: None,
+                        common_effects: Vec::new(),
                         second_order: None,
                     })
                     .collect();
@@ -849,6 +932,74 @@ mod tests {
             rms[0]
         );
         assert!((0.9..1.1).contains(&rms[1]), "with u(T): RMS z {}", rms[1]);
+    }
+
+    #[test]
+    fn a_shared_error_whose_effect_changes_with_temperature_reaches_the_slope() {
+        // One error shared by the three points (a bracket's rotation theta ~ N(0, 1)) whose
+        // effect grows with temperature, as Kzz(T) theta does in Kzy: s (1 + kappa dT), against
+        // a small noise of each point's own. Over 2000 seeded sets the slope's error over its
+        // stated u has an RMS near 1 when the points carry the error signed, and far above 1
+        // when only its size is known (then it moves c0 alone), while c0 is honest either way.
+        use rand::{Rng, SeedableRng};
+        let (slope, own, shared, kappa) = (1e-6, 1e-9, 1e-6, 4e-3);
+        let temperatures = [0.0, 20.0, 40.0];
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(35);
+        let (mut slope_z2, mut c0_z2) = ([0.0; 2], [0.0; 2]);
+        let trials = 2000;
+        for _ in 0..trials {
+            let theta: f64 = rng.sample(rand_distr::StandardNormal);
+            let effect = |t: f64| shared * (1.0 + kappa * (t - 20.0));
+            let values: Vec<f64> = temperatures
+                .iter()
+                .map(|&t| {
+                    let noise: f64 = own * rng.sample::<f64, _>(rand_distr::StandardNormal);
+                    slope * (t - 20.0) + theta * effect(t) + noise
+                })
+                .collect();
+            for (k, signed) in [false, true].into_iter().enumerate() {
+                let points: Vec<TemperaturePoint> = temperatures
+                    .iter()
+                    .zip(&values)
+                    .map(|(&t, &y)| TemperaturePoint {
+                        temperature_c: t,
+                        temperature_std_c: None,
+                        coefficients: [y; COEFFICIENT_COUNT],
+                        std: Some([own; COEFFICIENT_COUNT]),
+                        common_std: Some([effect(t); COEFFICIENT_COUNT]),
+                        common_effects: if signed {
+                            vec![CommonEffect {
+                                source: crate::uncertainty::UncertaintySource::Bracket,
+                                key: "bracket M1 axis 0".into(),
+                                effect: vec![effect(t); COEFFICIENT_COUNT],
+                            }]
+                        } else {
+                            Vec::new()
+                        },
+                        second_order: None,
+                    })
+                    .collect();
+                let options = ThermalOptions {
+                    max_degree: 1,
+                    ..ThermalOptions::default()
+                };
+                let m = &ThermalModel::fit(&points, &options).unwrap().models[0];
+                let std = m.terms_std.as_ref().unwrap();
+                slope_z2[k] += ((m.terms[1] - slope) / std[1]).powi(2);
+                c0_z2[k] += (m.terms[0] / std[0]).powi(2);
+            }
+        }
+        let rms = |s: [f64; 2]| s.map(|s| (s / trials as f64).sqrt());
+        let (slope_rms, c0_rms) = (rms(slope_z2), rms(c0_z2));
+        eprintln!("slope RMS z: sizes only {slope_rms:?}; c0 RMS z {c0_rms:?}");
+        assert!(slope_rms[0] > 3.0, "sizes only: slope RMS z {slope_rms:?}");
+        assert!(
+            (0.9..1.1).contains(&slope_rms[1]),
+            "signed: slope RMS z {slope_rms:?}"
+        );
+        for rms in c0_rms {
+            assert!((0.9..1.1).contains(&rms), "c0 RMS z {c0_rms:?}");
+        }
     }
 
     #[test]
@@ -919,6 +1070,7 @@ mod tests {
             terms_v_per_g2: std::array::from_fn(|i| 1e-5 * i as f64 + 2e-8 * (t - 20.0)),
             std: Some([1e-8; TERM_COUNT]),
             common_std: None,
+            common_effects: Vec::new(),
         };
         for p in pts.iter_mut() {
             p.second_order = Some(q(p.temperature_c));

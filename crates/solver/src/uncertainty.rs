@@ -191,6 +191,26 @@ pub struct Uncertainty {
     pub covariance_type_a: Vec<Vec<f64>>,
     /// The correlation matrix of the combined covariance.
     pub correlation: Vec<Vec<f64>>,
+    /// Each elementary error the bench shares between solutions (every type B error but the
+    /// per-stop angles) with its signed effect on every parameter: what a fit across several
+    /// solutions needs to carry a shared error whose effect differs between them (a bracket's
+    /// rotation enters `Kzy` as `Kzz(T) theta`, so into `Kzy`'s temperature slope as
+    /// `Kzz' theta`). Empty in results written before it was kept.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub common_effects: Vec<CommonEffect>,
+}
+
+/// One elementary error of the bench and its signed effect on the parameters: one standard
+/// deviation of the error, propagated through the estimator (`G dU/de sigma_e`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CommonEffect {
+    /// The budget line it belongs to.
+    pub source: UncertaintySource,
+    /// Which error it is, the same in every solution of the same bench ("shaft tilt",
+    /// "bracket M1 axis 2", "VoltmeterX gain").
+    pub key: String,
+    /// Its effect on each parameter, in the budget's order and units.
+    pub effect: Vec<f64>,
 }
 
 impl Uncertainty {
@@ -251,6 +271,8 @@ fn influence(
 /// true voltages per unit of error (3N, row-major by row then channel).
 struct Elementary {
     source: UncertaintySource,
+    /// Which error it is (see [`CommonEffect::key`]).
+    key: String,
     sigma: f64,
     /// Whether the error is rectangular (else normal).
     rectangular: bool,
@@ -263,12 +285,14 @@ impl Elementary {
     /// An error the lab states by its `bound` and how that bound is distributed.
     fn stated(
         source: UncertaintySource,
+        key: String,
         bound: f64,
         distribution: BoundDistribution,
         dy: DVector<f64>,
     ) -> Self {
         Elementary {
             source,
+            key,
             sigma: distribution.standard_uncertainty(bound),
             rectangular: distribution.is_rectangular(),
             distribution: distribution.name(),
@@ -345,6 +369,7 @@ fn elementary_errors(
     if tolerances.shaft_tilt_arcsec > 0.0 {
         out.push(Elementary::stated(
             UncertaintySource::ShaftTilt,
+            "shaft tilt".into(),
             tolerances.shaft_tilt_arcsec,
             tolerances.shaft_tilt_distribution,
             derivative(coefficients, readings, &angles_deg, &|e, h| {
@@ -356,6 +381,7 @@ fn elementary_errors(
     if tolerances.phi_zero_arcsec > 0.0 {
         out.push(Elementary::stated(
             UncertaintySource::AngleZero,
+            "angle zero".into(),
             tolerances.phi_zero_arcsec,
             tolerances.phi_zero_distribution,
             derivative(coefficients, readings, &angles_deg, &|e, h| {
@@ -372,6 +398,7 @@ fn elementary_errors(
             for axis in 0..3 {
                 out.push(Elementary::stated(
                     UncertaintySource::Bracket,
+                    format!("bracket {m} axis {axis}"),
                     tolerances.bracket_arcsec,
                     tolerances.bracket_distribution,
                     derivative(coefficients, readings, &angles_deg, &|e, h| {
@@ -397,6 +424,7 @@ fn elementary_errors(
             dy.rows_mut(3 * k, 3).copy_from(&local);
             out.push(Elementary {
                 source: UncertaintySource::AngleReading,
+                key: format!("angle of row {k}"),
                 sigma,
                 // Noise, or noise and quantisation: normal enough per stop, and one of many.
                 rectangular: false,
@@ -426,6 +454,7 @@ fn elementary_errors(
             }
             out.push(Elementary::stated(
                 source,
+                format!("{source:?} gain"),
                 meter.gain_bound(),
                 meter.distribution,
                 dy,
@@ -440,6 +469,7 @@ fn elementary_errors(
             }
             out.push(Elementary::stated(
                 source,
+                format!("{source:?} offset"),
                 meter.offset_bound_v(),
                 meter.distribution,
                 dy,
@@ -533,6 +563,7 @@ pub fn evaluate(
     // Per coefficient: the rectangular errors' half-widths and the normal ones' variance.
     let mut rectangular_half_widths: Vec<Vec<f64>> = vec![Vec::new(); count];
     let mut normal_b_variance = vec![0.0; count];
+    let mut common_effects = Vec::new();
     for e in elementary_errors(&fit.coefficients, readings, encoder_used, tolerances) {
         debug_assert_eq!(e.dy.len(), 3 * n);
         let effect = &g * &e.dy * e.sigma;
@@ -543,6 +574,13 @@ pub fn evaluate(
             } else {
                 normal_b_variance[i] += effect[i].powi(2);
             }
+        }
+        if e.source != UncertaintySource::AngleReading {
+            common_effects.push(CommonEffect {
+                source: e.source,
+                key: e.key.clone(),
+                effect: effect.iter().copied().collect(),
+            });
         }
         distribution_of.insert(e.source, e.distribution);
         let slot = per_source
@@ -641,6 +679,7 @@ pub fn evaluate(
         covariance: rows_of(&cov),
         covariance_type_a: rows_of(&cov_a),
         correlation: rows_of(&correlation),
+        common_effects,
     })
 }
 

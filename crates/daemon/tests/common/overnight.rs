@@ -21,7 +21,7 @@ pub const BENCH_CONFIG: &str = include_str!("../../../../config/sim-bench.toml")
 pub struct Night {
     /// The simulator's seed (its bench errors, noise, transients).
     pub seed: u64,
-    /// Wall seconds per simulated second.
+    /// Wall seconds per simulated second (default: the shipped configuration's).
     pub time_scale: f64,
     /// The set points, C.
     pub set_points_c: Vec<f64>,
@@ -35,19 +35,34 @@ pub struct Night {
     pub order: String,
     /// Text replacements in the shipped daemon configuration (`from`, `to`), applied first.
     pub replace: Vec<(String, String)>,
+    /// Run in this directory and leave it (its configuration and journal) for
+    /// [`resolve_night`]; `None`: a temporary directory.
+    pub keep: Option<std::path::PathBuf>,
+}
+
+/// The shipped daemon configuration's `[sim] time_scale`: the bench as configured.
+pub fn shipped_time_scale() -> f64 {
+    DAEMON_CONFIG
+        .lines()
+        .find_map(|l| {
+            let (key, value) = l.split_once('=')?;
+            (key.trim() == "time_scale").then(|| value.split('#').next()?.trim().parse().ok())?
+        })
+        .expect("config/sim.toml sets [sim] time_scale")
 }
 
 impl Default for Night {
     fn default() -> Self {
         Night {
             seed: 1,
-            time_scale: 0.002,
+            time_scale: shipped_time_scale(),
             set_points_c: vec![0.0, 20.0, 40.0],
             thermal: String::new(),
             chamber: String::new(),
             solver: String::new(),
             order: String::new(),
             replace: Vec::new(),
+            keep: None,
         }
     }
 }
@@ -162,8 +177,15 @@ pub fn night_config(dir: &Path, night: &Night) -> Config {
 
 /// Runs one overnight sweep to its end, accepting every prompt.
 pub async fn run_night(night: &Night) -> NightResult {
-    let dir = tempfile::tempdir().expect("a temporary directory");
-    let config = night_config(dir.path(), night);
+    let temporary = tempfile::tempdir().expect("a temporary directory");
+    let dir = match &night.keep {
+        Some(kept) => {
+            std::fs::create_dir_all(kept).expect("the kept directory");
+            kept.clone()
+        }
+        None => temporary.path().to_path_buf(),
+    };
+    let config = night_config(&dir, night);
     let daemon = tricald::api::server::start(
         &config,
         tricald::api::server::StartOptions {
@@ -266,7 +288,30 @@ pub async fn run_night(night: &Night) -> NightResult {
         .await
         .map(|r| serde_json::from_str(&r.into_inner().report_json).expect("JSON"))
         .unwrap_or(serde_json::Value::Null);
-    let truth = bench.temperature_model();
+    let (slopes, worst_reference_error) = judge(&result, &bench.temperature_model());
+    daemon.shutdown().await;
+    NightResult {
+        state: done.state(),
+        stops: done.stops_done,
+        sim_hours: wall_s / night.time_scale / 3600.0,
+        soak_hours: soak_wall_s / night.time_scale / 3600.0,
+        mean_settle_s: settle_wall_s / night.time_scale / f64::from(done.stops_done.max(1)),
+        mean_samples: samples / f64::from(done.stops_done.max(1)),
+        eta_errors,
+        eta_trace,
+        slopes,
+        worst_reference_error,
+        result,
+    }
+}
+
+/// The slopes of a result against the simulator's `truth` (name, fitted, u, true) and the worst
+/// error of the coefficients at `T_ref`.
+#[allow(clippy::type_complexity)]
+fn judge(
+    result: &serde_json::Value,
+    truth: &trical_sim::TemperatureModel,
+) -> (Vec<(String, f64, f64, f64)>, f64) {
     let model = &result["thermal"]["model"];
     let point_temperatures: Vec<f64> = model["points"]
         .as_array()
@@ -289,7 +334,7 @@ pub async fn run_night(night: &Night) -> NightResult {
                         m["name"].as_str().unwrap_or("?").to_string(),
                         m["terms"][1].as_f64().unwrap_or(f64::NAN),
                         m["terms_std"][1].as_f64().unwrap_or(f64::NAN),
-                        true_slope(&truth, i, degree, &point_temperatures),
+                        true_slope(truth, i, degree, &point_temperatures),
                     )
                 })
                 .collect()
@@ -308,16 +353,61 @@ pub async fn run_night(night: &Night) -> NightResult {
                 .fold(0.0, f64::max)
         })
         .unwrap_or(f64::NAN);
+    (slopes, worst_reference_error)
+}
+
+/// Solves a night kept by [`run_night`] (`night.keep`) again with this build's solver, through
+/// the daemon's `Resolve`, and judges it as `run_night` does: the same readings, a new fit.
+/// The hours and the ETA are those of no run (0 and NaN).
+pub async fn resolve_night(night: &Night) -> NightResult {
+    let dir = night.keep.clone().expect("a kept night");
+    let config = night_config(&dir, night);
+    let daemon = tricald::api::server::start(
+        &config,
+        tricald::api::server::StartOptions {
+            listen: Some("127.0.0.1:0".parse().unwrap()),
+            ..Default::default()
+        },
+    )
+    .await
+    .expect("the daemon starts");
+    let bench = daemon.sim.clone().expect("the simulated bench");
+    let mut api = super::client(&daemon).await;
+    let runs = api
+        .list_runs(pb::ListRunsRequest::default())
+        .await
+        .expect("the runs")
+        .into_inner()
+        .runs;
+    let run = runs.first().expect("the kept night's run").clone();
+    let resolved = api
+        .resolve(pb::ResolveRequest {
+            run_id: run.id.clone(),
+            solver: run.solver.clone(),
+            model: String::new(),
+        })
+        .await;
+    let result = match resolved {
+        Ok(_) => api
+            .get_result(pb::GetResultRequest {
+                run_id: run.id.clone(),
+            })
+            .await
+            .map(|r| serde_json::from_str(&r.into_inner().report_json).expect("JSON"))
+            .unwrap_or(serde_json::Value::Null),
+        Err(status) => panic!("{}: cannot be solved again: {status}", dir.display()),
+    };
+    let (slopes, worst_reference_error) = judge(&result, &bench.temperature_model());
     daemon.shutdown().await;
     NightResult {
-        state: done.state(),
-        stops: done.stops_done,
-        sim_hours: wall_s / night.time_scale / 3600.0,
-        soak_hours: soak_wall_s / night.time_scale / 3600.0,
-        mean_settle_s: settle_wall_s / night.time_scale / f64::from(done.stops_done.max(1)),
-        mean_samples: samples / f64::from(done.stops_done.max(1)),
-        eta_errors,
-        eta_trace,
+        state: run.state(),
+        stops: run.stops_done,
+        sim_hours: 0.0,
+        soak_hours: 0.0,
+        mean_settle_s: 0.0,
+        mean_samples: 0.0,
+        eta_errors: [f64::NAN; 3],
+        eta_trace: Vec::new(),
         slopes,
         worst_reference_error,
         result,

@@ -221,7 +221,8 @@ impl Engine {
                 if let Some(context) = rate_context {
                     tracker.set_rate_context(context);
                     self.run.emit(pb::run_event::Kind::Soak(format!(
-                        "soaking at {target} C until a stop of {} changes the block by at most                          {} C (the block's time constant learned: {:.3} s)",
+                        "soaking at {target} C until a stop of {} changes the block by at most \
+                         {} C (the block's time constant learned: {:.3} s)",
                         crate::run::eta::duration_text(context.stop_s),
                         soak.max_stop_change_c.unwrap_or_default(),
                         context.tau_block_s
