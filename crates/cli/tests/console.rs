@@ -323,8 +323,12 @@ fn every_view_of_a_temperature_run_is_free_of_console_errors_on_a_laptop_and_a_t
 /// settling fact naming the stop that did not settle.
 #[test]
 fn the_run_view_and_the_terminal_show_each_stops_settling_as_readings_csv_records_it() {
+    // A slower clock than the other adaptive tests': the creeping stop's scatter grows with its
+    // averaging time in simulated seconds, so at 0.0005 a 30 ms stall of a loaded machine put
+    // it over the 5e-5 V scatter limit and failed the run (seen once in CI).
+    const TIME_SCALE: f64 = 0.002;
     let dir = tempfile::tempdir().unwrap();
-    let lab = Lab::start_adaptive(dir.path());
+    let lab = Lab::start_adaptive_at(dir.path(), TIME_SCALE);
     // The run's first move is the mount of M1: its first stop creeps on channel y.
     lab.sim()
         .inject(trical_sim::Fault::Creep {
@@ -361,7 +365,9 @@ fn the_run_view_and_the_terminal_show_each_stops_settling_as_readings_csv_record
     // Each line's settle time in the bench's own seconds: readings.csv's wall seconds over the
     // time scale, said once at the top.
     assert!(
-        watched.contains("simulated bench: durations in simulated seconds (time scale 0.0005)"),
+        watched.contains(&format!(
+            "simulated bench: durations in simulated seconds (time scale {TIME_SCALE})"
+        )),
         "{watched}"
     );
     let number_after = |text: &str, marker: &str| -> f64 {
@@ -375,7 +381,7 @@ fn the_run_view_and_the_terminal_show_each_stops_settling_as_readings_csv_record
         let wall_s = reading.settling.as_ref().unwrap().settle_s;
         let shown_s = number_after(line, "settled in ");
         assert!(
-            (shown_s / (wall_s / 0.0005) - 1.0).abs() < 5e-3,
+            (shown_s / (wall_s / TIME_SCALE) - 1.0).abs() < 5e-3,
             "{line}: readings.csv has {wall_s} wall s"
         );
     }
@@ -435,7 +441,7 @@ fn the_run_view_and_the_terminal_show_each_stops_settling_as_readings_csv_record
     // In the bench's own seconds: readings.csv and the API hold wall seconds of the simulated
     // bench's fast clock, the page divides by its time scale (and says so once).
     let time_scale = lab.json(&["bench"])["timeScale"].as_f64().unwrap();
-    assert_eq!(time_scale, 0.0005);
+    assert_eq!(time_scale, TIME_SCALE);
     assert!(
         (shown_longest / (longest / time_scale) - 1.0).abs() < 5e-3,
         "{fact}: the longest recorded is {longest} wall s, {} bench s",
@@ -443,7 +449,7 @@ fn the_run_view_and_the_terminal_show_each_stops_settling_as_readings_csv_record
     );
     assert_eq!(
         shown["clockNote"],
-        "simulated bench: durations in simulated seconds (time scale 0.0005)"
+        format!("simulated bench: durations in simulated seconds (time scale {TIME_SCALE})")
     );
     assert!(
         fact.ends_with(", 1 NOT settled: M1 pass 1 pos 1 phi 0°"),
