@@ -175,6 +175,28 @@ pub fn night_config(dir: &Path, night: &Night) -> Config {
     config
 }
 
+/// The daemon of `config` on 127.0.0.1:0 with its own simulated bench (`[sim]`), and a client.
+async fn start_daemon(
+    config: &Config,
+) -> (
+    tricald::api::server::RunningDaemon,
+    std::sync::Arc<trical_sim::RunningBench>,
+    trical_proto::v1::bench_client::BenchClient<tonic::transport::Channel>,
+) {
+    let daemon = tricald::api::server::start(
+        config,
+        tricald::api::server::StartOptions {
+            listen: Some("127.0.0.1:0".parse().unwrap()),
+            ..Default::default()
+        },
+    )
+    .await
+    .expect("the daemon starts");
+    let bench = daemon.sim.clone().expect("the simulated bench");
+    let api = super::client(&daemon).await;
+    (daemon, bench, api)
+}
+
 /// Runs one overnight sweep to its end, accepting every prompt.
 pub async fn run_night(night: &Night) -> NightResult {
     let temporary = tempfile::tempdir().expect("a temporary directory");
@@ -186,17 +208,7 @@ pub async fn run_night(night: &Night) -> NightResult {
         None => temporary.path().to_path_buf(),
     };
     let config = night_config(&dir, night);
-    let daemon = tricald::api::server::start(
-        &config,
-        tricald::api::server::StartOptions {
-            listen: Some("127.0.0.1:0".parse().unwrap()),
-            ..Default::default()
-        },
-    )
-    .await
-    .expect("the daemon starts");
-    let bench = daemon.sim.clone().expect("the simulated bench");
-    let mut api = super::client(&daemon).await;
+    let (daemon, bench, mut api) = start_daemon(&config).await;
     let started = Instant::now();
     let run = api
         .start_run(pb::StartRunRequest {
@@ -362,17 +374,7 @@ fn judge(
 pub async fn resolve_night(night: &Night) -> NightResult {
     let dir = night.keep.clone().expect("a kept night");
     let config = night_config(&dir, night);
-    let daemon = tricald::api::server::start(
-        &config,
-        tricald::api::server::StartOptions {
-            listen: Some("127.0.0.1:0".parse().unwrap()),
-            ..Default::default()
-        },
-    )
-    .await
-    .expect("the daemon starts");
-    let bench = daemon.sim.clone().expect("the simulated bench");
-    let mut api = super::client(&daemon).await;
+    let (daemon, bench, mut api) = start_daemon(&config).await;
     let runs = api
         .list_runs(pb::ListRunsRequest::default())
         .await
