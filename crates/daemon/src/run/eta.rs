@@ -1,17 +1,22 @@
-//! A run's ETA: the stops still to take at the pace this session has measured, plus the soaks
-//! still ahead as a chamber model learned from this run's own soaks predicts them.
+//! A run's ETA: the stops still to take, each timed at the target it will average to from the
+//! stops this session has taken ([`crate::run::stop_pace`]), plus the soaks still ahead as a
+//! chamber model learned from this run's own soaks predicts them.
 //!
 //! The soak model: after a set-point step of `dT` the block settles (two first-order lags,
 //! the air and the block) roughly as `dT e^(-t/tau)`, so the time to enter the band `b` and
 //! hold it `soak_min` is `t(dT) = soak_min + c + tau ln(max(dT/b, 1))`. With two soaks of
 //! different steps both `c` and `tau` are fitted (least squares); with one, `c = 0`; before
 //! any, the configured ramp stands in (`dT / ramp + soak_min`, as the start-up estimate). A
-//! remount at the same set point costs `soak_min` (+ `c`). All times are the daemon's wall
+//! remount at the same set point costs `soak_min` (+ `c`). Once the rate criterion decides
+//! (`[thermal] soak = "rate"`, the chamber model learned), its soaks alone are the guide and
+//! the band's minimum gives way to the criterion's hold. All times are the daemon's wall
 //! clock, so a simulated bench's time scale needs no special case.
 
-use std::time::{Duration, Instant};
+use std::time::Instant;
 
 use trical_solver::sweep::SweepStop;
+
+use crate::run::stop_pace::StopPace;
 
 /// What the engine knows of soaks before it has measured any (from `[thermal]`).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -22,6 +27,8 @@ pub struct SoakPrior {
     pub band_c: f64,
     /// How long the band must hold, seconds.
     pub soak_min_s: f64,
+    /// How long the rate criterion must hold once met (`[thermal] soak = "rate"`), seconds.
+    pub rate_hold_s: f64,
 }
 
 /// One settled soak: the step it followed and how long it took.
@@ -44,12 +51,8 @@ pub struct SoakSample {
 pub struct Pace {
     /// The soak settings, once the engine has set them (temperature runs only).
     pub prior: Option<SoakPrior>,
-    /// The run's stop estimate before any stop was measured, seconds.
-    pub stop_prior_s: f64,
-    /// Wall time spent taking the stops recorded in this session.
-    pub stop_time: Duration,
-    /// How many stops that is.
-    pub stops_timed: usize,
+    /// This session's stops, each with what shaped its time ([`crate::run::stop_pace`]).
+    pub stops: StopPace,
     /// This run's settled soaks.
     pub soaks: Vec<SoakSample>,
     /// The soak under way: when it started and its step.
@@ -57,54 +60,23 @@ pub struct Pace {
     /// The block's (or the air's) temperature when the session started, C.
     pub start_c: Option<f64>,
     /// With `[thermal] temperature_floor`: how far an earlier visit of the same stop must be
-    /// for the stop to be averaged only to its temperature's floor (such stops are quicker,
-    /// so they are timed apart: [`Pace::stop_s_of`]).
+    /// for the stop to be averaged only to its temperature's floor ([`floorable`]).
     pub floor_min_step_c: Option<f64>,
-    /// Wall time spent taking the stops of this session that had such an earlier visit.
-    pub floored_time: Duration,
-    /// How many stops that is.
-    pub floored_timed: usize,
     /// Whether the overdrive is on: once one soak was overdriven, the steps ahead are
     /// predicted from the overdriven ones (and the remounts), not from the plain first soak.
     pub overdrive: bool,
 }
 
 impl Pace {
-    /// Seconds per stop: measured once there is a stop, else the prior.
+    /// Seconds per stop as this session's stops were taken (before any, the prior).
     pub fn stop_s(&self) -> f64 {
-        if self.stops_timed > 0 {
-            self.stop_time.as_secs_f64() / self.stops_timed as f64
-        } else {
-            self.stop_prior_s
-        }
+        self.stops.mean_s()
     }
 
-    /// Seconds per stop of one kind (averaged to the temperature floor or not), measured once
-    /// there is one of that kind; else [`Pace::stop_s`].
-    pub fn stop_s_of(&self, floored: bool) -> f64 {
-        let (time, n) = if floored {
-            (self.floored_time, self.floored_timed)
-        } else {
-            (
-                self.stop_time.saturating_sub(self.floored_time),
-                self.stops_timed.saturating_sub(self.floored_timed),
-            )
-        };
-        if n > 0 {
-            time.as_secs_f64() / n as f64
-        } else {
-            self.stop_s()
-        }
-    }
-
-    /// Records a stop taken in `took`, `floored` when it had an earlier visit.
-    pub fn time_stop(&mut self, took: Duration, floored: bool) {
-        self.stop_time += took;
-        self.stops_timed += 1;
-        if floored {
-            self.floored_time += took;
-            self.floored_timed += 1;
-        }
+    /// Whether the stop at `index` of `sequence` is averaged to its temperature floor.
+    pub fn floored(&self, sequence: &[SweepStop], set_points_c: &[f64], index: usize) -> bool {
+        self.floor_min_step_c
+            .is_some_and(|step| floorable(sequence, set_points_c, index, step))
     }
 
     /// The predicted wall seconds of a soak after a step of `step_c`.
@@ -117,20 +89,24 @@ impl Pace {
         // With the overdrive on and driving, a plain soak (the first, which it learned from)
         // is no guide to the steps ahead; remounts (no step) are never overdriven.
         let driven = self.overdrive && self.soaks.iter().any(|s| s.overdriven);
-        // Likewise, once a soak was decided by the rate criterion from its start, the soaks the
-        // band decided (the first, before the chamber model was learned) are no guide.
+        // Once a soak was decided by the rate criterion from its start, the soaks the band
+        // decided (the first, before the chamber model was learned, and a remount then) are
+        // no guide: the rate criterion ends a soak after its hold, without the band's minimum.
         let rated = self.soaks.iter().any(|s| s.by_rate);
+        let base_s = if rated {
+            prior.rate_hold_s
+        } else {
+            prior.soak_min_s
+        };
         let informative: Vec<(f64, f64)> = self
             .soaks
             .iter()
             .filter(|s| !driven || s.overdriven || s.step_c <= band)
-            .filter(|s| !rated || s.by_rate || s.step_c <= band)
-            .map(|s| (log_step(s.step_c), s.seconds - prior.soak_min_s))
+            .filter(|s| !rated || s.by_rate)
+            .map(|s| (log_step(s.step_c), s.seconds - base_s))
             .collect();
         match fit(&informative) {
-            Some((offset_s, tau_s)) => {
-                prior.soak_min_s + (offset_s + tau_s * log_step(step_c)).max(0.0)
-            }
+            Some((offset_s, tau_s)) => base_s + (offset_s + tau_s * log_step(step_c)).max(0.0),
             None => step_c / prior.ramp_c_per_s.max(1e-9) + prior.soak_min_s,
         }
     }
@@ -193,13 +169,13 @@ pub fn remaining_s(
     start_c: f64,
     pace: &Pace,
 ) -> f64 {
-    let left = sequence.len().saturating_sub(stops_done);
-    let stops = match pace.floor_min_step_c {
-        Some(step) if !set_points_c.is_empty() => (stops_done..sequence.len())
-            .map(|i| pace.stop_s_of(floorable(sequence, set_points_c, i, step)))
-            .sum(),
-        _ => left as f64 * pace.stop_s(),
-    };
+    let stops: f64 = (stops_done..sequence.len())
+        .map(|i| {
+            let floored = !set_points_c.is_empty() && pace.floored(sequence, set_points_c, i);
+            let target = pace.stops.target_of(&sequence[i].stop, floored);
+            pace.stops.stop_s_at(target)
+        })
+        .sum();
     if set_points_c.is_empty() || pace.prior.is_none() {
         return stops;
     }
@@ -246,6 +222,7 @@ pub fn duration_text(seconds: f64) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::run::stop_pace::TimedStop;
     use trical_solver::sweep::{SweepOrder, TemperatureSweep};
     use trical_solver::TestPlan;
 
@@ -254,6 +231,7 @@ mod tests {
             ramp_c_per_s: 1.0 / 60.0,
             band_c: 0.1,
             soak_min_s: 60.0,
+            rate_hold_s: 0.45,
         }
     }
 
@@ -314,6 +292,12 @@ mod tests {
         });
         let rated = pace.soak_s(20.0);
         assert!((rated / (truth(20.0) / 3.0) - 1.0).abs() < 0.01, "{rated}");
+        // ... and a remount then ends once the rate criterion has held: no band minimum.
+        assert!(
+            (pace.soak_s(0.0) - 0.45).abs() < 1e-9,
+            "{}",
+            pace.soak_s(0.0)
+        );
     }
 
     #[test]
@@ -324,13 +308,18 @@ mod tests {
             order: SweepOrder::Serpentine,
         };
         let sequence = sweep.sequence(&plan);
-        let pace = Pace {
+        let mut pace = Pace {
             prior: Some(prior()),
-            stop_prior_s: 10.0,
-            stop_time: Duration::from_secs(54),
-            stops_timed: 27,
             ..Pace::default()
         };
+        pace.stops.prior_s = 10.0;
+        for stop in &sequence[..27] {
+            let timed = TimedStop {
+                took_s: 2.0,
+                settle: None,
+            };
+            pace.stops.record(&stop.stop, false, timed);
+        }
         // After M1 at 0 C: 135 stops at 2 s; soaks 0->20, 20->40, remount at 40, 40->20,
         // 20->0 by the ramp (20 min each, the remount none) plus 60 s each.
         let left = remaining_s(&sequence, &sweep.set_points_c, 27, 25.0, &pace);

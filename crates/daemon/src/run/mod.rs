@@ -5,7 +5,7 @@
 //! numbered, group-committed events with live watchers ([`events`]); the live-only approach
 //! of each stop as it settles ([`approach`]); the engine that works
 //! through its plan ([`engine`]) with its settings ([`settings`]), the soak of a temperature
-//! step ([`soak`]) and its acceleration ([`overdrive`]); the ETA ([`eta`]); the result solved
+//! step ([`soak`]) and its acceleration ([`overdrive`]); the ETA ([`eta`]) and its stops' pace ([`stop_pace`]); the result solved
 //! from the journalled readings ([`results`]); the certificate's laboratory, customer, approvals
 //! and id ([`certify`]); the run's types as API messages ([`convert`]).
 //!
@@ -25,4 +25,5 @@ pub mod overdrive;
 pub mod results;
 pub mod settings;
 pub mod soak;
+pub mod stop_pace;
 pub mod view;

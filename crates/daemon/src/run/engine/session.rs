@@ -40,6 +40,8 @@ pub struct Engine {
     pub(super) soak_history: Vec<crate::run::overdrive::Sample>,
     /// The stop being taken, as its `stop_started` event named it.
     pub(super) current_stop: pb::StopRef,
+    /// What shaped the last adaptively settled stop's time (for the ETA's pace).
+    pub(super) last_settle: Option<crate::run::stop_pace::SettleTiming>,
 }
 
 /// A set point the chamber took: when (the middle of its write) and how long the write took.
@@ -86,6 +88,7 @@ impl Engine {
             prompt_counter: 0,
             epoch: Instant::now(),
             soak_history: Vec::new(),
+            last_settle: None,
             current_stop: pb::StopRef::default(),
         }
     }

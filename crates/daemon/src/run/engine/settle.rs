@@ -13,6 +13,7 @@ use super::approach::ApproachFeed;
 use super::halt::StopError;
 use super::session::Engine;
 use crate::run::settings::AdaptiveSettling;
+use crate::run::stop_pace::SettleTiming;
 use trical_solver::settling::{Approach, Verdict};
 use trical_solver::StopSettling;
 
@@ -22,6 +23,8 @@ pub(super) struct Settled {
     pub samples: [Vec<f64>; 3],
     /// How it settled.
     pub settling: StopSettling,
+    /// What shaped its time (for the ETA's pace).
+    pub timing: SettleTiming,
 }
 
 impl Engine {
@@ -46,6 +49,8 @@ impl Engine {
         let mut feed = ApproachFeed::new(self.current_stop.clone());
         let mut next_check_s = 0.0;
         let limit_s = adaptive.limit.as_secs_f64();
+        // The time constant bounding the channel nearest its limit at the last judgement.
+        let mut deciding_tau_s;
         let (residual_v, settled) = loop {
             self.next_command(Some(std::time::Duration::ZERO))?;
             let samples = self.timed_block(block, rested)?;
@@ -63,6 +68,7 @@ impl Engine {
             let now_s = rested.elapsed().as_secs_f64();
             if now_s >= next_check_s {
                 let assessments = approach.each_ref().map(|a| a.assess(&adaptive.criteria));
+                deciding_tau_s = deciding_tau(&assessments);
                 feed.judged(&assessments, now_s);
                 let verdicts = assessments.map(|a| a.verdict);
                 let residual = verdicts.map(|v| match v {
@@ -121,6 +127,7 @@ impl Engine {
         let needed = ((noise_v / criteria.target_std_v).powi(2).ceil() as usize)
             .clamp(criteria.min_samples.max(2), criteria.max_samples.max(2));
         let mut samples: [Vec<f64>; 3] = Default::default();
+        let averaging = Instant::now();
         loop {
             self.next_command(Some(std::time::Duration::ZERO))?;
             let readings = self.timed_block(block, rested)?;
@@ -134,7 +141,15 @@ impl Engine {
             feed.publish_if_due(&self.run.approach);
         }
         feed.done(&self.run.approach);
+        let timing = SettleTiming {
+            settle_s,
+            averaging_s: averaging.elapsed().as_secs_f64(),
+            samples: samples.iter().map(Vec::len).min().unwrap_or(0),
+            target_std_v: criteria.target_std_v,
+            tau_s: deciding_tau_s,
+        };
         Ok(Settled {
+            timing,
             samples,
             settling: StopSettling {
                 settle_s,
@@ -156,6 +171,19 @@ impl Engine {
         let t_s = 0.5 * (asked_s + answered_s);
         Ok(samples.map(|readings| readings.into_iter().map(|v| (t_s, v)).collect()))
     }
+}
+
+/// The bounding time constant of the channel whose transient bound stands nearest its
+/// allowed remainder (the one that settles last), seconds; 0 without a fit.
+fn deciding_tau(assessments: &[trical_solver::settling::Assessment; 3]) -> f64 {
+    assessments
+        .iter()
+        .filter_map(|a| Some((a.fit?, a.allowed_v?)))
+        .filter(|(_, allowed)| *allowed > 0.0)
+        .max_by(|(a, a_allowed), (b, b_allowed)| {
+            (a.remaining_bound_v / a_allowed).total_cmp(&(b.remaining_bound_v / b_allowed))
+        })
+        .map_or(0.0, |(fit, _)| fit.bounding_tau_s)
 }
 
 /// A block's time, seconds since the move (its readings share it).

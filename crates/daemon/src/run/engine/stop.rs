@@ -103,6 +103,7 @@ impl Engine {
                 let floor = self.floor_reference(stop);
                 let settled =
                     self.settle_and_average(&adaptive, floor, rested, accept_unsettled)?;
+                self.last_settle = Some(settled.timing);
                 (before, settled.samples, Some(settled.settling))
             }
         };

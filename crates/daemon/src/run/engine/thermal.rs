@@ -301,7 +301,7 @@ impl Engine {
         let fitted = crate::run::overdrive::fit(&self.soak_history)
             .filter(|f| f.relative_u <= MID_SOAK_RELATIVE_U)?;
         let pace = &self.run.view().pace;
-        let stop_s = if pace.stops_timed > 0 {
+        let stop_s = if pace.stops.count() > 0 {
             pace.stop_s()
         } else {
             self.settings

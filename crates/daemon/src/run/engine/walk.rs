@@ -4,6 +4,7 @@
 use super::halt::Halt;
 use super::session::Engine;
 use super::stop::angle_distance_deg;
+use crate::run::stop_pace::{SettleTiming, TimedStop};
 use std::time::{Duration, Instant};
 use trical_journal::RunState;
 use trical_proto::v1 as pb;
@@ -54,8 +55,16 @@ impl Engine {
                         t.soak.band_c
                     },
                     soak_min_s: t.soak.min.as_secs_f64(),
+                    rate_hold_s: t.soak.poll.as_secs_f64()
+                        * f64::from(crate::run::soak::RATE_HOLD_POLLS),
                 }),
-            stop_prior_s: self.settings.stop_estimate_s,
+            stops: crate::run::stop_pace::StopPace::new(
+                self.settings.stop_estimate_s,
+                self.settings.adaptive.as_ref().map(|a| {
+                    let c = &a.criteria;
+                    (c.target_std_v, c.min_samples, c.max_samples)
+                }),
+            ),
             floor_min_step_c: self
                 .settings
                 .thermal
@@ -81,8 +90,9 @@ impl Engine {
         });
         self.run.set_state(RunState::Running, None);
         let mut mounted: Option<Mounting> = None;
-        // Held readings with the wall time each took (for the stop-duration metric).
-        let mut held: Vec<(Reading, Duration)> = Vec::new();
+        // Held readings with the wall time each took (for the stop-duration metric) and what
+        // shaped it (for the ETA).
+        let mut held: Vec<(Reading, Duration, Option<SettleTiming>)> = Vec::new();
         // A step that meets a journal fault (`Halt::Journal`) goes back to the loop's top, which
         // waits the fault out; every other halt ends the walk.
         macro_rules! step {
@@ -130,10 +140,12 @@ impl Engine {
             self.current_stop = started.clone();
             self.run.emit(pb::run_event::Kind::StopStarted(started));
             let taking = Instant::now();
+            self.last_settle = None;
             let reading = step!(self.take_stop(&stop));
             let took = taking.elapsed();
+            let settle = self.last_settle.take();
             if self.is_signature_stop(index) {
-                held.push((reading, took));
+                held.push((reading, took, settle));
                 if held.len() == 2 {
                     if let Some(actual) =
                         self.signature_mismatch(stop.mounting, &held[0].0, &held[1].0)
@@ -143,14 +155,14 @@ impl Engine {
                         index = self.segment_start(index);
                         continue;
                     }
-                    for (r, took) in std::mem::take(&mut held) {
-                        if !step!(self.record(r, set_point_c, took)) {
+                    for (r, took, settle) in std::mem::take(&mut held) {
+                        if !step!(self.record(r, set_point_c, took, settle)) {
                             break;
                         }
                     }
                 }
             } else {
-                step!(self.record(reading, set_point_c, took));
+                step!(self.record(reading, set_point_c, took, settle));
             }
             if self.run.journal_fault().is_some() {
                 continue;
@@ -212,13 +224,14 @@ impl Engine {
     }
 
     /// Journals a stop's reading and announces it; `took` (the wall time of taking it) goes to
-    /// the stop-duration metric. False when the row could not be written (the journal is then
+    /// the stop-duration metric, and with `settle` (what shaped it) to the ETA's pace. False when the row could not be written (the journal is then
     /// at fault, the stop not recorded: it is taken again once the disk takes writes).
     pub(super) fn record(
         &mut self,
         reading: Reading,
         set_point_c: Option<f64>,
         took: Duration,
+        settle: Option<SettleTiming>,
     ) -> Result<bool, Halt> {
         if let Err(e) = self.run.with_journal(|j| j.append_reading(&reading)) {
             self.run
@@ -226,13 +239,17 @@ impl Engine {
             return Ok(false);
         }
         self.run.update(|v| {
-            let floored = v.pace.floor_min_step_c.is_some_and(|step| {
-                let sequence = v.meta.sequence();
-                let set_points = v.meta.sweep.as_ref().map_or(&[][..], |s| &s.set_points_c);
-                crate::run::eta::floorable(&sequence, set_points, v.stops_done, step)
-            });
+            let sequence = v.meta.sequence();
+            let set_points = v.meta.sweep.as_ref().map_or(&[][..], |s| &s.set_points_c);
+            let floored = v.pace.floored(&sequence, set_points, v.stops_done);
+            if let Some(s) = sequence.get(v.stops_done) {
+                let timed = TimedStop {
+                    took_s: took.as_secs_f64(),
+                    settle,
+                };
+                v.pace.stops.record(&s.stop, floored, timed);
+            }
             v.stops_done += 1;
-            v.pace.time_stop(took, floored);
         });
         // After the count: a scrape never sees more stops timed than done.
         self.run.observe_stop(took);
