@@ -38,7 +38,8 @@ pub struct SoakSample {
     pub step_c: f64,
     /// Wall seconds from the set point commanded to the soak settled.
     pub seconds: f64,
-    /// Whether the overdrive drove it (see [`crate::run::overdrive`]).
+    /// Whether the overdrive drove it from its start (see [`crate::run::overdrive`]; a first
+    /// soak that learned its model from its own polls went plainly until then, so is not).
     pub overdriven: bool,
     /// Whether the rate criterion decided it from its start (`[thermal] soak = "rate"` with
     /// the chamber model already learned): such soaks end sooner than the first ones, which
@@ -313,12 +314,25 @@ mod tests {
             ..Pace::default()
         };
         pace.stops.prior_s = 10.0;
-        for stop in &sequence[..27] {
+        for s in &sequence[..27] {
+            let reading = trical_solver::Reading {
+                mounting: s.stop.mounting,
+                pass: s.stop.pass,
+                position: s.stop.position,
+                phi_set_deg: s.stop.phi_deg,
+                phi_read_deg: None,
+                u_v: [0.0; 3],
+                std_v: None,
+                n_samples: 5,
+                temperature_c: Some(0.0),
+                time_utc: None,
+                settling: None,
+            };
             let timed = TimedStop {
                 took_s: 2.0,
                 settle: None,
             };
-            pace.stops.record(&stop.stop, false, timed);
+            pace.stops.record(&reading, false, timed);
         }
         // After M1 at 0 C: 135 stops at 2 s; soaks 0->20, 20->40, remount at 40, 40->20,
         // 20->0 by the ramp (20 min each, the remount none) plus 60 s each.

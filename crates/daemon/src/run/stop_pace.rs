@@ -17,16 +17,23 @@
 //!
 //! The target of a stop ahead ([`StopPace::target_of`]): the plan's when it has no floor; with
 //! one, the floor its mounting and position got at the last set point they were floored at
-//! (a straight line through the block's sensitivity: the same chord, so the same floor), else
-//! the geometric mean of the floors seen so far, else the plan's. A floor of a mounting not
-//! yet measured at two temperatures cannot be known before its first readings; that is what
-//! is left of the ETA's error besides the stops' own scatter (README, "Known limits").
+//! (a straight line through the block's sensitivity: the same chord, so the same floor). A
+//! mounting not floored yet is bounded by its shaft channel: that channel sees no change of
+//! gravity as the shaft turns, so its sensitivity is its bias's temperature slope, which any
+//! mounting measured at two temperatures shows as the mean of that channel's chords over a
+//! turn (the gravity terms cancel over equally spaced positions), and the floor, set by the
+//! least sensitive channel, is at most the shaft channel's ([`StopPace::bias_slope_v_per_c`]).
+//! Without that, the geometric mean of the floors seen so far, else the plan's. Where another
+//! channel is less sensitive than the shaft's the stops ahead take longer than so predicted;
+//! with the curvature the floors of the later set points cannot show before their first
+//! readings, that is what is left of the ETA's error besides the stops' own scatter (README,
+//! "Known limits").
 //!
 //! All times are the engine's wall seconds (a simulated bench's time scale needs no case).
 
 use std::collections::HashMap;
 
-use trical_solver::{Mounting, Stop};
+use trical_solver::{Mounting, Reading, Stop};
 
 /// What shaped an adaptively settled stop's time.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -53,6 +60,25 @@ pub struct TimedStop {
     pub settle: Option<SettleTiming>,
 }
 
+/// What predicts a temperature floor before a mounting's first floored stop
+/// (`[thermal] temperature_floor`; the engine's floor module holds the values).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FloorModel {
+    /// The share of the estimated floor a stop's target takes.
+    pub share: f64,
+    /// A stop temperature's standard uncertainty from the sensor's resolution, C.
+    pub u_t_c: f64,
+    /// How far apart two visits of a stop must be for their chord, C.
+    pub min_step_c: f64,
+}
+
+/// Distinct angles a mounting's chords must cover for their mean to stand for the bias
+/// (the standard plan's turn has 8).
+const MIN_TURN_ANGLES: usize = 4;
+
+/// One visit of a stop: its block temperature, C, and mean voltages, V.
+type Visit = (f64, [f64; 3]);
+
 /// The stops of this session, for timing the stops ahead.
 #[derive(Debug, Clone, Default)]
 pub struct StopPace {
@@ -64,7 +90,12 @@ pub struct StopPace {
     pub min_samples: usize,
     /// The most readings a mean averages.
     pub max_samples: usize,
+    /// With the temperature floor: how to predict it.
+    pub floor_model: Option<FloorModel>,
     timed: Vec<TimedStop>,
+    /// Every visit of each stop (mounting, pass, position) with its angle, deg: this session's
+    /// and the journal's before it.
+    visits: HashMap<(Mounting, u32, u32), (f64, Vec<Visit>)>,
     /// The last floor each mounting and position was averaged to, V.
     floors: HashMap<(Mounting, u32), f64>,
 }
@@ -82,13 +113,57 @@ impl StopPace {
         }
     }
 
+    /// Notes a recorded reading's temperature and voltages (the journal's, at a session's
+    /// start; each new one through [`StopPace::record`]).
+    pub fn observe(&mut self, reading: &Reading) {
+        let Some(t_c) = reading.temperature_c.filter(|t| t.is_finite()) else {
+            return;
+        };
+        self.visits
+            .entry((reading.mounting, reading.pass, reading.position))
+            .or_insert_with(|| (reading.phi_set_deg, Vec::new()))
+            .1
+            .push((t_c, reading.u_v));
+    }
+
     /// Records a stop taken, `floored` when it was averaged to its temperature floor.
-    pub fn record(&mut self, stop: &Stop, floored: bool, timed: TimedStop) {
+    pub fn record(&mut self, reading: &Reading, floored: bool, timed: TimedStop) {
         if let (true, Some(settle)) = (floored, timed.settle) {
             self.floors
-                .insert((stop.mounting, stop.position), settle.target_std_v);
+                .insert((reading.mounting, reading.position), settle.target_std_v);
         }
+        self.observe(reading);
         self.timed.push(timed);
+    }
+
+    /// The temperature slope of `channel`'s bias, V/C, from the mountings whose stops were
+    /// each visited at two temperatures at least `min_step_c` apart: the mean over a turn's
+    /// angles of the channel's chords (the farthest pair of each stop's visits), averaged over
+    /// such mountings; `None` without one covering [`MIN_TURN_ANGLES`] angles.
+    pub fn bias_slope_v_per_c(&self, channel: usize, min_step_c: f64) -> Option<f64> {
+        // Per mounting, per angle (millidegrees of the turn): the chords' sum and count.
+        let mut turns: HashMap<Mounting, HashMap<i64, (f64, usize)>> = HashMap::new();
+        for ((mounting, _, _), (phi_deg, visits)) in &self.visits {
+            let Some(chord) = farthest_chord(visits, channel, min_step_c) else {
+                continue;
+            };
+            let angle = (phi_deg.rem_euclid(360.0) * 1000.0).round() as i64 % 360_000;
+            let at = turns
+                .entry(*mounting)
+                .or_default()
+                .entry(angle)
+                .or_default();
+            at.0 += chord;
+            at.1 += 1;
+        }
+        let means: Vec<f64> = turns
+            .values()
+            .filter(|angles| angles.len() >= MIN_TURN_ANGLES)
+            .map(|angles| {
+                angles.values().map(|(sum, n)| sum / *n as f64).sum::<f64>() / angles.len() as f64
+            })
+            .collect();
+        (!means.is_empty()).then(|| means.iter().sum::<f64>() / means.len() as f64)
     }
 
     /// Stops timed in this session.
@@ -113,6 +188,12 @@ impl StopPace {
         }
         if let Some(floor) = self.floors.get(&(stop.mounting, stop.position)) {
             return Some(*floor);
+        }
+        if let Some(model) = self.floor_model {
+            let shaft = stop.mounting.shaft_axis().index();
+            if let Some(slope) = self.bias_slope_v_per_c(shaft, model.min_step_c) {
+                return Some(plan.max(model.share * slope.abs() * model.u_t_c));
+            }
         }
         if self.floors.is_empty() {
             return Some(plan);
@@ -156,6 +237,15 @@ impl StopPace {
     }
 }
 
+/// The chord of `channel` between the farthest pair of `visits` (by temperature), V/C, when
+/// they lie at least `min_step_c` apart.
+fn farthest_chord(visits: &[Visit], channel: usize, min_step_c: f64) -> Option<f64> {
+    let coldest = visits.iter().min_by(|a, b| a.0.total_cmp(&b.0))?;
+    let warmest = visits.iter().max_by(|a, b| a.0.total_cmp(&b.0))?;
+    let step = warmest.0 - coldest.0;
+    (step >= min_step_c).then(|| (warmest.1[channel] - coldest.1[channel]) / step)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -165,8 +255,29 @@ mod tests {
             mounting,
             pass: 1,
             position,
-            phi_deg: 0.0,
+            phi_deg: 45.0 * (position - 1) as f64,
         }
+    }
+
+    /// `stop`'s reading at `temperature_c` with the voltages `u_v`.
+    fn reading(stop: Stop, temperature_c: f64, u_v: [f64; 3]) -> Reading {
+        Reading {
+            mounting: stop.mounting,
+            pass: stop.pass,
+            position: stop.position,
+            phi_set_deg: stop.phi_deg,
+            phi_read_deg: None,
+            u_v,
+            std_v: None,
+            n_samples: 0,
+            temperature_c: Some(temperature_c),
+            time_utc: None,
+            settling: None,
+        }
+    }
+
+    fn at(mounting: Mounting, position: u32) -> Reading {
+        reading(stop(mounting, position), 20.0, [0.0; 3])
     }
 
     fn pace() -> StopPace {
@@ -196,8 +307,8 @@ mod tests {
             10.0,
             "the prior before any stop"
         );
-        pace.record(&stop(Mounting::M1, 1), false, timed(100.0, 2e-7, 100));
-        pace.record(&stop(Mounting::M1, 2), false, timed(140.0, 2e-7, 100));
+        pace.record(&at(Mounting::M1, 1), false, timed(100.0, 2e-7, 100));
+        pace.record(&at(Mounting::M1, 2), false, timed(140.0, 2e-7, 100));
         // At the plan's target: as taken, 10 + 120 + 10 s.
         assert!((pace.stop_s_at(Some(2e-7)) - 140.0).abs() < 1e-9);
         assert!((pace.mean_s() - 140.0).abs() < 1e-9);
@@ -220,9 +331,9 @@ mod tests {
         let (m1, m2) = (Mounting::M1, Mounting::M2);
         // Before any floor: the plan's target, floored or not.
         assert_eq!(pace.target_of(&stop(m1, 3), true), Some(2e-7));
-        pace.record(&stop(m1, 3), true, timed(100.0, 4e-7, 25));
-        pace.record(&stop(m1, 4), true, timed(100.0, 9e-7, 5));
-        pace.record(&stop(m1, 5), false, timed(100.0, 2e-7, 100));
+        pace.record(&at(m1, 3), true, timed(100.0, 4e-7, 25));
+        pace.record(&at(m1, 4), true, timed(100.0, 9e-7, 5));
+        pace.record(&at(m1, 5), false, timed(100.0, 2e-7, 100));
         // Its own mounting and position's last floor; a stop without a floor the plan's.
         assert_eq!(pace.target_of(&stop(m1, 3), true), Some(4e-7));
         assert_eq!(pace.target_of(&stop(m1, 3), false), Some(2e-7));
@@ -230,10 +341,50 @@ mod tests {
         let other = pace.target_of(&stop(m2, 3), true).unwrap();
         assert!((other - 6e-7).abs() < 1e-15, "{other}");
         // A later floor replaces the earlier one.
-        pace.record(&stop(m1, 3), true, timed(100.0, 5e-7, 16));
+        pace.record(&at(m1, 3), true, timed(100.0, 5e-7, 16));
         assert_eq!(pace.target_of(&stop(m1, 3), true), Some(5e-7));
         // Without adaptive settling there is no target.
         pace.plan_target_std_v = None;
         assert_eq!(pace.target_of(&stop(m1, 3), true), None);
+    }
+
+    #[test]
+    fn a_mounting_not_floored_yet_is_bounded_by_its_shaft_channel() {
+        let mut pace = pace();
+        pace.floor_model = Some(FloorModel {
+            share: 0.5,
+            u_t_c: 0.1 / 12f64.sqrt(),
+            min_step_c: 5.0,
+        });
+        // M1 at 0 and 20 C over a turn: each channel's bias slope (1e-5, -3e-5, 4e-5 V/C)
+        // plus the turning channels' gravity terms (x and z see cos and sin of the angle with
+        // slopes of 1e-4 V/C), which cancel over the 8 angles.
+        let slopes = [1e-5, -3e-5, 4e-5];
+        for position in 1..=9 {
+            let s = stop(Mounting::M1, position);
+            let phi = s.phi_deg.to_radians();
+            let u_at = |t: f64| {
+                [
+                    0.1 + t * (slopes[0] + 1e-4 * phi.sin()),
+                    0.2 + t * slopes[1],
+                    0.9 + t * (slopes[2] + 1e-4 * phi.cos()),
+                ]
+            };
+            pace.observe(&reading(s, 0.0, u_at(0.0)));
+            pace.record(&reading(s, 20.0, u_at(20.0)), true, timed(100.0, 3e-7, 40));
+        }
+        for (channel, slope) in slopes.iter().enumerate() {
+            let found = pace.bias_slope_v_per_c(channel, 5.0).unwrap();
+            assert!((found - slope).abs() < 1e-12, "channel {channel}: {found}");
+        }
+        // M2 (Z along the shaft) is not floored yet: half of z's 4e-5 V/C times u(T).
+        let m2 = pace.target_of(&stop(Mounting::M2, 2), true).unwrap();
+        let expected = 0.5 * 4e-5 * 0.1 / 12f64.sqrt();
+        assert!((m2 - expected).abs() < 1e-18, "{m2} vs {expected}");
+        // M1's own floors stand; a shaft channel far less sensitive leaves the plan's target.
+        assert_eq!(pace.target_of(&stop(Mounting::M1, 2), true), Some(3e-7));
+        assert_eq!(pace.target_of(&stop(Mounting::M3, 2), true), Some(2e-7));
+        // Visits too close in temperature give no chord.
+        assert_eq!(pace.bias_slope_v_per_c(0, 25.0), None);
     }
 }

@@ -55,6 +55,19 @@ impl FloorReference {
 }
 
 impl Engine {
+    /// What predicts a stop's floor before its first readings (for the ETA), when
+    /// `[thermal] temperature_floor` is on.
+    pub(super) fn floor_model(&self) -> Option<crate::run::stop_pace::FloorModel> {
+        let thermal = self.settings.thermal.as_ref()?;
+        thermal
+            .temperature_floor
+            .then(|| crate::run::stop_pace::FloorModel {
+                share: FLOOR_SHARE,
+                u_t_c: temperature_u_c(thermal.models.temperature_resolution_c),
+                min_step_c: MIN_STEP_C,
+            })
+    }
+
     /// The floor's reference for `stop`, when `[thermal] temperature_floor` is on, the run has
     /// set points and the journal holds the same stop at least [`MIN_STEP_C`] from the block's
     /// temperature now (the farthest such, the best lever).
@@ -77,9 +90,15 @@ impl Engine {
             then_c: then.0,
             then_v: then.1,
             now_c,
-            u_t_c: thermal.models.temperature_resolution_c / 12f64.sqrt(),
+            u_t_c: temperature_u_c(thermal.models.temperature_resolution_c),
         })
     }
+}
+
+/// A stop temperature's standard uncertainty from the sensor's resolution, C (a uniform
+/// quantisation: `r / sqrt(12)`).
+fn temperature_u_c(resolution_c: f64) -> f64 {
+    resolution_c / 12f64.sqrt()
 }
 
 #[cfg(test)]

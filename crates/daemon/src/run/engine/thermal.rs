@@ -89,7 +89,9 @@ impl Engine {
         });
         // Learn from this soak's polls only when no earlier soak gave a model.
         let mut learn_mid_soak = overdrive_on && earlier.is_none();
-        let mut overdriven = plan.is_some();
+        // Driven from its start (by a model from the earlier soaks): a soak that learned its
+        // model from its own polls went plainly first, so is no guide to the driven ones.
+        let overdriven = plan.is_some();
         let mut commanded = plan.map_or(target, |p| p.command_at(0.0, target));
         let mut write = self.command_chamber(commanded)?;
         // The plan's clock starts when the chamber took its first command.
@@ -212,7 +214,6 @@ impl Engine {
                         commanded = plan.command_at(0.0, target);
                         write = self.command_chamber(commanded)?;
                         drive = Some((plan, write.at));
-                        overdriven = true;
                     }
                 }
             }

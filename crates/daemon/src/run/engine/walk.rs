@@ -58,13 +58,7 @@ impl Engine {
                     rate_hold_s: t.soak.poll.as_secs_f64()
                         * f64::from(crate::run::soak::RATE_HOLD_POLLS),
                 }),
-            stops: crate::run::stop_pace::StopPace::new(
-                self.settings.stop_estimate_s,
-                self.settings.adaptive.as_ref().map(|a| {
-                    let c = &a.criteria;
-                    (c.target_std_v, c.min_samples, c.max_samples)
-                }),
-            ),
+            stops: self.stop_pace(&recorded),
             floor_min_step_c: self
                 .settings
                 .thermal
@@ -223,6 +217,23 @@ impl Engine {
         (actual != expected).then_some(actual)
     }
 
+    /// The ETA's pace of the stops at a session's start: the configured estimate, the
+    /// averaging settings, the temperature floor's model and the journal's readings so far.
+    fn stop_pace(&self, recorded: &[Reading]) -> crate::run::stop_pace::StopPace {
+        let mut pace = crate::run::stop_pace::StopPace::new(
+            self.settings.stop_estimate_s,
+            self.settings.adaptive.as_ref().map(|a| {
+                let c = &a.criteria;
+                (c.target_std_v, c.min_samples, c.max_samples)
+            }),
+        );
+        pace.floor_model = self.floor_model();
+        for reading in recorded {
+            pace.observe(reading);
+        }
+        pace
+    }
+
     /// Journals a stop's reading and announces it; `took` (the wall time of taking it) goes to
     /// the stop-duration metric, and with `settle` (what shaped it) to the ETA's pace. False when the row could not be written (the journal is then
     /// at fault, the stop not recorded: it is taken again once the disk takes writes).
@@ -242,13 +253,11 @@ impl Engine {
             let sequence = v.meta.sequence();
             let set_points = v.meta.sweep.as_ref().map_or(&[][..], |s| &s.set_points_c);
             let floored = v.pace.floored(&sequence, set_points, v.stops_done);
-            if let Some(s) = sequence.get(v.stops_done) {
-                let timed = TimedStop {
-                    took_s: took.as_secs_f64(),
-                    settle,
-                };
-                v.pace.stops.record(&s.stop, floored, timed);
-            }
+            let timed = TimedStop {
+                took_s: took.as_secs_f64(),
+                settle,
+            };
+            v.pace.stops.record(&reading, floored, timed);
             v.stops_done += 1;
         });
         // After the count: a scrape never sees more stops timed than done.
