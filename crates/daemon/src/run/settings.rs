@@ -64,6 +64,10 @@ pub struct EngineSettings {
     /// Below this many free bytes on the data disk, a running run warns (`[storage]
     /// low_space_warning_mb`).
     pub low_space_warning_bytes: u64,
+    /// Wall seconds per second of the bench's own time: 1 on a real bench, the simulated
+    /// bench's `time_scale` on it. The engine times everything by the wall clock; the
+    /// durations its event texts state are the bench's ([`EngineSettings::bench_s`]).
+    pub bench_time_scale: f64,
 }
 
 /// Adaptive settling: `settle` is the minimum, then readings until the approach is judged
@@ -103,6 +107,12 @@ pub struct ThermalSettings {
 }
 
 impl EngineSettings {
+    /// `wall_s` wall seconds in the bench's own seconds (simulated seconds on a simulated
+    /// bench), as event texts state durations.
+    pub fn bench_s(&self, wall_s: f64) -> f64 {
+        wall_s / self.bench_time_scale
+    }
+
     /// The estimated duration of `sequence`, seconds: every stop's estimate, and at every set
     /// point change (and remount) of a sweep a ramp from the previous temperature (the first
     /// from `start_c`) and the minimum soak.
@@ -187,6 +197,11 @@ pub fn engine_settings(config: &Config) -> EngineSettings {
         stop_estimate_s: stop_estimate_s(config),
         data_dir: config.storage.data_dir.clone(),
         low_space_warning_bytes: (config.storage.low_space_warning_mb * 1e6) as u64,
+        bench_time_scale: config
+            .sim
+            .as_ref()
+            .map_or(1.0, |sim| sim.bench.time_scale)
+            .max(f64::MIN_POSITIVE),
     }
 }
 
@@ -239,4 +254,24 @@ fn stop_estimate_s(config: &Config) -> f64 {
         StandKind::Motorised => 3.0,
     };
     config.plan.settle_s + config.stand.stillness_window_s + integration + turn
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn event_texts_state_the_benchs_own_seconds() {
+        let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config");
+        let simulated = Config::load(&root.join("sim.toml")).unwrap();
+        let scale = simulated.sim.as_ref().unwrap().bench.time_scale;
+        let settings = engine_settings(&simulated);
+        assert_eq!(settings.bench_time_scale, scale);
+        // 1.5 wall seconds at the shipped 0.003 are 500 simulated seconds.
+        assert!((settings.bench_s(1.5) - 1.5 / scale).abs() < 1e-9);
+        // A real bench (no [sim]): wall seconds are its own.
+        let mut real = simulated;
+        real.sim = None;
+        assert_eq!(engine_settings(&real).bench_s(1.5), 1.5);
+    }
 }

@@ -94,8 +94,9 @@ impl Engine {
                         .map(|(_, name)| name)
                         .collect();
                     let why = format!(
-                        "channel {} did not settle within {limit_s:.1} s (transient left {})",
+                        "channel {} did not settle within {:.0} s (transient left {})",
                         unsettled.join(", "),
+                        self.settings.bench_s(limit_s),
                         residual
                             .iter()
                             .map(|r| format!("{:.2e} V", r))

@@ -183,7 +183,7 @@ impl Engine {
                     return Err(StopError::Unstable(format!(
                         "the encoder does not stay within {:.1}\" for {:.1} s at {target_deg:.4} deg",
                         self.settings.stillness_tolerance_deg * 3600.0,
-                        self.settings.stillness_window.as_secs_f64()
+                        self.settings.bench_s(self.settings.stillness_window.as_secs_f64())
                     )));
                 }
                 continue;

@@ -40,18 +40,19 @@ impl Engine {
             limits,
             band,
         )?;
+        let bench_s = |wall_s: f64| self.settings.bench_s(wall_s);
         let brake = if plan.brake_s > 0.0 {
-            format!(", {} C for {:.3} s", plan.brake_c, plan.brake_s)
+            format!(", {} C for {:.0} s", plan.brake_c, bench_s(plan.brake_s))
         } else {
             String::new()
         };
         self.run.emit(pb::run_event::Kind::Soak(format!(
-            "overdrive: {} C for {:.3} s{brake}, then {target} C (time constants learned \
-             {learned}: air {:.3} s, block {:.3} s, +/-{:.1} %)",
+            "overdrive: {} C for {:.0} s{brake}, then {target} C (time constants learned \
+             {learned}: air {:.0} s, block {:.0} s, +/-{:.1} %)",
             plan.command_c,
-            plan.hold_s,
-            model.tau_air_s,
-            model.tau_block_s,
+            bench_s(plan.hold_s),
+            bench_s(model.tau_air_s),
+            bench_s(model.tau_block_s),
             100.0 * fitted.relative_u
         )));
         Some(plan)
@@ -98,14 +99,14 @@ impl Engine {
         let mut drive = plan.map(|p| (p, write.at));
         self.run.emit(pb::run_event::Kind::Soak(format!(
             "set point {target} C commanded; soaking until the chamber is within +/-{} C{} for \
-             {} s",
+             {:.0} s",
             soak.band_c,
             if thermal.block_sensor {
                 format!(" and the block within +/-{} C", soak.block_band_c)
             } else {
                 String::new()
             },
-            soak.min.as_secs_f64()
+            self.settings.bench_s(soak.min.as_secs_f64())
         )));
         let mut tracker = crate::run::soak::SoakTracker::new(target, soak);
         let mut rate_context = self.rate_context();
@@ -223,10 +224,10 @@ impl Engine {
                     tracker.set_rate_context(context);
                     self.run.emit(pb::run_event::Kind::Soak(format!(
                         "soaking at {target} C until a stop of {} changes the block by at most \
-                         {} C (the block's time constant learned: {:.3} s)",
-                        crate::run::eta::duration_text(context.stop_s),
+                         {} C (the block's time constant learned: {:.0} s)",
+                        crate::run::eta::duration_text(self.settings.bench_s(context.stop_s)),
                         soak.max_stop_change_c.unwrap_or_default(),
-                        context.tau_block_s
+                        self.settings.bench_s(context.tau_block_s)
                     )));
                 }
             }
@@ -258,7 +259,7 @@ impl Engine {
                             .block_c
                             .map(|b| format!(", the block {b:.2} C"))
                             .unwrap_or_default(),
-                        crate::run::eta::duration_text(eta_s)
+                        crate::run::eta::duration_text(self.settings.bench_s(eta_s))
                     )));
                     return Ok(());
                 }
