@@ -60,9 +60,6 @@ pub struct Pace {
     pub soaking: Option<(Instant, f64)>,
     /// The block's (or the air's) temperature when the session started, C.
     pub start_c: Option<f64>,
-    /// With `[thermal] temperature_floor`: how far an earlier visit of the same stop must be
-    /// for the stop to be averaged only to its temperature's floor ([`floorable`]).
-    pub floor_min_step_c: Option<f64>,
     /// Whether the overdrive is on: once one soak was overdriven, the steps ahead are
     /// predicted from the overdriven ones (and the remounts), not from the plain first soak.
     pub overdrive: bool,
@@ -74,10 +71,12 @@ impl Pace {
         self.stops.mean_s()
     }
 
-    /// Whether the stop at `index` of `sequence` is averaged to its temperature floor.
+    /// Whether the stop at `index` of `sequence` is averaged to its temperature floor
+    /// (`[thermal] temperature_floor`: an earlier visit far enough away, [`floorable`]).
     pub fn floored(&self, sequence: &[SweepStop], set_points_c: &[f64], index: usize) -> bool {
-        self.floor_min_step_c
-            .is_some_and(|step| floorable(sequence, set_points_c, index, step))
+        self.stops
+            .floor_model
+            .is_some_and(|m| floorable(sequence, set_points_c, index, m.min_step_c))
     }
 
     /// The predicted wall seconds of a soak after a step of `step_c`.
@@ -170,11 +169,20 @@ pub fn remaining_s(
     start_c: f64,
     pace: &Pace,
 ) -> f64 {
+    // A plan has few distinct targets ahead: each is timed once.
+    let mut timed: Vec<(Option<f64>, f64)> = Vec::new();
     let stops: f64 = (stops_done..sequence.len())
         .map(|i| {
             let floored = !set_points_c.is_empty() && pace.floored(sequence, set_points_c, i);
             let target = pace.stops.target_of(&sequence[i].stop, floored);
-            pace.stops.stop_s_at(target)
+            match timed.iter().find(|(t, _)| *t == target) {
+                Some((_, s)) => *s,
+                None => {
+                    let s = pace.stops.stop_s_at(target);
+                    timed.push((target, s));
+                    s
+                }
+            }
         })
         .sum();
     if set_points_c.is_empty() || pace.prior.is_none() {
@@ -315,19 +323,7 @@ mod tests {
         };
         pace.stops.prior_s = 10.0;
         for s in &sequence[..27] {
-            let reading = trical_solver::Reading {
-                mounting: s.stop.mounting,
-                pass: s.stop.pass,
-                position: s.stop.position,
-                phi_set_deg: s.stop.phi_deg,
-                phi_read_deg: None,
-                u_v: [0.0; 3],
-                std_v: None,
-                n_samples: 5,
-                temperature_c: Some(0.0),
-                time_utc: None,
-                settling: None,
-            };
+            let reading = crate::run::stop_pace::tests::reading(s.stop, 0.0, [0.0; 3]);
             let timed = TimedStop {
                 took_s: 2.0,
                 settle: None,

@@ -247,7 +247,7 @@ fn farthest_chord(visits: &[Visit], channel: usize, min_step_c: f64) -> Option<f
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
 
     fn stop(mounting: Mounting, position: u32) -> Stop {
@@ -259,8 +259,8 @@ mod tests {
         }
     }
 
-    /// `stop`'s reading at `temperature_c` with the voltages `u_v`.
-    fn reading(stop: Stop, temperature_c: f64, u_v: [f64; 3]) -> Reading {
+    /// `stop`'s reading at `temperature_c` with the voltages `u_v` (also the ETA's tests').
+    pub(crate) fn reading(stop: Stop, temperature_c: f64, u_v: [f64; 3]) -> Reading {
         Reading {
             mounting: stop.mounting,
             pass: stop.pass,

@@ -59,12 +59,6 @@ impl Engine {
                         * f64::from(crate::run::soak::RATE_HOLD_POLLS),
                 }),
             stops: self.stop_pace(&recorded),
-            floor_min_step_c: self
-                .settings
-                .thermal
-                .as_ref()
-                .is_some_and(|t| t.temperature_floor)
-                .then_some(super::floor::MIN_STEP_C),
             overdrive: self
                 .settings
                 .thermal
