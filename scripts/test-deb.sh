@@ -2,7 +2,7 @@
 # The Debian package, tested as a lab PC would get it, in a throwaway root (never this
 # machine's own system): built (scripts/build-deb.sh, the debug binaries), checked by lintian
 # (`--fail-on error`, its status checked), its Depends resolved against this machine
-# (`dpkg --dry-run`), installed with `dpkg --root` (maintainer scripts run with DPKG_ROOT, as dpkg's
+# (`apt-get --simulate install`), installed with `dpkg --root` (maintainer scripts run with DPKG_ROOT, as dpkg's
 # --force-script-chrootless does); then the files, the user in dialout, the data directory, the
 # conffile, the unit enabled and verified, `tricald check` on the simulated bench; an upgrade
 # to a rebuilt package keeps a changed conffile and the data; the completions parse (bash -n,
@@ -28,12 +28,17 @@ if [ "$lint_status" -ne 0 ]; then
 fi
 ok "lintian --fail-on error: no errors ($(grep -c '^W: ' <<<"$lint" || true) warnings)"
 
-# The package's Depends resolved, as apt would on a lab PC: against this machine's installed
-# packages, changing nothing (--dry-run). The throwaway root below has no packages to resolve
-# them against, which is why only its install forces them.
+# The package's Depends resolved, as apt would on a lab PC: apt's own resolver against this
+# machine's packages and package lists, changing nothing (--simulate). (`dpkg --dry-run -i`
+# does not look at Depends at all: it passes a package that depends on one nobody has.) The
+# throwaway root below has no packages to resolve them against, which is why only its install
+# forces them.
 deps="$(dpkg-deb -f "$first" Depends)"
-dry="$(dpkg --dry-run -i "$first" 2>&1)" || { echo "$dry" >&2; fail "dpkg --dry-run -i: Depends ($deps) not resolved"; }
-ok "Depends resolved on this machine (dpkg --dry-run): $deps"
+simulated="$(apt-get --simulate install "$(realpath "$first")" 2>&1)" \
+  || { echo "$simulated" >&2; fail "apt-get --simulate install: Depends ($deps) not resolved"; }
+grep -q '^Inst trical ' <<<"$simulated" \
+  || { echo "$simulated" >&2; fail "apt-get --simulate install does not install trical"; }
+ok "Depends resolved on this machine (apt-get --simulate install): $deps"
 
 root="$(mktemp -d /tmp/trical-deb-root.XXXXXX)"
 trap 'rm -rf "$root"' EXIT
@@ -114,12 +119,16 @@ dpkg_root -r trical >/dev/null
 [ ! -e "$root/usr/bin/tricald" ] || fail "remove left /usr/bin/tricald"
 [ -e "$root/etc/tricald/tricald.toml" ] || fail "remove deleted the conffile"
 [ -e "$root/var/lib/tricald/runs/R1/run.json" ] || fail "remove deleted the data"
-ok "remove: the binaries gone, the configuration and the data kept"
+# The enablement stays with the configuration until a purge (as deb-systemd-helper keeps it); the
+# link dangles while the unit file is gone, so it is tested with -L (-e follows the link).
+wants="$root/etc/systemd/system/multi-user.target.wants/tricald.service"
+[ -L "$wants" ] || fail "remove disabled the unit (no link $wants)"
+ok "remove: the binaries gone, the configuration, the enablement and the data kept"
 purged="$(dpkg_root -P trical 2>&1)"
 grep -q 'removed /etc/tricald' <<<"$purged" || { echo "$purged" >&2; fail "purge does not say what it removes"; }
 [ ! -e "$root/etc/tricald" ] || fail "purge left /etc/tricald"
 [ -e "$root/var/lib/tricald/runs/R1/run.json" ] || fail "purge deleted the calibration data"
-[ ! -e "$root/etc/systemd/system/multi-user.target.wants/tricald.service" ] \
+[ ! -L "$wants" ] && [ ! -e "$wants" ] \
   || fail "purge left the unit enabled (/etc/systemd/system/multi-user.target.wants/tricald.service)"
-ok "purge: /etc/tricald removed, the calibration data kept, and it says so"
+ok "purge: /etc/tricald and the unit's enablement removed, the calibration data kept, and it says so"
 echo "test-deb: all checks passed"
