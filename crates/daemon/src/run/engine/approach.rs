@@ -19,6 +19,12 @@ pub(super) const PUBLISH_EVERY: Duration = Duration::from_millis(100);
 /// minimum settle), fewer when blocks come slower than that spacing.
 pub(super) const POINT_SPAN_FRACTION: f64 = 0.02;
 
+/// A stop's first blocks are each a point of their own, however late the first came: the
+/// spacing in proportion to the time since the move counts from the first block, so a first
+/// block delayed (a machine stalled at the turn, a slow first reading) would leave a short
+/// stop only `ln(t_end / t_first) / POINT_SPAN_FRACTION` points to draw its approach with.
+pub(super) const SOLO_POINTS: usize = 30;
+
 /// The points of one attempt at a stop, waiting to be published.
 pub(super) struct ApproachFeed {
     stop: pb::StopRef,
@@ -60,8 +66,8 @@ impl ApproachFeed {
             *s += v;
         }
         *n += 1;
-        // The stop's first point is its first block alone (where the plot starts).
-        if t_s - *t_first >= POINT_SPAN_FRACTION * t_s || self.closed == 0 {
+        // The stop's first points are its first blocks alone (the plot starts there).
+        if t_s - *t_first >= POINT_SPAN_FRACTION * t_s || self.closed < SOLO_POINTS {
             self.close_point();
         }
     }
@@ -179,6 +185,23 @@ mod tests {
         for p in &points {
             assert!((p.u_v[0] - p.t_s).abs() < 1e-9 && (p.u_v[2] - 3.0 * p.t_s).abs() < 1e-9);
         }
+    }
+
+    #[test]
+    fn a_stop_whose_first_block_came_late_still_draws_its_first_blocks_each() {
+        let live = LiveApproach::new("r");
+        let mut rx = live.subscribe();
+        let mut feed = ApproachFeed::new(pb::StopRef::default());
+        // 100 blocks 10 ms apart from 5 s on (the machine stalled at the turn): spaced at 2 %
+        // of the time since the move alone they would be ln(6 / 5) / 0.02 = 9 points.
+        for i in 0..100 {
+            let t = 5.0 + 0.01 * f64::from(i);
+            feed.block(t, [t; 3]);
+        }
+        feed.done(&live);
+        let points: usize = collect(&mut rx).iter().map(|m| m.points.len()).sum();
+        // The first 30 alone, then the rest (0.7 s at 2 % of 5.3-6 s) about ten more.
+        assert!((30..=42).contains(&points), "{points} points");
     }
 
     #[test]
