@@ -173,9 +173,16 @@ fn every_flow_control_opens_on_a_pty_without_blocking() {
 #[test]
 fn a_vanished_port_is_a_disconnection() {
     let peer = Peer::start(scpi(HP_34401A, NO_ERROR, "+1.0E+00"));
-    let path = peer.path.clone();
-    let mut dmm = open_dmm(&peer).unwrap();
+    // The port by a link that goes with the device, as udev's /dev/serial/by-id names a USB
+    // adapter: a pty's own /dev/pts number is free once closed, and another test's (or
+    // process's) new pty may take it at once, so that path would not stay gone.
+    let link = std::env::temp_dir().join(format!("trical-vanishing-{}", std::process::id()));
+    let _ = std::fs::remove_file(&link);
+    std::os::unix::fs::symlink(&peer.path, &link).unwrap();
+    let path = link.to_str().unwrap().to_string();
+    let mut dmm = Dmm34401a::open(&path, dmm_settings(), Dmm34401aOptions::default()).unwrap();
     peer.hang_up();
+    std::fs::remove_file(&link).unwrap();
     let error = dmm.read_volts().unwrap_err();
     assert!(
         matches!(&error, Error::Disconnected { port, .. } if *port == path),
