@@ -15,8 +15,8 @@ use crate::run::approach::LiveApproach;
 pub(super) const PUBLISH_EVERY: Duration = Duration::from_millis(100);
 
 /// A point closes once its blocks span this fraction of the time since the move: at most
-/// `ln(t_end / t_first) / POINT_SPAN_FRACTION` points a stop (250 for a stop 150 times its
-/// minimum settle), fewer when blocks come slower than that spacing.
+/// `SOLO_POINTS + ln(t_end / t_first) / POINT_SPAN_FRACTION` points a stop (about 280 for a
+/// stop 150 times its minimum settle), fewer when blocks come slower than that spacing.
 pub(super) const POINT_SPAN_FRACTION: f64 = 0.02;
 
 /// A stop's first blocks are each a point of their own, however late the first came: the
